@@ -1,0 +1,96 @@
+"""Global assembly in full coordinates: M, C, K scattered sparsely from element contributions.
+
+The full coordinates are the nodes in declaration order. Matrices are dicts
+``{(i, j): expr}`` holding only nonzero entries, so a long chain assembles in linear time.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass
+
+import sympy as sp
+
+from .elements import ConstraintRow, Contribution, element_kind
+from .elements.base import LocalMatrix
+from .ir import System, evaluate
+
+SparseMatrix = dict[tuple[int, int], sp.Expr]
+
+
+@dataclass(frozen=True)
+class Assembly:
+    """Full-coordinate equations M q̈ + C q̇ + K q = 0 plus constraint rows.
+
+    ``elimination_order`` ranks the coordinates for constraint elimination: earlier ones
+    are eliminated first (see :func:`elimination_order`).
+    """
+
+    coordinates: tuple[str, ...]
+    M: SparseMatrix
+    C: SparseMatrix
+    K: SparseMatrix
+    constraints: tuple[ConstraintRow, ...]
+    elimination_order: tuple[str, ...]
+    massless: frozenset[str]
+
+    def index(self, name: str) -> int:
+        return self.coordinates.index(name)
+
+
+def contributions(system: System) -> list[Contribution]:
+    """Every element's contribution, in declaration order."""
+    return [element_kind(e.kind).contribute(e) for e in system.elements]
+
+
+def assemble(system: System) -> Assembly:
+    """Scatter nodes and element contributions into full-coordinate M, C, K."""
+    coords = tuple(n.name for n in system.nodes)
+    index = {name: i for i, name in enumerate(coords)}
+    acc: dict[str, defaultdict[tuple[int, int], sp.Expr]] = {
+        key: defaultdict(lambda: sp.S.Zero) for key in "MCK"}
+    for i, node in enumerate(system.nodes):
+        acc["M"][(i, i)] += node.inertia
+        acc["C"][(i, i)] += node.damping
+    rows: list[ConstraintRow] = []
+    for contribution in contributions(system):
+        slots = [index.get(p) if p is not None else None for p in contribution.ports]
+        for key, local in (("M", contribution.mass), ("C", contribution.damping),
+                           ("K", contribution.stiffness)):
+            if local is not None:
+                _scatter(acc[key], local, slots)
+        rows.extend(contribution.constraints)
+    matrices = {key: {ij: v for ij, v in m.items() if v != 0} for key, m in acc.items()}
+    values = system.values()
+    massless = frozenset(name for i, name in enumerate(coords)
+                         if evaluate(matrices["M"].get((i, i), sp.Integer(0)), values) == 0.0)
+    order = elimination_order(coords, massless, frozenset(system.keep))
+    return Assembly(coords, matrices["M"], matrices["C"], matrices["K"], tuple(rows), order,
+                    massless)
+
+
+def _scatter(target: defaultdict, local: LocalMatrix, slots: list[int | None]) -> None:
+    for r, i in enumerate(slots):
+        if i is None:
+            continue  # ground: the row and column drop out
+        for c, j in enumerate(slots):
+            if j is not None and local[r][c] != 0:
+                target[(i, j)] += local[r][c]
+
+
+def elimination_order(coords: tuple[str, ...], massless: frozenset[str],
+                      keep: frozenset[str]) -> tuple[str, ...]:
+    """The order in which a rigid constraint picks the coordinate it eliminates.
+
+    1. massless nodes first (they carry no inertia of their own);
+    2. then nodes with inertia;
+    3. nodes listed in ``keep`` last;
+    and within each group the node declared later goes first, so that the upstream
+    (earlier-declared) coordinate of a gear pair survives.
+    """
+    def rank(item: tuple[int, str]) -> tuple[int, int]:
+        i, name = item
+        group = 2 if name in keep else (0 if name in massless else 1)
+        return group, -i
+
+    return tuple(name for _, name in sorted(enumerate(coords), key=rank))

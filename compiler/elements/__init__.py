@@ -1,0 +1,25 @@
+"""The element registry: one module per element kind.
+
+Importing this package registers every kind below. Adding a kind is one module here (a
+subclass of :class:`~ptmc.compiler.elements.base.ElementKind` decorated with ``@register``),
+its import in this file, and a test.
+"""
+
+from . import coupling, damper, gear, mesh, shaft, spring  # noqa: F401  (registration)
+from .base import (
+    AttributeSpec,
+    ConstraintRow,
+    Contribution,
+    ElementKind,
+    element_kind,
+    element_kinds,
+)
+
+__all__ = [
+    "AttributeSpec",
+    "ConstraintRow",
+    "Contribution",
+    "ElementKind",
+    "element_kind",
+    "element_kinds",
+]

@@ -1,0 +1,118 @@
+"""What an element kind is: its attributes and what it contributes to the equations.
+
+An element kind is one class in one module of this package, registered with
+:func:`register`. Elaboration checks a declaration against :attr:`ElementKind.attributes`
+and :attr:`ElementKind.allow_ground`; assembly calls :meth:`ElementKind.contribute`.
+
+Local matrices are over the element's ports in order; entries for a ``ground`` port are
+dropped when scattered, which turns a two-node element into its grounded form.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import ClassVar
+
+import sympy as sp
+
+from ...dsl.units import Dim
+from ..ir import Element
+
+LocalMatrix = tuple[tuple[sp.Expr, ...], ...]
+
+
+@dataclass(frozen=True)
+class AttributeSpec:
+    """One attribute of an element kind: its dimension, in words and as an SI unit."""
+
+    name: str
+    dim: Dim
+    quantity: str
+    doc: str
+    default: sp.Expr | None = None  # None: required
+
+    @property
+    def required(self) -> bool:
+        return self.default is None
+
+
+@dataclass(frozen=True)
+class ConstraintRow:
+    """A linear holonomic constraint Σ coeff·θ = rhs on full coordinates.
+
+    ``lockable`` rows hold only in states that lock their element (couplings); the others
+    always hold (rigid gears). ``grounded`` is true when one port of the element is ground.
+    """
+
+    element: str
+    terms: tuple[tuple[str, sp.Expr], ...]
+    grounded: bool
+    lockable: bool
+    rhs: sp.Expr = sp.Integer(0)
+
+
+@dataclass(frozen=True)
+class Contribution:
+    """What one element adds: local M, C, K over its ports, and constraint rows."""
+
+    ports: tuple[str | None, ...]
+    mass: LocalMatrix | None = None
+    damping: LocalMatrix | None = None
+    stiffness: LocalMatrix | None = None
+    constraints: tuple[ConstraintRow, ...] = ()
+
+
+class ElementKind(ABC):
+    """Base of every element kind. Subclasses set the class variables and ``contribute``."""
+
+    keyword: ClassVar[str]
+    summary: ClassVar[str]
+    attributes: ClassVar[tuple[AttributeSpec, ...]] = ()
+    lockable: ClassVar[bool] = False
+    allow_ground: ClassVar[bool] = True
+
+    @abstractmethod
+    def contribute(self, element: Element) -> Contribution:
+        """Local matrices and constraints of ``element`` (already checked by elaboration)."""
+
+    @classmethod
+    def attribute(cls, name: str) -> AttributeSpec | None:
+        return next((a for a in cls.attributes if a.name == name), None)
+
+
+_REGISTRY: dict[str, ElementKind] = {}
+
+
+def register(cls: type[ElementKind]) -> type[ElementKind]:
+    """Class decorator: make ``cls`` available under its ``keyword``."""
+    if cls.keyword in _REGISTRY:
+        raise RuntimeError(f"element kind '{cls.keyword}' registered twice")
+    _REGISTRY[cls.keyword] = cls()
+    return cls
+
+
+def element_kind(keyword: str) -> ElementKind:
+    """The registered kind for ``keyword``; KeyError if there is none."""
+    return _REGISTRY[keyword]
+
+
+def element_kinds() -> dict[str, ElementKind]:
+    return dict(_REGISTRY)
+
+
+def two_port(value: sp.Expr) -> LocalMatrix:
+    """The direct-element matrix value·[[1, −1], [−1, 1]] on (θ_a, θ_b)."""
+    return ((value, -value), (-value, value))
+
+
+def lumped(a: sp.Expr, b: sp.Expr) -> LocalMatrix:
+    """diag(a, b): inertias lumped on the two ports."""
+    zero = sp.Integer(0)
+    return ((a, zero), (zero, b))
+
+
+def port_terms(ports: tuple[str | None, ...], coeffs: tuple[sp.Expr, ...]
+               ) -> tuple[tuple[str, sp.Expr], ...]:
+    """Constraint terms for the non-ground ports."""
+    return tuple((p, c) for p, c in zip(ports, coeffs, strict=True) if p is not None)

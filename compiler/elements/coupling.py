@@ -1,0 +1,25 @@
+"""``coupling NAME a -- b``: an ideal lockable coupling, the kinematic core of clutches.
+
+Locked (in a state that says ``lock NAME``) it is the rigid constraint θ_a = θ_b, or θ_a = 0
+when b is ground (a brake). Open it transmits nothing. Which states lock it is declared with
+``state``; it is open in every state that does not lock it.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from ..ir import Element
+from .base import ConstraintRow, Contribution, ElementKind, port_terms, register
+
+
+@register
+class Coupling(ElementKind):
+    keyword = "coupling"
+    summary = "ideal lockable coupling: rigid θ_a = θ_b in states that lock it, open otherwise"
+    lockable = True
+
+    def contribute(self, element: Element) -> Contribution:
+        terms = port_terms(element.ports, (sp.Integer(1), sp.Integer(-1)))
+        row = ConstraintRow(element.name, terms, grounded=None in element.ports, lockable=True)
+        return Contribution(element.ports, constraints=(row,))

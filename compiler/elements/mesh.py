@@ -1,0 +1,56 @@
+"""``mesh NAME a -- b ra = …, rb = …, k = …, c = …, helix = …``: an elastic gear mesh.
+
+The line-of-action deflection is δ = ra·θ_a − rb·θ_b (base radii [m]); the mesh force is
+F = k_eff·δ + c_eff·δ̇ [N] with k_eff = k·cos²β and c_eff = c·cos²β for a helical pair of
+base helix angle β (seed 002). F acts −ra·F on a and +rb·F on b, so
+
+    K_e = k_eff·[[ra², −ra·rb], [−ra·rb, rb²]],  C_e likewise with c_eff.
+
+At rest (δ = 0) the kinematic ratio is ω_a/ω_b = rb/ra. Optional gear inertias Ja, Jb.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from ...dsl.units import ANGLE, INERTIA, LENGTH, LINEAR_DAMPING, LINEAR_STIFFNESS
+from ..ir import Element
+from .base import AttributeSpec, Contribution, ElementKind, LocalMatrix, lumped, register
+
+ZERO = sp.Integer(0)
+
+
+def line_of_action(value: sp.Expr, ra: sp.Expr, rb: sp.Expr) -> LocalMatrix:
+    """value·[ra, −rb]ᵀ[ra, −rb]: a line-of-action coupling projected on (θ_a, θ_b)."""
+    return ((value * ra**2, -value * ra * rb), (-value * ra * rb, value * rb**2))
+
+
+@register
+class Mesh(ElementKind):
+    keyword = "mesh"
+    summary = "elastic gear mesh on the line of action (base radii, stiffness, damping)"
+    allow_ground = False
+    attributes = (
+        AttributeSpec("ra", LENGTH, "length", "base radius of the gear on a [m]"),
+        AttributeSpec("rb", LENGTH, "length", "base radius of the gear on b [m]"),
+        AttributeSpec("k", LINEAR_STIFFNESS, "mesh stiffness", "mesh stiffness [N/m]"),
+        AttributeSpec("c", LINEAR_DAMPING, "mesh damping", "mesh damping [N*s/m]",
+                      default=ZERO),
+        AttributeSpec("helix", ANGLE, "angle", "base helix angle β [rad]", default=ZERO),
+        AttributeSpec("Ja", INERTIA, "inertia", "inertia of the gear on a [kg*m^2]",
+                      default=ZERO),
+        AttributeSpec("Jb", INERTIA, "inertia", "inertia of the gear on b [kg*m^2]",
+                      default=ZERO),
+    )
+
+    def contribute(self, element: Element) -> Contribution:
+        ra, rb = element.attr("ra"), element.attr("rb")
+        projection = sp.cos(element.attr("helix")) ** 2
+        ja, jb = element.attr("Ja"), element.attr("Jb")
+        c = element.attr("c")
+        return Contribution(
+            element.ports,
+            mass=lumped(ja, jb) if (ja, jb) != (0, 0) else None,
+            damping=line_of_action(c * projection, ra, rb) if c != 0 else None,
+            stiffness=line_of_action(element.attr("k") * projection, ra, rb),
+        )

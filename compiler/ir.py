@@ -1,0 +1,121 @@
+"""The System IR: what a model means, independent of how it was written.
+
+Produced by :func:`ptmc.dsl.elaborate.elaborate`, consumed by assembly and everything after.
+All dataclasses are frozen; SymPy expressions are in the parameter symbols and in SI units.
+
+Sign convention (DESIGN §5): every coordinate is positive in its own drive direction; the
+relative angle of a two-port element is θ_b − θ_a and its torque acts +τ on b, −τ on a.
+``None`` as a port means ground.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+from ..dsl.diagnostics import SourceFile, Span
+from ..dsl.units import Dim
+
+GROUND = "ground"
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """A named model parameter. ``value`` is in SI units of ``dim``."""
+
+    name: str
+    symbol: sp.Symbol
+    value: float
+    dim: Dim
+    definition: sp.Expr  # in terms of earlier parameters' symbols
+    doc: str | None
+    span: Span
+    overridden: bool = False
+
+    @property
+    def unit(self) -> str:
+        """The SI unit of ``value``, e.g. ``N*m/rad``."""
+        return self.dim.si_unit()
+
+
+@dataclass(frozen=True)
+class Node:
+    """A rotational coordinate θ [rad] with inertia J [kg·m²] and viscous loss c to ground
+    [N·m·s/rad]. A node whose total inertia is zero is massless."""
+
+    name: str
+    inertia: sp.Expr
+    damping: sp.Expr
+    doc: str | None
+    span: Span
+
+
+@dataclass(frozen=True)
+class Element:
+    """An element instance: its kind (a key of the element registry), its ports (node names,
+    ``None`` for ground) and its attributes as SymPy expressions in SI units."""
+
+    name: str
+    kind: str
+    ports: tuple[str | None, ...]
+    attrs: Mapping[str, sp.Expr]
+    span: Span
+    attr_spans: Mapping[str, Span] = field(default_factory=dict)
+    doc: str | None = None
+
+    def attr(self, name: str) -> sp.Expr:
+        return self.attrs[name]
+
+
+@dataclass(frozen=True)
+class GearState:
+    """A named configuration: the set of lockable elements that are locked in it."""
+
+    name: str
+    locked: frozenset[str]
+    span: Span | None
+    doc: str | None = None
+
+
+@dataclass(frozen=True)
+class System:
+    """A whole elaborated model."""
+
+    name: str
+    description: str | None
+    parameters: tuple[Parameter, ...]
+    nodes: tuple[Node, ...]
+    elements: tuple[Element, ...]
+    states: tuple[GearState, ...]
+    keep: tuple[str, ...] = ()
+    files: tuple[SourceFile, ...] = ()
+
+    def parameter(self, name: str) -> Parameter:
+        return next(p for p in self.parameters if p.name == name)
+
+    def node(self, name: str) -> Node:
+        return next(n for n in self.nodes if n.name == name)
+
+    def element(self, name: str) -> Element:
+        return next(e for e in self.elements if e.name == name)
+
+    def state(self, name: str) -> GearState:
+        return next(s for s in self.states if s.name == name)
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        return tuple(s.name for s in self.states)
+
+    def values(self) -> dict[sp.Symbol, float]:
+        """Parameter symbol → SI value, for numeric evaluation."""
+        return {p.symbol: p.value for p in self.parameters}
+
+
+def evaluate(expr: sp.Expr, values: Mapping[sp.Symbol, float]) -> float:
+    """The float value of ``expr`` with parameters replaced by ``values``."""
+    if not isinstance(expr, sp.Basic):
+        return float(expr)
+    result = expr.xreplace(values)
+    return float(result.evalf()) if isinstance(result, sp.Basic) else float(result)

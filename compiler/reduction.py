@@ -1,0 +1,189 @@
+"""Constraint elimination per gear state: q = T·q_r, reduced M_r = Tᵀ M T (and C, K).
+
+The constraint rows active in a state (rigid gears always, couplings when the state locks
+them) are processed in declaration order. Each row, with the coordinates eliminated so far
+substituted, eliminates the coordinate that comes first in the assembly's
+``elimination_order`` among those it still involves; a row that reduces to 0 = 0 is
+redundant (a consistent gear loop). A row that leaves a single coordinate fixes it at zero:
+correct when the constraints reach ground (a locked brake), a jam otherwise: conflicting
+ratios around a loop. The reduced mass matrix must be positive definite; when it is not,
+the massless nodes responsible are named.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+
+from ..dsl.diagnostics import ModelError
+from .assembly import Assembly, SparseMatrix
+from .elements import ConstraintRow
+from .ir import GearState, System, evaluate
+
+Combination = dict[str, sp.Expr]  # coordinate → coefficient
+
+
+@dataclass(frozen=True)
+class ReducedSystem:
+    """The equations of one gear state in reduced coordinates.
+
+    ``T`` maps every full coordinate to its expression in the reduced coordinates (a
+    surviving coordinate maps to itself). M, C, K are symbolic, in the parameter symbols.
+    """
+
+    state: str
+    coordinates: tuple[str, ...]
+    full_coordinates: tuple[str, ...]
+    T: dict[str, Combination]
+    M: sp.ImmutableMatrix
+    C: sp.ImmutableMatrix
+    K: sp.ImmutableMatrix
+
+    @property
+    def eliminated(self) -> dict[str, Combination]:
+        """The eliminated coordinates and what they equal."""
+        return {q: combo for q, combo in self.T.items() if q not in self.coordinates}
+
+    def numeric(self, values: dict[sp.Symbol, float]) -> tuple[np.ndarray, ...]:
+        """(M, C, K) as float arrays for the given parameter values."""
+        return tuple(_numeric(m, values) for m in (self.M, self.C, self.K))
+
+
+def reduce_state(system: System, assembly: Assembly, state: GearState) -> ReducedSystem:
+    """Eliminate the constraints active in ``state`` and reduce M, C, K."""
+    rows = [r for r in assembly.constraints if not r.lockable or r.element in state.locked]
+    values = system.values()
+    eliminated = _eliminate(system, assembly, rows, values)
+    survivors = tuple(q for q in assembly.coordinates if q not in eliminated)
+    T: dict[str, Combination] = {}
+    for q in assembly.coordinates:
+        T[q] = eliminated[q] if q in eliminated else {q: sp.Integer(1)}
+    index = {q: i for i, q in enumerate(survivors)}
+    n = len(survivors)
+    reduced = [_project(m, assembly.coordinates, T, index, n)
+               for m in (assembly.M, assembly.C, assembly.K)]
+    result = ReducedSystem(state.name, survivors, assembly.coordinates, T, *reduced)
+    _check_mass_matrix(system, assembly, result, values)
+    return result
+
+
+def _eliminate(system: System, assembly: Assembly, rows: list[ConstraintRow],
+               values: dict[sp.Symbol, float]) -> dict[str, Combination]:
+    rank = {q: i for i, q in enumerate(assembly.elimination_order)}
+    eliminated: dict[str, Combination] = {}
+    fixing: list[tuple[ConstraintRow, str]] = []
+    for row in rows:
+        combined: defaultdict[str, sp.Expr] = defaultdict(lambda: sp.S.Zero)
+        for q, coeff in row.terms:
+            for s, c in eliminated.get(q, {q: sp.Integer(1)}).items():
+                combined[s] += coeff * c
+        scale = max((abs(evaluate(c, values)) for _, c in row.terms), default=1.0) or 1.0
+        live = {q: sp.cancel(c) for q, c in combined.items()
+                if not _is_zero(c, values, scale)}
+        if not live:
+            continue  # redundant: already implied by the rows before it
+        pivot = min(live, key=rank.__getitem__)
+        head = live.pop(pivot)
+        solution = {q: sp.cancel(-c / head) for q, c in live.items()}
+        for combo in eliminated.values():
+            if pivot in combo:
+                factor = combo.pop(pivot)
+                for q, c in solution.items():
+                    combo[q] = sp.cancel(combo.get(q, sp.Integer(0)) + factor * c)
+                for q in [q for q, c in combo.items() if c == 0]:
+                    del combo[q]
+        eliminated[pivot] = solution
+        if not solution:
+            fixing.append((row, pivot))
+    _check_jams(system, rows, fixing)
+    return eliminated
+
+
+def _is_zero(expr: sp.Expr, values: dict[sp.Symbol, float], scale: float) -> bool:
+    if expr == 0:
+        return True
+    return abs(evaluate(expr, values)) <= 1e-12 * scale
+
+
+def _check_jams(system: System, rows: list[ConstraintRow],
+                fixing: list[tuple[ConstraintRow, str]]) -> None:
+    """A row that fixes a coordinate with no ground in its constraint group is a jam."""
+    if not fixing:
+        return
+    parent: dict[str, str] = {}
+
+    def find(x: str) -> str:
+        while parent.setdefault(x, x) != x:
+            x = parent[x]
+        return x
+
+    ground = "\0ground"
+    for row in rows:
+        members = [q for q, _ in row.terms] + ([ground] if row.grounded else [])
+        for other in members[1:]:
+            parent[find(other)] = find(members[0])
+    for row, coordinate in fixing:
+        if find(coordinate) == find(ground):
+            continue
+        group = find(coordinate)
+        loop = [r.element for r in rows if find(r.terms[0][0]) == group]
+        nodes = sorted({q for r in rows for q, _ in r.terms if find(q) == group})
+        element = system.element(row.element)
+        raise ModelError.at(
+            element.span,
+            f"inconsistent rigid constraints: with '{row.element}' the constraints "
+            f"{', '.join(loop)} force {', '.join(nodes)} to stand still "
+            f"(conflicting ratios around a loop)")
+
+
+def _project(matrix: SparseMatrix, coords: tuple[str, ...], T: dict[str, Combination],
+             index: dict[str, int], n: int) -> sp.ImmutableMatrix:
+    acc: defaultdict[tuple[int, int], sp.Expr] = defaultdict(lambda: sp.S.Zero)
+    for (i, j), value in matrix.items():
+        for a, ta in T[coords[i]].items():
+            for b, tb in T[coords[j]].items():
+                acc[(index[a], index[b])] += ta * value * tb
+    entries = {ij: sp.expand(v) for ij, v in acc.items()}
+    return sp.ImmutableSparseMatrix(n, n, {ij: v for ij, v in entries.items() if v != 0})
+
+
+def _numeric(matrix: sp.MatrixBase, values: dict[sp.Symbol, float]) -> np.ndarray:
+    out = np.zeros(matrix.shape)
+    for (i, j), v in matrix.todok().items():
+        out[i, j] = evaluate(v, values)
+    return out
+
+
+def _check_mass_matrix(system: System, assembly: Assembly, reduced: ReducedSystem,
+                       values: dict[sp.Symbol, float]) -> None:
+    n = len(reduced.coordinates)
+    if n == 0:
+        return
+    M = _numeric(reduced.M, values)
+    eigenvalues, vectors = np.linalg.eigh((M + M.T) / 2)
+    scale = max(float(np.max(np.abs(np.diag(M)))), 1e-300)
+    singular = eigenvalues <= 1e-12 * scale
+    if not singular.any():
+        return
+    # Full-coordinate motion of the null vectors: which massless nodes move in them.
+    moving: set[str] = set()
+    for k in np.flatnonzero(singular):
+        v = vectors[:, k]
+        for q, combo in reduced.T.items():
+            amplitude = sum(evaluate(c, values) * v[reduced.coordinates.index(s)]
+                            for s, c in combo.items())
+            if abs(amplitude) > 1e-9 and q in assembly.massless:
+                moving.add(q)
+    names = [q for q in assembly.coordinates if q in moving] or sorted(assembly.massless)
+    node = system.node(names[0]) if names else None
+    listed = ", ".join(f"'{q}'" for q in names)
+    raise ModelError.at(
+        node.span if node else None,
+        f"in state '{reduced.state}' the mass matrix is singular: massless node"
+        f"{'s' if len(names) > 1 else ''} {listed} "
+        f"{'are' if len(names) > 1 else 'is'} not removed by any rigid constraint "
+        f"(give {'them' if len(names) > 1 else 'it'} an inertia J, or tie "
+        f"{'them' if len(names) > 1 else 'it'} rigidly to a node that has one)")

@@ -1,0 +1,174 @@
+"""Abstract syntax tree of the .ptm language: frozen dataclasses, every node with a span.
+
+The AST is what the text says, nothing more: names are not resolved and units are not
+converted. :mod:`ptmc.dsl.elaborate` turns it into the :class:`ptmc.compiler.ir.System` IR.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .diagnostics import SourceFile, Span
+
+
+@dataclass(frozen=True)
+class Ident:
+    """A name as written, with its location."""
+
+    name: str
+    span: Span
+
+
+# --- expressions -------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Number:
+    """A numeric literal, optionally with a unit written right after it (``0.25 kg*m^2``)."""
+
+    text: str
+    unit: UnitText | None
+    span: Span
+
+
+@dataclass(frozen=True)
+class UnitText:
+    """The unit of a literal as written (``N*m/(rev/min)``); parsed by :mod:`ptmc.dsl.units`."""
+
+    text: str
+    span: Span
+
+
+@dataclass(frozen=True)
+class Name:
+    """A reference to a parameter or a constant such as ``pi``."""
+
+    name: str
+    span: Span
+
+
+@dataclass(frozen=True)
+class Member:
+    """``base.attr``, e.g. ``engine.speed``: node quantities, for sources and probes."""
+
+    base: Ident
+    attr: Ident
+    span: Span
+
+
+@dataclass(frozen=True)
+class Unary:
+    op: str  # "-" or "+"
+    operand: Expr
+    span: Span
+
+
+@dataclass(frozen=True)
+class Binary:
+    op: str  # "+", "-", "*", "/", "^"
+    left: Expr
+    right: Expr
+    span: Span
+
+
+@dataclass(frozen=True)
+class Call:
+    func: Ident
+    args: tuple[Expr, ...]
+    span: Span
+
+
+Expr = Number | Name | Member | Unary | Binary | Call
+
+
+# --- statements --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Attr:
+    """``name = value`` inside a node or element declaration."""
+
+    name: Ident
+    value: Expr
+    span: Span
+
+
+@dataclass(frozen=True)
+class ModelDecl:
+    name: Ident
+    doc: str | None
+    span: Span
+
+
+@dataclass(frozen=True)
+class IncludeDecl:
+    path: str
+    path_span: Span
+    span: Span
+
+
+@dataclass(frozen=True)
+class ParamDecl:
+    name: Ident
+    value: Expr
+    doc: str | None
+    span: Span
+
+
+@dataclass(frozen=True)
+class NodeDecl:
+    """``inertia NAME J = …, c = …  "doc"``."""
+
+    kind: Ident
+    name: Ident
+    attrs: tuple[Attr, ...]
+    doc: str | None
+    span: Span
+
+
+@dataclass(frozen=True)
+class ElementDecl:
+    """``KIND NAME a -- b attr = …, …  "doc"``; either end may be ``ground``."""
+
+    kind: Ident
+    name: Ident
+    ports: tuple[Ident, ...]
+    attrs: tuple[Attr, ...]
+    doc: str | None
+    span: Span
+
+
+@dataclass(frozen=True)
+class StateClause:
+    """``lock C1, C2`` or ``open C3`` inside a state declaration."""
+
+    action: Ident
+    targets: tuple[Ident, ...]
+    span: Span
+
+
+@dataclass(frozen=True)
+class StateDecl:
+    name: Ident
+    clauses: tuple[StateClause, ...]
+    doc: str | None
+    span: Span
+
+
+@dataclass(frozen=True)
+class KeepDecl:
+    """``keep a, b``: coordinates a rigid constraint should eliminate last."""
+
+    names: tuple[Ident, ...]
+    span: Span
+
+
+Statement = ModelDecl | IncludeDecl | ParamDecl | NodeDecl | ElementDecl | StateDecl | KeepDecl
+
+
+@dataclass(frozen=True)
+class Module:
+    """One parsed file."""
+
+    source: SourceFile
+    statements: tuple[Statement, ...]

@@ -1,0 +1,139 @@
+"""Source locations and model errors.
+
+Every diagnostic ptmc reports about a model is a :class:`ModelError` carrying one or more
+:class:`Diagnostic` objects, each located by a :class:`Span` in a :class:`SourceFile`.
+Rendering follows the compiler convention::
+
+    FILE:LINE:COL: error: MESSAGE
+        source line
+        ^~~~~
+
+Lines and columns are 1-based.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+
+@dataclass(frozen=True)
+class SourceFile:
+    """A model text and the name it is reported under (a path or ``stdlib:NAME``)."""
+
+    name: str
+    text: str = field(repr=False)
+
+    def line(self, number: int) -> str:
+        lines = self.text.splitlines()
+        return lines[number - 1] if 1 <= number <= len(lines) else ""
+
+
+@dataclass(frozen=True)
+class Span:
+    """A region of a source file: start and end line/column, 1-based, end exclusive."""
+
+    source: SourceFile
+    line: int
+    col: int
+    end_line: int
+    end_col: int
+
+    @property
+    def location(self) -> str:
+        return f"{self.source.name}:{self.line}:{self.col}"
+
+    @property
+    def text(self) -> str:
+        """The source text of the span (up to the end of its first line)."""
+        line = self.source.line(self.line)
+        end = self.end_col - 1 if self.end_line == self.line else len(line)
+        return line[self.col - 1: end]
+
+    def shifted(self, offset: int, length: int) -> Span:
+        """A sub-span on the same line, ``offset`` columns to the right, ``length`` wide."""
+        start = self.col + offset
+        return Span(self.source, self.line, start, self.line, start + max(length, 1))
+
+    def to(self, other: Span) -> Span:
+        """The span from the start of this one to the end of ``other``."""
+        return Span(self.source, self.line, self.col, other.end_line, other.end_col)
+
+
+@dataclass(frozen=True)
+class Diagnostic:
+    """One located message. ``notes`` are extra located lines (e.g. the first declaration)."""
+
+    span: Span | None
+    message: str
+    notes: tuple[tuple[Span, str], ...] = ()
+    severity: str = "error"
+
+    def render(self) -> str:
+        out = [_render_one(self.span, self.severity, self.message)]
+        out.extend(_render_one(span, "note", text) for span, text in self.notes)
+        return "\n".join(out)
+
+
+def _render_one(span: Span | None, severity: str, message: str) -> str:
+    if span is None:
+        return f"ptmc: {severity}: {message}"
+    head = f"{span.location}: {severity}: {message}"
+    text = span.source.line(span.line)
+    if not text:
+        return head
+    width = span.end_col - span.col if span.end_line == span.line else len(text) - span.col + 1
+    width = max(1, min(width, len(text) - span.col + 1))
+    # Keep tabs so that the caret lines up with the source line in a terminal.
+    indent = "".join("\t" if ch == "\t" else " " for ch in text[: span.col - 1])
+    caret = indent + "^" + "~" * (width - 1)
+    return f"{head}\n    {text}\n    {caret}"
+
+
+class ModelError(Exception):
+    """A problem in a model: syntax, names, units, topology. Exit status 1 in the CLI."""
+
+    def __init__(self, diagnostics: list[Diagnostic] | Diagnostic):
+        if isinstance(diagnostics, Diagnostic):
+            diagnostics = [diagnostics]
+        self.diagnostics: tuple[Diagnostic, ...] = tuple(diagnostics)
+        super().__init__(self.render())
+
+    @classmethod
+    def at(cls, span: Span | None, message: str, *notes: tuple[Span, str]) -> ModelError:
+        return cls(Diagnostic(span, message, tuple(notes)))
+
+    @property
+    def first(self) -> Diagnostic:
+        return self.diagnostics[0]
+
+    def render(self) -> str:
+        return "\n".join(d.render() for d in self.diagnostics)
+
+
+class UsageError(Exception):
+    """A problem with how ptmc was called (options, overrides, files). Exit status 2."""
+
+
+class DiagnosticSink:
+    """Collects errors during a stage so that one run reports as many as it can."""
+
+    def __init__(self) -> None:
+        self.diagnostics: list[Diagnostic] = []
+
+    def error(self, span: Span | None, message: str, *notes: tuple[Span, str]) -> None:
+        self.diagnostics.append(Diagnostic(span, message, tuple(notes)))
+
+    def add(self, err: ModelError) -> None:
+        self.diagnostics.extend(err.diagnostics)
+
+    def raise_if_any(self) -> None:
+        if self.diagnostics:
+            raise ModelError(self.diagnostics)
+
+
+def did_you_mean(name: str, candidates: list[str] | tuple[str, ...] | set[str]) -> str:
+    """A ``; did you mean 'x'?`` suffix when a close candidate exists, else ``''``."""
+    import difflib
+
+    close = difflib.get_close_matches(name, sorted(candidates), n=1, cutoff=0.6)
+    return f"; did you mean '{close[0]}'?" if close else ""

@@ -1,0 +1,298 @@
+"""AST → System IR: names bound, units converted to SI, dimensions checked, overrides applied.
+
+Errors are collected (several per run where they are independent) and raised together as
+one :class:`ModelError`. Parameter overrides that name no parameter, or whose unit does not
+fit, are :class:`UsageError` (they come from the command line or the API, not the model).
+"""
+
+from __future__ import annotations
+
+import keyword
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import sympy as sp
+
+from ..compiler.elements import AttributeSpec, element_kind, element_kinds
+from ..compiler.ir import GROUND, Element, GearState, Node, Parameter, System, evaluate
+from . import ast
+from .diagnostics import DiagnosticSink, ModelError, Span, UsageError, did_you_mean
+from .expressions import CONSTANTS, FUNCTIONS, ExpressionBuilder, Quantity, describe_dim
+from .includes import Program
+from .parser import KEYWORDS, parse_expression
+from .units import INERTIA, TORSIONAL_DAMPING, Dim
+
+RESERVED = (
+    {GROUND, "t", "lock", "open"} | set(CONSTANTS) | set(FUNCTIONS) | set(KEYWORDS)
+    | set(keyword.kwlist) | {"step", "ramp", "sine", "pulse", "table", "map"}
+)
+
+NODE_ATTRIBUTES = (
+    AttributeSpec("J", INERTIA, "inertia", "moment of inertia [kg*m^2]", default=sp.Integer(0)),
+    AttributeSpec("c", TORSIONAL_DAMPING, "torsional damping",
+                  "viscous loss to ground [N*m*s/rad]", default=sp.Integer(0)),
+)
+
+Override = float | int | str
+
+
+@dataclass(frozen=True)
+class _Declared:
+    what: str  # "parameter", "node", "element", "state"
+    span: Span
+
+
+def elaborate(program: Program, overrides: Mapping[str, Override] | None = None) -> System:
+    """Elaborate a parsed program. ``overrides`` maps parameter names to SI numbers or to
+    value text with an optional unit (``"1500 N*m/deg"``)."""
+    return _Elaborator(program, dict(overrides or {})).run()
+
+
+class _Elaborator:
+    def __init__(self, program: Program, overrides: dict[str, Override]):
+        self.program = program
+        self.overrides = overrides
+        self.sink = DiagnosticSink()
+        self.declared: dict[str, _Declared] = {}
+        self.params: dict[str, Quantity] = {}
+        self.values: dict[sp.Symbol, float] = {}
+
+    def run(self) -> System:
+        stmts = self.program.statements
+        self._declare(stmts)
+        self._check_overrides()
+        parameters = self._parameters([s for s in stmts if isinstance(s, ast.ParamDecl)])
+        nodes = [self._node(s) for s in stmts if isinstance(s, ast.NodeDecl)]
+        elements = [self._element(s) for s in stmts if isinstance(s, ast.ElementDecl)]
+        states = [self._state(s) for s in stmts if isinstance(s, ast.StateDecl)]
+        keep = self._keep([s for s in stmts if isinstance(s, ast.KeepDecl)])
+        name, description = self._header()
+        self.sink.raise_if_any()
+        if not states:
+            states = [GearState("default", frozenset(), None, "the only state")]
+        return System(name, description, tuple(parameters), tuple(n for n in nodes if n),
+                      tuple(e for e in elements if e), tuple(s for s in states if s),
+                      keep, self.program.files)
+
+    # --- names -----------------------------------------------------------------------------
+
+    def _declare(self, stmts: tuple[ast.Statement, ...]) -> None:
+        kinds = {ast.ParamDecl: "parameter", ast.NodeDecl: "node", ast.ElementDecl: "element",
+                 ast.StateDecl: "state"}
+        for stmt in stmts:
+            what = kinds.get(type(stmt))
+            if what is None:
+                continue
+            ident = stmt.name
+            if ident.name in RESERVED:
+                self.sink.error(ident.span, f"'{ident.name}' is reserved and cannot name a {what}")
+            elif ident.name in self.declared:
+                first = self.declared[ident.name]
+                self.sink.error(ident.span, f"duplicate name '{ident.name}': already declared "
+                                f"as a {first.what}", (first.span, "first declared here"))
+            else:
+                self.declared[ident.name] = _Declared(what, ident.span)
+
+    def _what(self, name: str) -> str | None:
+        d = self.declared.get(name)
+        return d.what if d else None
+
+    def _header(self) -> tuple[str, str | None]:
+        headers = [s for s in self.program.main.statements if isinstance(s, ast.ModelDecl)]
+        for extra in headers[1:]:
+            self.sink.error(extra.span, "a file has at most one 'model' line",
+                            (headers[0].span, "first 'model' line"))
+        if headers:
+            return headers[0].name.name, headers[0].doc
+        stem = Path(self.program.main.source.name.split(":")[-1]).stem
+        return stem, None
+
+    # --- parameters ------------------------------------------------------------------------
+
+    def _check_overrides(self) -> None:
+        params = [n for n, d in self.declared.items() if d.what == "parameter"]
+        for name in self.overrides:
+            if self._what(name) != "parameter":
+                raise UsageError(f"-p {name}=…: the model has no parameter '{name}'"
+                                 + did_you_mean(name, params)
+                                 + (f" (parameters: {', '.join(params)})" if params else ""))
+
+    def _parameters(self, decls: list[ast.ParamDecl]) -> list[Parameter]:
+        later = {d.name.name: d.name.span.location for d in decls}
+        result = []
+        for decl in decls:
+            name = decl.name.name
+            later.pop(name, None)
+            if self.declared.get(name, _Declared("", decl.name.span)).span != decl.name.span:
+                continue  # a duplicate, already reported
+            builder = ExpressionBuilder(self.params, all_names=frozenset(self.declared),
+                                        declared_later=later)
+            try:
+                q = builder.build(decl.value)
+            except ModelError as err:
+                self.sink.add(err)
+                continue
+            overridden = name in self.overrides
+            if overridden:
+                q = self._override(name, q.dim)
+            try:
+                value = evaluate(q.expr, self.values)
+            except (TypeError, ValueError):
+                value = float("nan")
+            if not _finite(value):
+                self.sink.error(decl.value.span, f"the value of '{name}' is not a finite number")
+                continue
+            symbol = sp.Symbol(name)
+            self.params[name] = Quantity(symbol, q.dim)
+            self.values[symbol] = value
+            result.append(Parameter(name, symbol, value, q.dim, q.expr, decl.doc, decl.span,
+                                    overridden))
+        return result
+
+    def _override(self, name: str, dim: Dim) -> Quantity:
+        raw = self.overrides[name]
+        if not isinstance(raw, str):
+            return Quantity(sp.Float(float(raw)), dim)
+        try:
+            q = ExpressionBuilder({}).build(parse_expression(raw))
+        except ModelError as err:
+            raise UsageError(f"-p {name}={raw}: {err.first.message}") from None
+        if q.dim.dimensionless or q.dim.compatible(dim):
+            return Quantity(q.expr, dim)
+        raise UsageError(f"-p {name}={raw}: '{name}' is {describe_dim(dim)}, but the value "
+                         f"is {describe_dim(q.dim)}")
+
+    # --- nodes and elements ----------------------------------------------------------------
+
+    def _attributes(self, decl_attrs: tuple[ast.Attr, ...], specs: tuple[AttributeSpec, ...],
+                    owner: str, owner_span: Span) -> tuple[dict[str, sp.Expr], dict[str, Span]]:
+        values: dict[str, sp.Expr] = {}
+        spans: dict[str, Span] = {}
+        by_name = {s.name: s for s in specs}
+        builder = ExpressionBuilder(self.params, all_names=frozenset(self.declared))
+        for attr in decl_attrs:
+            name = attr.name.name
+            spec = by_name.get(name)
+            if spec is None:
+                known = ", ".join(by_name) or "none"
+                self.sink.error(attr.name.span, f"{owner} has no attribute '{name}'"
+                                + (did_you_mean(name, by_name.keys()) or f" (attributes: {known})"))
+                continue
+            if name in spans:
+                self.sink.error(attr.name.span, f"attribute '{name}' is given twice",
+                                (spans[name], "first given here"))
+                continue
+            spans[name] = attr.span
+            try:
+                q = builder.build(attr.value)
+            except ModelError as err:
+                self.sink.add(err)
+                continue
+            if not q.dim.compatible(spec.dim):
+                hint = (f"; add a unit, e.g. '{attr.value.span.text} {spec.dim.si_unit()}'"
+                        if q.dim.dimensionless else "")
+                self.sink.error(attr.value.span, f"'{name}' of {owner} must be a "
+                                f"{spec.quantity} ({spec.dim.si_unit()}), but "
+                                f"'{attr.value.span.text}' is {describe_dim(q.dim)}{hint}")
+                continue
+            values[name] = q.expr
+        for spec in specs:
+            if spec.name in values or spec.name in spans:
+                continue
+            if spec.required:
+                self.sink.error(owner_span, f"{owner} needs '{spec.name}' ({spec.doc})")
+            else:
+                values[spec.name] = spec.default
+        return values, spans
+
+    def _node(self, decl: ast.NodeDecl) -> Node | None:
+        owner = f"inertia '{decl.name.name}'"
+        values, _ = self._attributes(decl.attrs, NODE_ATTRIBUTES, owner, decl.name.span)
+        if set(values) != {"J", "c"}:
+            return None
+        return Node(decl.name.name, values["J"], values["c"], decl.doc, decl.span)
+
+    def _element(self, decl: ast.ElementDecl) -> Element | None:
+        try:
+            kind = element_kind(decl.kind.name)
+        except KeyError:
+            self.sink.error(decl.kind.span, f"unknown element kind '{decl.kind.name}'"
+                            + (did_you_mean(decl.kind.name, [*element_kinds(), *KEYWORDS])
+                               or f" (kinds: {', '.join(sorted(element_kinds()))})"))
+            return None
+        owner = f"{decl.kind.name} '{decl.name.name}'"
+        ports = tuple(self._port(p, owner) for p in decl.ports)
+        values, spans = self._attributes(decl.attrs, kind.attributes, owner, decl.name.span)
+        if any(p is False for p in ports) or len(values) != len(kind.attributes):
+            return None
+        a, b = decl.ports
+        if a.name == b.name:
+            self.sink.error(b.span, f"both ends of {owner} are '{a.name}'")
+            return None
+        if None in ports and not kind.allow_ground:
+            self.sink.error((a if ports[0] is None else b).span,
+                            f"a {decl.kind.name} cannot connect to ground")
+            return None
+        return Element(decl.name.name, decl.kind.name, ports, values, decl.span, spans, decl.doc)
+
+    def _port(self, ident: ast.Ident, owner: str) -> str | None | bool:
+        if ident.name == GROUND:
+            return None
+        what = self._what(ident.name)
+        if what == "node":
+            return ident.name
+        if what is None:
+            nodes = [n for n, d in self.declared.items() if d.what == "node"] + [GROUND]
+            self.sink.error(ident.span, f"unknown node '{ident.name}' in {owner}"
+                            + did_you_mean(ident.name, nodes))
+        else:
+            self.sink.error(ident.span, f"'{ident.name}' is a {what}, not a node")
+        return False
+
+    # --- states and elimination preferences ------------------------------------------------
+
+    def _state(self, decl: ast.StateDecl) -> GearState | None:
+        lockable = [s.name.name for s in self.program.statements
+                    if isinstance(s, ast.ElementDecl) and s.kind.name in element_kinds()
+                    and element_kind(s.kind.name).lockable]
+        locked: set[str] = set()
+        mentioned: dict[str, Span] = {}
+        ok = True
+        for clause in decl.clauses:
+            for target in clause.targets:
+                name = target.name
+                if name not in lockable:
+                    what = self._what(name)
+                    if what is None:
+                        message = (f"state '{decl.name.name}' names unknown coupling '{name}'"
+                                   + did_you_mean(name, lockable))
+                    else:
+                        message = f"'{name}' is a {what} that cannot be locked or opened"
+                    self.sink.error(target.span, message)
+                    ok = False
+                elif name in mentioned:
+                    self.sink.error(target.span, f"'{name}' appears twice in state "
+                                    f"'{decl.name.name}'", (mentioned[name], "first here"))
+                    ok = False
+                else:
+                    mentioned[name] = target.span
+                    if clause.action.name == "lock":
+                        locked.add(name)
+        return GearState(decl.name.name, frozenset(locked), decl.span, decl.doc) if ok else None
+
+    def _keep(self, decls: list[ast.KeepDecl]) -> tuple[str, ...]:
+        keep: list[str] = []
+        for decl in decls:
+            for ident in decl.names:
+                if self._what(ident.name) != "node":
+                    self.sink.error(ident.span, f"'keep' lists nodes; '{ident.name}' is "
+                                    + (f"a {self._what(ident.name)}" if self._what(ident.name)
+                                       else "not declared"))
+                elif ident.name not in keep:
+                    keep.append(ident.name)
+        return tuple(keep)
+
+
+def _finite(value: float) -> bool:
+    return value == value and value not in (float("inf"), float("-inf"))

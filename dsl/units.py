@@ -1,0 +1,236 @@
+"""Units and dimensions.
+
+Every literal's unit is converted to SI at elaboration. A :class:`Dim` holds exponents of
+mass, length, time and plane angle. Angle follows SI (radian is dimensionless) for
+*checking*: ``N*m/rad`` and ``N*m`` are compatible, so a mesh's ``k·r²`` is a torsional
+stiffness. The angle exponent is kept only to print SI units the way engineers write them
+(``N*m/rad``, ``rad/s``). Conversion factors are exact SymPy numbers (``deg`` = π/180).
+
+Unit syntax (no spaces inside): ``NAME``, ``NAME^INT``, products ``*``, quotients ``/``
+(left to right) and one level of parentheses: ``N*m/(rev/min)``.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from fractions import Fraction
+
+import sympy as sp
+
+from .diagnostics import ModelError, Span, did_you_mean
+
+
+@dataclass(frozen=True)
+class Dim:
+    """Exponents of kilogram, metre, second and radian."""
+
+    M: Fraction = Fraction(0)
+    L: Fraction = Fraction(0)
+    T: Fraction = Fraction(0)
+    A: Fraction = Fraction(0)
+
+    def __mul__(self, other: Dim) -> Dim:
+        return Dim(self.M + other.M, self.L + other.L, self.T + other.T, self.A + other.A)
+
+    def __truediv__(self, other: Dim) -> Dim:
+        return Dim(self.M - other.M, self.L - other.L, self.T - other.T, self.A - other.A)
+
+    def __pow__(self, p: Fraction | int) -> Dim:
+        p = Fraction(p)
+        return Dim(self.M * p, self.L * p, self.T * p, self.A * p)
+
+    def compatible(self, other: Dim) -> bool:
+        """Equal in SI base dimensions (the angle exponent is not checked)."""
+        return (self.M, self.L, self.T) == (other.M, other.L, other.T)
+
+    @property
+    def dimensionless(self) -> bool:
+        return self.compatible(DIMENSIONLESS)
+
+    @property
+    def integral(self) -> bool:
+        return all(x.denominator == 1 for x in (self.M, self.L, self.T, self.A))
+
+    def si_unit(self) -> str:
+        """The SI unit as an engineer writes it: ``N*m/rad``, ``kg*m^2``, ``N*s/m``, ``1``."""
+        m, length, t, a = self.M, self.L, self.T, self.A
+        num: list[str] = []
+        den: list[str] = []
+        if m >= 1 and t <= -1:  # express through newtons: N = kg*m/s^2
+            newtons = min(m, -t / 2) if t <= -2 else Fraction(1)
+            num.append(_power("N", newtons))
+            m, length, t = m - newtons, length - newtons, t + 2 * newtons
+        for symbol, exp in (("kg", m), ("m", length), ("s", t), ("rad", a)):
+            if exp > 0:
+                num.append(_power(symbol, exp))
+            elif exp < 0:
+                den.append(_power(symbol, -exp))
+        text = "*".join(num) if num else "1"
+        if den:
+            text += "/" + (den[0] if len(den) == 1 else "(" + "*".join(den) + ")")
+        return text if (num or den) else "1"
+
+
+def _power(symbol: str, exp: Fraction) -> str:
+    if exp == 1:
+        return symbol
+    return f"{symbol}^{exp}" if exp.denominator == 1 else f"{symbol}^({exp})"
+
+
+DIMENSIONLESS = Dim()
+MASS = Dim(M=Fraction(1))
+LENGTH = Dim(L=Fraction(1))
+TIME = Dim(T=Fraction(1))
+ANGLE = Dim(A=Fraction(1))
+INERTIA = MASS * LENGTH**2
+TORQUE = INERTIA / TIME**2
+TORSIONAL_STIFFNESS = TORQUE / ANGLE
+TORSIONAL_DAMPING = TORQUE * TIME / ANGLE
+FORCE = MASS * LENGTH / TIME**2
+LINEAR_STIFFNESS = FORCE / LENGTH
+LINEAR_DAMPING = FORCE * TIME / LENGTH
+ANGULAR_SPEED = ANGLE / TIME
+FREQUENCY = DIMENSIONLESS / TIME
+
+
+@dataclass(frozen=True)
+class Unit:
+    """An SI conversion factor (exact) and a dimension."""
+
+    factor: sp.Expr
+    dim: Dim
+
+    def __mul__(self, other: Unit) -> Unit:
+        return Unit(self.factor * other.factor, self.dim * other.dim)
+
+    def __truediv__(self, other: Unit) -> Unit:
+        return Unit(self.factor / other.factor, self.dim / other.dim)
+
+    def __pow__(self, p: int) -> Unit:
+        return Unit(self.factor**p, self.dim**p)
+
+
+def _u(factor, dim: Dim) -> Unit:
+    return Unit(sp.nsimplify(factor) if not isinstance(factor, sp.Basic) else factor, dim)
+
+
+_R = sp.Rational
+UNITS: dict[str, Unit] = {
+    # length
+    "m": _u(1, LENGTH), "mm": _u(_R(1, 1000), LENGTH), "cm": _u(_R(1, 100), LENGTH),
+    "um": _u(_R(1, 10**6), LENGTH), "km": _u(1000, LENGTH),
+    # mass
+    "kg": _u(1, MASS), "g": _u(_R(1, 1000), MASS),
+    # time
+    "s": _u(1, TIME), "ms": _u(_R(1, 1000), TIME), "us": _u(_R(1, 10**6), TIME),
+    "min": _u(60, TIME), "h": _u(3600, TIME),
+    # angle and rotational speed
+    "rad": _u(1, ANGLE), "deg": _u(sp.pi / 180, ANGLE), "rev": _u(2 * sp.pi, ANGLE),
+    "rpm": _u(sp.pi / 30, ANGULAR_SPEED),
+    # frequency
+    "Hz": _u(1, FREQUENCY),
+    # force, energy, power, pressure
+    "N": _u(1, FORCE), "kN": _u(1000, FORCE),
+    "J": _u(1, FORCE * LENGTH), "kJ": _u(1000, FORCE * LENGTH),
+    "W": _u(1, FORCE * LENGTH / TIME), "kW": _u(1000, FORCE * LENGTH / TIME),
+    "Pa": _u(1, FORCE / LENGTH**2), "kPa": _u(1000, FORCE / LENGTH**2),
+    "MPa": _u(10**6, FORCE / LENGTH**2), "bar": _u(10**5, FORCE / LENGTH**2),
+}
+
+# Common ways of writing a unit that ptmc does not accept, and what to write instead.
+_ALIASES = {
+    "Nm": "N*m", "nm": "N*m", "kgm2": "kg*m^2", "kgm^2": "kg*m^2", "sec": "s",
+    "RPM": "rpm", "rev_min": "rpm", "hz": "Hz", "degree": "deg", "degrees": "deg",
+    "radian": "rad", "radians": "rad", "mu": "um", "micron": "um", "Nms": "N*m*s",
+}
+
+_TOKEN = re.compile(r"\s*(?:(?P<name>[A-Za-z_][A-Za-z0-9_]*)|(?P<op>[*/^()])|(?P<int>-?\d+))")
+
+
+def parse_unit(text: str, span: Span, known_names: frozenset[str] = frozenset()) -> Unit:
+    """Parse the unit of a literal; errors point at the offending part of ``text``.
+
+    ``known_names`` (the model's parameter names) improve the message when a parameter was
+    glued to a unit, as in ``2 N*m*k`` for ``2 N*m * k``.
+    """
+    return _UnitParser(text, span, known_names).parse()
+
+
+class _UnitParser:
+    def __init__(self, text: str, span: Span, known_names: frozenset[str]):
+        self.text, self.span, self.known = text, span, known_names
+        self.tokens: list[tuple[str, str, int]] = []
+        pos = 0
+        while pos < len(text):
+            m = _TOKEN.match(text, pos)
+            if not m or m.end() == pos:
+                raise self._error(pos, 1, f"unexpected '{text[pos]}' in unit '{text}'")
+            kind = m.lastgroup or ""
+            self.tokens.append((kind, m.group(kind), m.start(kind)))
+            pos = m.end()
+        self.i = 0
+
+    def _error(self, offset: int, length: int, message: str) -> ModelError:
+        return ModelError.at(self.span.shifted(offset, length), message)
+
+    def _peek(self) -> tuple[str, str, int] | None:
+        return self.tokens[self.i] if self.i < len(self.tokens) else None
+
+    def parse(self) -> Unit:
+        unit = self._product()
+        if self._peek() is not None:
+            _, value, pos = self._peek()
+            raise self._error(pos, len(value), f"unexpected '{value}' in unit '{self.text}'")
+        return unit
+
+    def _product(self) -> Unit:
+        unit = self._factor()
+        while (tok := self._peek()) and tok[1] in "*/":
+            self.i += 1
+            rhs = self._factor()
+            unit = unit * rhs if tok[1] == "*" else unit / rhs
+        return unit
+
+    def _factor(self) -> Unit:
+        tok = self._peek()
+        if tok is None:
+            raise self._error(len(self.text), 1, f"unit '{self.text}' is incomplete")
+        kind, value, pos = tok
+        self.i += 1
+        if value == "(":
+            unit = self._product()
+            close = self._peek()
+            if close is None or close[1] != ")":
+                raise self._error(pos, 1, f"unclosed '(' in unit '{self.text}'")
+            self.i += 1
+        elif kind == "name":
+            unit = self._lookup(value, pos)
+        else:
+            raise self._error(pos, len(value), f"unexpected '{value}' in unit '{self.text}'")
+        if (tok := self._peek()) and tok[1] == "^":
+            self.i += 1
+            exp = self._peek()
+            if exp is None or exp[0] != "int":
+                raise self._error(tok[2], 1, "a unit power must be an integer, e.g. m^2")
+            self.i += 1
+            unit = unit ** int(exp[1])
+        return unit
+
+    def _lookup(self, name: str, pos: int) -> Unit:
+        if name in UNITS:
+            return UNITS[name]
+        if name in _ALIASES:
+            hint = f"; write '{_ALIASES[name]}'"
+        elif name in self.known:
+            hint = (f"; '{name}' is a parameter: put a space before '*' or '/' to multiply "
+                    f"by it, e.g. '2 N*m * {name}'")
+        else:
+            hint = did_you_mean(name, UNITS.keys())
+        raise self._error(pos, len(name), f"unknown unit '{name}'{hint}")
+
+
+def format_si(value: float, dim: Dim) -> str:
+    """``value`` with its SI unit, for messages and listings."""
+    unit = dim.si_unit()
+    return f"{value:g}" if unit == "1" else f"{value:g} {unit}"

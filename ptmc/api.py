@@ -1,0 +1,99 @@
+"""The Python API: ``ptmc.load(path)`` → :class:`Model`."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import sympy as sp
+
+from .compiler import printing
+from .compiler.reduction import ReducedSystem
+from .driver import Compilation, compile_model
+from .dsl.diagnostics import UsageError
+from .dsl.elaborate import Override
+from .runtime.modal import Mode, modal_analysis
+
+
+@dataclass(frozen=True)
+class StateMatrices:
+    """Reduced M, C, K of one gear state (SymPy, in the parameter symbols)."""
+
+    model: str
+    state: str
+    coordinates: tuple[str, ...]
+    M: sp.ImmutableMatrix
+    C: sp.ImmutableMatrix
+    K: sp.ImmutableMatrix
+    eliminated: dict[str, sp.Expr]
+    parameters: dict[str, tuple[float, str]]  # name → (SI value, SI unit)
+
+    def numeric(self) -> dict[str, np.ndarray]:
+        """M, C, K as float arrays at the model's parameter values."""
+        values = {sp.Symbol(n): v for n, (v, _) in self.parameters.items()}
+        return {name: np.array(m.xreplace(values).evalf().tolist(), dtype=float).reshape(m.shape)
+                for name, m in (("M", self.M), ("C", self.C), ("K", self.K))}
+
+
+class Model:
+    """A compiled model: its states, parameters, per-state matrices and modes."""
+
+    def __init__(self, compilation: Compilation):
+        self.compilation = compilation
+        self.system = compilation.system
+
+    @property
+    def name(self) -> str:
+        return self.system.name
+
+    @property
+    def description(self) -> str | None:
+        return self.system.description
+
+    @property
+    def states(self) -> tuple[str, ...]:
+        return self.system.state_names
+
+    @property
+    def parameters(self) -> dict[str, tuple[float, str]]:
+        """name → (SI value, SI unit)."""
+        return {p.name: (p.value, p.unit) for p in self.system.parameters}
+
+    def reduced(self, state: str | None = None) -> ReducedSystem:
+        """The reduced system of ``state`` (default: the first declared state)."""
+        name = state if state is not None else self.states[0]
+        try:
+            return self.compilation.reduced[name]
+        except KeyError:
+            raise UsageError(f"model '{self.name}' has no state '{name}' "
+                             f"(states: {', '.join(self.states)})") from None
+
+    def matrices(self, state: str | None = None) -> StateMatrices:
+        r = self.reduced(state)
+        eliminated = {q: sum((c * sp.Symbol(s) for s, c in combo.items()), sp.Integer(0))
+                      for q, combo in r.eliminated.items()}
+        return StateMatrices(self.name, r.state, r.coordinates, r.M, r.C, r.K, eliminated,
+                             self.parameters)
+
+    def modes(self, state: str | None = None) -> list[Mode]:
+        r = self.reduced(state)
+        M, C, K = r.numeric(self.system.values())
+        return modal_analysis(M, C, K, r.coordinates)
+
+    def matrices_json(self, state: str | None = None, numeric: bool = False) -> dict:
+        return printing.json_document(self.system, self.reduced(state), numeric)
+
+    def modes_json(self, state: str | None = None) -> dict:
+        return {"model": self.name, "state": self.reduced(state).state,
+                "modes": [m.as_dict() for m in self.modes(state)]}
+
+    def with_params(self, params: Mapping[str, Override]) -> Model:
+        """The same model file recompiled with further parameter overrides."""
+        return load(self.system.files[0].name, params)
+
+
+def load(path: str, params: Mapping[str, Override] | None = None) -> Model:
+    """Compile the model at ``path`` (or ``stdlib:NAME``) with optional parameter overrides
+    (SI numbers, or text with a unit such as ``"1500 N*m/deg"``)."""
+    return Model(compile_model(str(path), params))

@@ -1,0 +1,130 @@
+"""The ``ptmc`` command line.
+
+Exit status: 0 success, 1 model error (located diagnostics on stderr), 2 usage error.
+A Python traceback is never shown unless ``PTMC_DEBUG=1`` is set.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections.abc import Sequence
+
+from . import __version__
+from .api import Model, load
+from .compiler import printing
+from .dsl.diagnostics import ModelError, UsageError
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    try:
+        overrides = _overrides(args.param)
+        model = load(args.file, overrides)
+        return args.run(model, args)
+    except ModelError as err:
+        print(err.render(), file=sys.stderr)
+        return 1
+    except UsageError as err:
+        print(f"ptmc: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        return 0
+    except Exception as err:  # never a traceback for users; PTMC_DEBUG=1 shows it
+        if os.environ.get("PTMC_DEBUG"):
+            raise
+        print(f"ptmc: internal error: {type(err).__name__}: {err} "
+              "(set PTMC_DEBUG=1 for the traceback)", file=sys.stderr)
+        return 3
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ptmc", description="Powertrain torsional model compiler: check .ptm models, "
+        "print their symbolic matrices per gear state, and analyse their modes.")
+    parser.add_argument("--version", action="version", version=f"ptmc {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("file", metavar="FILE", help="model file, or stdlib:NAME for a "
+                        "bundled model")
+    common.add_argument("-p", "--param", action="append", default=[], metavar="NAME=VALUE",
+                        help="override a parameter; VALUE may carry a unit "
+                        "('k2=1500 N*m/deg'); without a unit it is taken in SI units")
+
+    check = sub.add_parser("check", parents=[common], help="check a model",
+                           description="Check a model; print a one-line summary.")
+    check.set_defaults(run=_check)
+
+    matrices = sub.add_parser("matrices", parents=[common], help="print reduced M, C, K",
+                              description="Print the reduced inertia, damping and stiffness "
+                              "matrices of one gear state.")
+    matrices.add_argument("--state", help="gear state (default: the first declared)")
+    matrices.add_argument("--numeric", action="store_true",
+                          help="evaluate entries at the parameter values")
+    matrices.add_argument("--format", choices=("text", "latex", "json"), default="text")
+    matrices.set_defaults(run=_matrices)
+
+    modes = sub.add_parser("modes", parents=[common], help="natural frequencies and shapes",
+                           description="Undamped and damped modes of one gear state.")
+    modes.add_argument("--state", help="gear state (default: the first declared)")
+    modes.add_argument("--json", action="store_true", help="print JSON")
+    modes.set_defaults(run=_modes)
+    return parser
+
+
+def _overrides(items: list[str]) -> dict[str, str]:
+    out: dict[str, str] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        name, value = name.strip(), value.strip()
+        if not sep or not name or not value:
+            raise UsageError(f"-p expects NAME=VALUE, got '{item}'")
+        out[name] = value
+    return out
+
+
+def _check(model: Model, args: argparse.Namespace) -> int:
+    system = model.system
+    states = ", ".join(f"{s} ({len(model.reduced(s).coordinates)} DOF)" for s in model.states)
+    print(f"{model.name}: ok — {len(system.nodes)} nodes, {len(system.elements)} elements, "
+          f"{len(system.parameters)} parameters; states: {states}")
+    return 0
+
+
+def _matrices(model: Model, args: argparse.Namespace) -> int:
+    reduced = model.reduced(args.state)
+    if args.format == "json":
+        doc = printing.json_document(model.system, reduced, args.numeric)
+        print(json.dumps(doc, indent=2))
+    elif args.format == "latex":
+        print(printing.latex_listing(model.system, reduced, args.numeric), end="")
+    else:
+        print(printing.text_listing(model.system, reduced, args.numeric), end="")
+    return 0
+
+
+def _modes(model: Model, args: argparse.Namespace) -> int:
+    if args.json:
+        print(json.dumps(model.modes_json(args.state), indent=2))
+        return 0
+    reduced = model.reduced(args.state)
+    modes = model.modes(args.state)
+    print(f"model {model.name}, state {reduced.state} ({len(reduced.coordinates)} DOF)")
+    print(f"{'mode':>4}  {'f [Hz]':>12}  {'f_d [Hz]':>12}  {'zeta':>8}  shape "
+          f"({', '.join(reduced.coordinates)})")
+    for m in modes:
+        fd = "-" if m.damped_frequency_hz is None else f"{m.damped_frequency_hz:.6g}"
+        zeta = "-" if m.damping_ratio is None else f"{m.damping_ratio:.4g}"
+        shape = " ".join(f"{v:+.4f}" for v in m.shape.values())
+        print(f"{m.index:>4}  {m.frequency_hz:>12.6g}  {fd:>12}  {zeta:>8}  {shape}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
