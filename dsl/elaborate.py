@@ -86,11 +86,12 @@ class _Elaborator:
                 continue
             ident = stmt.name
             if ident.name in RESERVED:
-                self.sink.error(ident.span, f"'{ident.name}' is reserved and cannot name a {what}")
+                self.sink.error(ident.span, f"'{ident.name}' is reserved and cannot name "
+                                f"{_a(what)}")
             elif ident.name in self.declared:
                 first = self.declared[ident.name]
                 self.sink.error(ident.span, f"duplicate name '{ident.name}': already declared "
-                                f"as a {first.what}", (first.span, "first declared here"))
+                                f"as {_a(first.what)}", (first.span, "first declared here"))
             else:
                 self.declared[ident.name] = _Declared(what, ident.span)
 
@@ -247,7 +248,7 @@ class _Elaborator:
             self.sink.error(ident.span, f"unknown node '{ident.name}' in {owner}"
                             + did_you_mean(ident.name, nodes))
         else:
-            self.sink.error(ident.span, f"'{ident.name}' is a {what}, not a node")
+            self.sink.error(ident.span, f"'{ident.name}' is {_a(what)}, not a node")
         return False
 
     # --- states and elimination preferences ------------------------------------------------
@@ -268,7 +269,7 @@ class _Elaborator:
                         message = (f"state '{decl.name.name}' names unknown coupling '{name}'"
                                    + did_you_mean(name, lockable))
                     else:
-                        message = f"'{name}' is a {what} that cannot be locked or opened"
+                        message = f"'{name}' is {_a(what)} that cannot be locked or opened"
                     self.sink.error(target.span, message)
                     ok = False
                 elif name in mentioned:
@@ -287,7 +288,7 @@ class _Elaborator:
             for ident in decl.names:
                 if self._what(ident.name) != "node":
                     self.sink.error(ident.span, f"'keep' lists nodes; '{ident.name}' is "
-                                    + (f"a {self._what(ident.name)}" if self._what(ident.name)
+                                    + (_a(self._what(ident.name)) if self._what(ident.name)
                                        else "not declared"))
                 elif ident.name not in keep:
                     keep.append(ident.name)
@@ -296,3 +297,8 @@ class _Elaborator:
 
 def _finite(value: float) -> bool:
     return value == value and value not in (float("inf"), float("-inf"))
+
+
+def _a(noun: str) -> str:
+    """'a node', 'an element'."""
+    return f"{'an' if noun[:1] in 'aeiou' else 'a'} {noun}"
