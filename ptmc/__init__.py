@@ -6,9 +6,18 @@
     >>> model.modes()           # natural frequencies, damping ratios, mode shapes
 """
 
-from .api import Model, StateMatrices, load
-from .dsl.diagnostics import ModelError, UsageError
-from .runtime.modal import Mode
+from pathlib import Path as _Path
+
+# In a source checkout the subpackages live beside this folder (dsl/, compiler/, runtime/,
+# stdlib_models/; pyproject.toml maps them into ptmc when installing). When ptmc is imported
+# straight from the checkout, look for them there too, as the installed layout would have it.
+_here = _Path(__file__).resolve().parent
+if not (_here / "dsl").is_dir() and (_here.parent / "dsl" / "grammar.lark").is_file():
+    __path__.append(str(_here.parent))  # noqa: F821 (the package's own __path__)
+
+from .api import Model, StateMatrices, load  # noqa: E402
+from .dsl.diagnostics import ModelError, UsageError  # noqa: E402
+from .runtime.modal import Mode  # noqa: E402
 
 __version__ = "0.1.0"
 __all__ = ["Model", "ModelError", "Mode", "StateMatrices", "UsageError", "load", "__version__"]

@@ -39,9 +39,10 @@ class StateMatrices:
 class Model:
     """A compiled model: its states, parameters, per-state matrices and modes."""
 
-    def __init__(self, compilation: Compilation):
+    def __init__(self, compilation: Compilation, overrides: Mapping[str, Override] | None = None):
         self.compilation = compilation
         self.system = compilation.system
+        self.overrides = dict(overrides or {})
 
     @property
     def name(self) -> str:
@@ -89,11 +90,11 @@ class Model:
                 "modes": [m.as_dict() for m in self.modes(state)]}
 
     def with_params(self, params: Mapping[str, Override]) -> Model:
-        """The same model file recompiled with further parameter overrides."""
-        return load(self.system.files[0].name, params)
+        """The same model file recompiled with these overrides on top of the current ones."""
+        return load(self.system.files[0].name, {**self.overrides, **params})
 
 
 def load(path: str, params: Mapping[str, Override] | None = None) -> Model:
     """Compile the model at ``path`` (or ``stdlib:NAME``) with optional parameter overrides
     (SI numbers, or text with a unit such as ``"1500 N*m/deg"``)."""
-    return Model(compile_model(str(path), params))
+    return Model(compile_model(str(path), params), params)

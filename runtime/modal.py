@@ -102,18 +102,19 @@ def _damped_properties(M, C, K, phi, omega, rigid):
     oscillatory = (lam.imag > tol) & ~tiny
     real = (np.abs(lam.imag) <= tol) | tiny
 
-    def mac(i: int, k: int) -> float:
-        p, x = phi[:, i], u[:, k]
-        num = abs(p @ M @ x) ** 2
-        den = (p @ M @ p) * np.real(np.conj(x) @ M @ x)
-        return float(num / den) if den > 0 else 0.0
+    # Modal assurance criterion of every undamped shape against every state-space shape,
+    # mass-weighted: |φᵀMu|² / ((φᵀMφ)(uᴴMu)).
+    cross = np.abs(phi.T @ M @ u) ** 2
+    norms = np.outer(np.einsum("ij,ik,kj->j", phi, M, phi),
+                     np.real(np.einsum("ij,ik,kj->j", np.conj(u), M, u)))
+    mac_table = np.divide(cross, norms, out=np.zeros_like(cross), where=norms > 0)
+    penalty = _freq_penalty(omega[:, None], np.abs(lam)[None, :])
 
     result: list[tuple[float, float | None, float | None] | None] = [None] * n
     pairs = np.flatnonzero(oscillatory)
     free = [i for i in range(n) if not rigid[i]]
     if len(pairs):
-        cost = np.array([[1.0 - mac(i, k) + _freq_penalty(omega[i], abs(lam[k]))
-                          for k in pairs] for i in free])
+        cost = (1.0 - mac_table + penalty)[np.ix_(free, pairs)]
         rows, cols = linear_sum_assignment(cost)
         for i, c in zip(rows, cols, strict=True):
             lk = lam[pairs[c]]
@@ -123,8 +124,7 @@ def _damped_properties(M, C, K, phi, omega, rigid):
     reals = np.flatnonzero(real)
     if free:
         slots = [i for i in free for _ in range(2)]
-        cost = np.array([[1.0 - mac(i, k) + _freq_penalty(omega[i], abs(lam[k]))
-                          for k in reals] for i in slots])
+        cost = (1.0 - mac_table + penalty)[np.ix_(slots, reals)]
         rows, cols = linear_sum_assignment(cost)
         got: dict[int, list[float]] = {i: [] for i in free}
         for r, c in zip(rows, cols, strict=True):
@@ -139,8 +139,9 @@ def _damped_properties(M, C, K, phi, omega, rigid):
     return [tuple(float(x) if x is not None else None for x in r) for r in result]
 
 
-def _freq_penalty(w_undamped: float, w_state: float) -> float:
-    """A small tie-breaker between modes of equal MAC (degenerate shapes)."""
-    if w_undamped == 0 and w_state == 0:
-        return 0.0
-    return 1e-3 * abs(w_undamped - w_state) / max(w_undamped, w_state)
+def _freq_penalty(w_undamped: np.ndarray, w_state: np.ndarray) -> np.ndarray:
+    """A small tie-breaker between modes of equal MAC (degenerate shapes): relative
+    frequency distance, scaled well below the MAC's range."""
+    top = np.maximum(w_undamped, w_state)
+    return 1e-3 * np.divide(np.abs(w_undamped - w_state), top, out=np.zeros(np.broadcast(
+        w_undamped, w_state).shape), where=top > 0)

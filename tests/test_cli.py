@@ -7,7 +7,7 @@ import json
 import pytest
 import sympy as sp
 
-from .conftest import STDLIB, run_ptmc
+from support import STDLIB, run_ptmc
 
 PTU = STDLIB / "seed001_ptu.ptm"
 

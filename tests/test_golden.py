@@ -10,7 +10,7 @@ import pytest
 import ptmc
 from ptmc.compiler.printing import golden_text
 
-from .conftest import GOLDEN, STDLIB
+from support import GOLDEN, STDLIB
 
 CASES = [(path, state) for path in sorted(STDLIB.glob("*.ptm"))
          for state in ptmc.load(str(path)).states]

@@ -5,7 +5,7 @@ from __future__ import annotations
 import re
 import shlex
 
-from .conftest import REPO, run_ptmc
+from support import REPO, run_ptmc
 
 README = (REPO / "README.md").read_text()
 

@@ -11,7 +11,7 @@ import sympy as sp
 
 import ptmc
 
-from .conftest import STDLIB, run_ptmc
+from support import STDLIB, run_ptmc
 
 SEED000 = str(STDLIB / "seed000_manual_3dof.ptm")
 
@@ -150,3 +150,10 @@ def test_numeric_matrices_of_the_api():
     num = m.numeric()
     assert num["M"].shape == (3, 3)
     np.testing.assert_allclose(np.diag(num["M"]), [0.25, 0.015, 1.6])
+
+
+def test_with_params_keeps_earlier_overrides():
+    base = ptmc.load(SEED000, {"k2": 700})
+    both = base.with_params({"k3": 1000})
+    assert both.parameters["k2"][0] == 700 and both.parameters["k3"][0] == 1000
+    assert base.parameters["k3"][0] == 12000
