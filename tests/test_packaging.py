@@ -5,10 +5,10 @@ from __future__ import annotations
 import importlib
 import importlib.util
 
-from support import STDLIB
-
 import ptmc
 from ptmc.dsl.includes import stdlib_names
+
+from support import STDLIB
 
 
 def test_subpackages_are_under_ptmc_only():
