@@ -118,4 +118,9 @@ def evaluate(expr: sp.Expr, values: Mapping[sp.Symbol, float]) -> float:
     if not isinstance(expr, sp.Basic):
         return float(expr)
     result = expr.xreplace(values)
-    return float(result.evalf()) if isinstance(result, sp.Basic) else float(result)
+    if not isinstance(result, sp.Basic):
+        return float(result)
+    try:
+        return float(result.evalf())
+    except TypeError:  # complex, infinite or still symbolic
+        raise ValueError(f"{result} is not a finite real number") from None

@@ -178,10 +178,13 @@ def _check_mass_matrix(system: System, assembly: Assembly, reduced: ReducedSyste
             if abs(amplitude) > 1e-9 and q in assembly.massless:
                 moving.add(q)
     names = [q for q in assembly.coordinates if q in moving] or sorted(assembly.massless)
-    node = system.node(names[0]) if names else None
+    if not names:
+        raise ModelError.at(None, f"in state '{reduced.state}' the mass matrix is not positive "
+                                  "definite")
+    node = system.node(names[0])
     listed = ", ".join(f"'{q}'" for q in names)
     raise ModelError.at(
-        node.span if node else None,
+        node.span,
         f"in state '{reduced.state}' the mass matrix is singular: massless node"
         f"{'s' if len(names) > 1 else ''} {listed} "
         f"{'are' if len(names) > 1 else 'is'} not removed by any rigid constraint "

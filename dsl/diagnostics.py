@@ -131,9 +131,35 @@ class DiagnosticSink:
             raise ModelError(self.diagnostics)
 
 
-def did_you_mean(name: str, candidates: list[str] | tuple[str, ...] | set[str]) -> str:
-    """A ``; did you mean 'x'?`` suffix when a close candidate exists, else ``''``."""
-    import difflib
+def did_you_mean(name: str, candidates) -> str:
+    """A ``; did you mean 'x'?`` suffix when a close candidate exists, else ``''``.
 
-    close = difflib.get_close_matches(name, sorted(candidates), n=1, cutoff=0.6)
-    return f"; did you mean '{close[0]}'?" if close else ""
+    Closeness is the edit distance with transpositions (a swapped pair of letters counts as
+    one edit); ties go to the candidate sharing the longer prefix, then to the first in order.
+    """
+    limit = max(1, min(3, len(name) // 3))
+    best: tuple[int, int, str] | None = None
+    for candidate in candidates:
+        distance = _edit_distance(name, candidate)
+        if distance > limit or distance >= max(len(name), len(candidate)) or candidate == name:
+            continue
+        prefix = next((i for i, (a, b) in enumerate(zip(name, candidate, strict=False)) if a != b),
+                      min(len(name), len(candidate)))
+        key = (distance, -prefix, candidate)
+        if best is None or key[:2] < best[:2]:
+            best = key
+    return f"; did you mean '{best[2]}'?" if best else ""
+
+
+def _edit_distance(a: str, b: str) -> int:
+    """Optimal-string-alignment distance: insertions, deletions, substitutions, swaps."""
+    prev2: list[int] = []
+    prev = list(range(len(b) + 1))
+    for i, ca in enumerate(a, 1):
+        row = [i] + [0] * len(b)
+        for j, cb in enumerate(b, 1):
+            row[j] = min(prev[j] + 1, row[j - 1] + 1, prev[j - 1] + (ca != cb))
+            if i > 1 and j > 1 and ca == b[j - 2] and a[i - 2] == cb:
+                row[j] = min(row[j], prev2[j - 2] + 1)
+        prev2, prev = prev, row
+    return prev[-1]

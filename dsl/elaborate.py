@@ -20,7 +20,8 @@ from . import ast
 from .diagnostics import DiagnosticSink, ModelError, Span, UsageError, did_you_mean
 from .expressions import CONSTANTS, FUNCTIONS, ExpressionBuilder, Quantity, describe_dim
 from .includes import Program
-from .parser import KEYWORDS, parse_expression
+from .parser import parse_expression
+from .syntax_errors import KEYWORDS
 from .units import INERTIA, TORSIONAL_DAMPING, Dim
 
 RESERVED = (
@@ -57,6 +58,7 @@ class _Elaborator:
         self.declared: dict[str, _Declared] = {}
         self.params: dict[str, Quantity] = {}
         self.values: dict[sp.Symbol, float] = {}
+        self.failed: set[str] = set()  # parameters whose value had an error
 
     def run(self) -> System:
         stmts = self.program.statements
@@ -127,12 +129,12 @@ class _Elaborator:
             later.pop(name, None)
             if self.declared.get(name, _Declared("", decl.name.span)).span != decl.name.span:
                 continue  # a duplicate, already reported
-            builder = ExpressionBuilder(self.params, all_names=frozenset(self.declared),
-                                        declared_later=later)
+            builder = self._builder(declared_later=later)
             try:
                 q = builder.build(decl.value)
             except ModelError as err:
                 self.sink.add(err)
+                self.failed.add(name)
                 continue
             overridden = name in self.overrides
             if overridden:
@@ -143,6 +145,7 @@ class _Elaborator:
                 value = float("nan")
             if not _finite(value):
                 self.sink.error(decl.value.span, f"the value of '{name}' is not a finite number")
+                self.failed.add(name)
                 continue
             symbol = sp.Symbol(name)
             self.params[name] = Quantity(symbol, q.dim)
@@ -151,14 +154,22 @@ class _Elaborator:
                                     overridden))
         return result
 
+    def _builder(self, **options) -> ExpressionBuilder:
+        return ExpressionBuilder(self.params, all_names=frozenset(self.declared),
+                                 failed=frozenset(self.failed), **options)
+
     def _override(self, name: str, dim: Dim) -> Quantity:
         raw = self.overrides[name]
         if not isinstance(raw, str):
+            if not _finite(float(raw)):
+                raise UsageError(f"-p {name}={raw}: the value is not a finite number")
             return Quantity(sp.Float(float(raw)), dim)
         try:
             q = ExpressionBuilder({}).build(parse_expression(raw))
         except ModelError as err:
             raise UsageError(f"-p {name}={raw}: {err.first.message}") from None
+        if not _evaluates(q.expr, {}):
+            raise UsageError(f"-p {name}={raw}: the value is not a finite number")
         if q.dim.dimensionless or q.dim.compatible(dim):
             return Quantity(q.expr, dim)
         raise UsageError(f"-p {name}={raw}: '{name}' is {describe_dim(dim)}, but the value "
@@ -171,7 +182,7 @@ class _Elaborator:
         values: dict[str, sp.Expr] = {}
         spans: dict[str, Span] = {}
         by_name = {s.name: s for s in specs}
-        builder = ExpressionBuilder(self.params, all_names=frozenset(self.declared))
+        builder = self._builder()
         for attr in decl_attrs:
             name = attr.name.name
             spec = by_name.get(name)
@@ -193,8 +204,8 @@ class _Elaborator:
             if not q.dim.compatible(spec.dim):
                 hint = (f"; add a unit, e.g. '{attr.value.span.text} {spec.dim.si_unit()}'"
                         if q.dim.dimensionless else "")
-                self.sink.error(attr.value.span, f"'{name}' of {owner} must be a "
-                                f"{spec.quantity} ({spec.dim.si_unit()}), but "
+                self.sink.error(attr.value.span, f"'{name}' of {owner} must be "
+                                f"{_a(spec.quantity)} ({spec.dim.si_unit()}), but "
                                 f"'{attr.value.span.text}' is {describe_dim(q.dim)}{hint}")
                 continue
             values[name] = q.expr
@@ -211,6 +222,11 @@ class _Elaborator:
         owner = f"inertia '{decl.name.name}'"
         values, _ = self._attributes(decl.attrs, NODE_ATTRIBUTES, owner, decl.name.span)
         if set(values) != {"J", "c"}:
+            return None
+        if not _evaluates(values["J"], self.values) or evaluate(values["J"], self.values) < 0:
+            span = next((a.value.span for a in decl.attrs if a.name.name == "J"), decl.span)
+            self.sink.error(span, f"the inertia of '{decl.name.name}' must be a finite, "
+                                  "non-negative number")
             return None
         return Node(decl.name.name, values["J"], values["c"], decl.doc, decl.span)
 
@@ -234,6 +250,18 @@ class _Elaborator:
         if None in ports and not kind.allow_ground:
             self.sink.error((a if ports[0] is None else b).span,
                             f"a {decl.kind.name} cannot connect to ground")
+            return None
+        try:
+            numeric = {k: evaluate(v, self.values) for k, v in values.items()}
+        except ValueError:
+            bad = next(k for k, v in values.items() if not _evaluates(v, self.values))
+            self.sink.error(spans.get(bad, decl.name.span),
+                            f"'{bad}' of {owner} is not a finite number")
+            return None
+        problems = kind.check(numeric)
+        for attr, message in problems:
+            self.sink.error(spans.get(attr, decl.name.span), f"{owner}: {message}")
+        if problems:
             return None
         return Element(decl.name.name, decl.kind.name, ports, values, decl.span, spans, decl.doc)
 
@@ -293,6 +321,13 @@ class _Elaborator:
                 elif ident.name not in keep:
                     keep.append(ident.name)
         return tuple(keep)
+
+
+def _evaluates(expr: sp.Expr, values: dict[sp.Symbol, float]) -> bool:
+    try:
+        return _finite(evaluate(expr, values))
+    except ValueError:
+        return False
 
 
 def _finite(value: float) -> bool:

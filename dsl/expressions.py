@@ -15,7 +15,7 @@ import sympy as sp
 
 from . import ast
 from .diagnostics import ModelError, did_you_mean
-from .units import DIMENSIONLESS, Dim, parse_unit
+from .units import DIMENSIONLESS, UNITS, Dim, parse_unit
 
 
 @dataclass(frozen=True)
@@ -57,10 +57,12 @@ class ExpressionBuilder:
     """
 
     def __init__(self, names: Mapping[str, Quantity], *, all_names: frozenset[str] = frozenset(),
-                 declared_later: Mapping[str, str] | None = None):
+                 declared_later: Mapping[str, str] | None = None,
+                 failed: frozenset[str] = frozenset()):
         self.names = names
         self.all_names = all_names or frozenset(names)
         self.declared_later = declared_later or {}
+        self.failed = failed  # names whose own declaration had an error: no second report
 
     def build(self, node: ast.Expr) -> Quantity:
         method = getattr(self, f"_{type(node).__name__.lower()}")
@@ -76,6 +78,8 @@ class ExpressionBuilder:
     def _name(self, node: ast.Name) -> Quantity:
         if node.name in self.names:
             return self.names[node.name]
+        if node.name in self.failed:
+            raise ModelError([])
         if node.name in CONSTANTS:
             return Quantity(CONSTANTS[node.name], DIMENSIONLESS)
         if node.name in FUNCTIONS:
@@ -84,6 +88,10 @@ class ExpressionBuilder:
         if node.name in self.declared_later:
             raise ModelError.at(node.span, f"parameter '{node.name}' is used before it is "
                                            f"declared (at {self.declared_later[node.name]})")
+        if node.name in UNITS:
+            raise ModelError.at(node.span, f"unknown name '{node.name}'; it is a unit: write "
+                                           "units right after the number, without spaces, "
+                                           "as in '1 N*m/rad'")
         hint = did_you_mean(node.name, list(self.names) + list(CONSTANTS))
         raise ModelError.at(node.span, f"unknown name '{node.name}'{hint}")
 

@@ -1,8 +1,7 @@
 """Text → AST. lark (LALR, contextual lexer) with the grammar in ``grammar.lark``.
 
-Parse errors become :class:`~ptmc.dsl.diagnostics.ModelError` with the location of the
-offending token and a message that names what was expected in words, plus hints for the
-mistakes people actually make (``Nm`` for ``N*m``, ``-`` for ``--``, a missing comma).
+Parse errors become located :class:`~ptmc.dsl.diagnostics.ModelError` objects worded by
+:mod:`ptmc.dsl.syntax_errors`.
 """
 
 from __future__ import annotations
@@ -11,25 +10,11 @@ from functools import cache
 from importlib import resources
 
 from lark import Lark, Token, Transformer, v_args
-from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
+from lark.exceptions import UnexpectedInput
 
 from . import ast
-from .diagnostics import ModelError, SourceFile, Span, did_you_mean
-
-KEYWORDS = ("model", "include", "param", "inertia", "state", "keep")
-
-_EXPRESSION_START = {"NUMBER", "NAME", "LPAR", "MINUS", "PLUS"}
-
-# How each terminal is named in messages.
-_TERMINAL_WORDS = {
-    "NAME": "a name",
-    "NUMBER": "a number",
-    "UNIT": "a unit",
-    "STRING": "a quoted string",
-    "_NL": "the end of the line",
-    "$END": "the end of the file",
-    "STATE_ACTION": "'lock' or 'open'",
-}
+from .diagnostics import ModelError, SourceFile, Span
+from .syntax_errors import syntax_error
 
 
 @cache
@@ -44,7 +29,7 @@ def parse(source: SourceFile) -> ast.Module:
     try:
         tree = _parser().parse(source.text)
     except UnexpectedInput as err:
-        raise _syntax_error(source, err) from None
+        raise syntax_error(source, err, _parser()) from None
     statements = _Builder(source).transform(tree)
     return ast.Module(source, tuple(statements))
 
@@ -195,122 +180,3 @@ class _Doc:
 def _unquote(tok: Token) -> str:
     body = str(tok)[1:-1]
     return body.replace('\\"', '"').replace("\\\\", "\\")
-
-
-# --- syntax errors ------------------------------------------------------------------------
-
-
-def _syntax_error(source: SourceFile, err: UnexpectedInput) -> ModelError:
-    line = getattr(err, "line", None) or 1
-    col = getattr(err, "column", None) or 1
-    if isinstance(err, UnexpectedCharacters):
-        return ModelError.at(Span(source, line, col, line, col + 1),
-                             _unexpected_character(source, line, col))
-    if isinstance(err, UnexpectedEOF):
-        lines = source.text.splitlines() or [""]
-        last = len(lines)
-        span = Span(source, last, len(lines[-1]) + 1, last, len(lines[-1]) + 2)
-        return ModelError.at(span, "unexpected end of file; expected "
-                             + _expected_words(set(err.expected)))
-    assert isinstance(err, UnexpectedToken)
-    tok = err.token
-    if tok.type == "$END" or tok.line is None:
-        lines = source.text.splitlines() or [""]
-        span = Span(source, len(lines), len(lines[-1]) + 1, len(lines), len(lines[-1]) + 2)
-    elif tok.type == "_NL":
-        span = Span(source, tok.line, tok.column, tok.line, tok.column + 1)
-    else:
-        span = Span(source, tok.line, tok.column, tok.end_line or tok.line,
-                    tok.end_column or tok.column + len(tok))
-    return ModelError.at(span, _unexpected_token_message(source, tok, set(err.expected)))
-
-
-def _unexpected_character(source: SourceFile, line: int, col: int) -> str:
-    text = source.line(line)
-    ch = text[col - 1] if col - 1 < len(text) else ""
-    if ch == '"':
-        return "unterminated string: a string must close with '\"' on the same line"
-    if ch == ";":
-        return "unexpected ';': statements end at the end of the line"
-    if ch in "{}[]":
-        return f"unexpected '{ch}': group expressions with '(' and ')'"
-    if ch == "=" and text[col - 2: col] == "==":
-        return "unexpected '=': write a single '=' to give a value"
-    if ch.isprintable() and ch:
-        return f"unexpected character '{ch}'"
-    return f"unexpected character {ch!r}"
-
-
-def _unexpected_token_message(source: SourceFile, tok: Token, expected: set[str]) -> str:
-    got = _describe_token(tok)
-    line_text = source.line(tok.line) if tok.line else ""
-    first_word = line_text.split()[0] if line_text.split() else ""
-    statement_start = expected >= {"MODEL", "PARAM", "INERTIA"}
-
-    if expected == {"DASHES"}:
-        hint = " (the two ends of an element are joined with '--')" if tok == "-" else ""
-        return f"expected '--' between the two ends of the element, got {got}{hint}"
-    if statement_start:
-        return f"unexpected {got} at the start of a statement; expected a keyword " \
-               f"({', '.join(KEYWORDS)}) or an element 'KIND NAME a -- b …'"
-    if tok.type in ("_NL", "$END") and expected & _EXPRESSION_START:
-        return "expected a value, but the line ended"
-    if tok.type == "UNIT" and expected & {"COMMA", "_NL"}:
-        return f"unexpected {got} after a unit; units are written without spaces, e.g. N*m/rad"
-    if tok.type == "NAME" and "COMMA" in expected and "EQUAL" not in expected:
-        if "_NL" in expected or "$END" in expected:
-            return (f"unexpected {got}; separate attributes with ',' "
-                    f"(e.g. 'k = 1e4 N*m/rad, c = 2 N*m*s/rad')")
-    if tok.type == "NAME" and expected == {"EQUAL"}:
-        return f"expected '=' after '{_prev_name(line_text, tok)}', got {got}"
-    if first_word and first_word not in KEYWORDS and expected == {"NAME"}:
-        hint = did_you_mean(first_word, KEYWORDS)
-        if hint:
-            return f"unexpected {got}; '{first_word}' is not a keyword{hint}"
-    return f"unexpected {got}; expected {_expected_words(expected)}"
-
-
-def _prev_name(line_text: str, tok: Token) -> str:
-    before = line_text[: tok.column - 1].split()
-    return before[-1] if before else "the name"
-
-
-def _describe_token(tok: Token) -> str:
-    if tok.type == "_NL":
-        return "the end of the line"
-    if tok.type == "$END":
-        return "the end of the file"
-    if tok.type == "NAME":
-        return f"name '{tok}'"
-    if tok.type == "NUMBER":
-        return f"number '{tok}'"
-    if tok.type == "STRING":
-        return f"string {tok}"
-    if tok.type in KEYWORD_TERMINALS:
-        return f"keyword '{tok}'"
-    return f"'{tok}'"
-
-
-KEYWORD_TERMINALS = {k.upper() for k in KEYWORDS} | {"STATE_ACTION"}
-
-
-def _expected_words(expected: set[str]) -> str:
-    words = []
-    for name in sorted(expected):
-        if name in _TERMINAL_WORDS:
-            words.append(_TERMINAL_WORDS[name])
-            continue
-        try:
-            pattern = _parser().get_terminal(name).pattern
-        except KeyError:
-            continue
-        if pattern.type == "str":
-            words.append(f"'{pattern.value}'")
-        else:
-            words.append(name.lower())
-    words = sorted(set(words))
-    if not words:
-        return "something else"
-    if len(words) == 1:
-        return words[0]
-    return ", ".join(words[:-1]) + " or " + words[-1]

@@ -76,6 +76,14 @@ class ElementKind(ABC):
     def contribute(self, element: Element) -> Contribution:
         """Local matrices and constraints of ``element`` (already checked by elaboration)."""
 
+    def check(self, values: dict[str, float]) -> list[tuple[str, str]]:
+        """Problems with the attribute values (SI floats), as (attribute, message) pairs.
+
+        Called by elaboration at the parameter values, so an impossible value is a located
+        error rather than a singular system later. None by default.
+        """
+        return []
+
     @classmethod
     def attribute(cls, name: str) -> AttributeSpec | None:
         return next((a for a in cls.attributes if a.name == name), None)

@@ -30,6 +30,12 @@ class Gear(ElementKind):
                       default=ZERO),
     )
 
+    def check(self, values: dict[str, float]) -> list[tuple[str, str]]:
+        if values["ratio"] == 0:
+            return [("ratio", "a gear ratio must not be zero (it would hold the first node "
+                              "still)")]
+        return []
+
     def contribute(self, element: Element) -> Contribution:
         a, b = element.ports
         ja, jb = element.attr("Ja"), element.attr("Jb")

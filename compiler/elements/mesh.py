@@ -43,6 +43,10 @@ class Mesh(ElementKind):
                       default=ZERO),
     )
 
+    def check(self, values: dict[str, float]) -> list[tuple[str, str]]:
+        return [(r, f"the base radius '{r}' must be positive") for r in ("ra", "rb")
+                if values[r] <= 0]
+
     def contribute(self, element: Element) -> Contribution:
         ra, rb = element.attr("ra"), element.attr("rb")
         projection = sp.cos(element.attr("helix")) ** 2
