@@ -297,7 +297,11 @@ class _Elaborator:
                         message = (f"state '{decl.name.name}' names unknown coupling '{name}'"
                                    + did_you_mean(name, lockable))
                     else:
-                        message = f"'{name}' is {_a(what)} that cannot be locked or opened"
+                        kind = next((s.kind.name for s in self.program.statements
+                                     if isinstance(s, ast.ElementDecl) and s.name.name == name),
+                                    what)
+                        message = (f"'{name}' is {_a(kind)}, which cannot be locked or "
+                                   f"opened; only couplings can")
                     self.sink.error(target.span, message)
                     ok = False
                 elif name in mentioned:

@@ -199,9 +199,9 @@ CASES = [
      with_nodes("coupling clutch a -- b", "state s1: lock clutch; open brake"), 5, 29,
      "state 's1' names unknown coupling 'brake'"),
     ("state-names-a-spring", with_nodes("spring sp a -- b k = 1 N*m/rad", "state s1: lock sp"),
-     5, 16, "'sp' is an element that cannot be locked or opened"),
+     5, 16, "'sp' is a spring, which cannot be locked or opened; only couplings can"),
     ("state-names-a-parameter", with_nodes("state s1: lock J1"), 4, 16,
-     "'J1' is a parameter that cannot be locked or opened"),
+     "'J1' is a parameter, which cannot be locked or opened"),
     ("state-names-a-coupling-twice", with_nodes("coupling c a -- b", "state s1: lock c; open c"),
      5, 24, "'c' appears twice in state 's1'"),
     # topology
