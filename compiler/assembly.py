@@ -7,7 +7,7 @@ The full coordinates are the nodes in declaration order. Matrices are dicts
 from __future__ import annotations
 
 from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import sympy as sp
 
@@ -33,6 +33,9 @@ class Assembly:
     constraints: tuple[ConstraintRow, ...]
     elimination_order: tuple[str, ...]
     massless: frozenset[str]
+    forces: dict[int, sp.Expr] = field(default_factory=dict)  # explicit generalized forces
+    power_in: sp.Expr = sp.Integer(0)  # power of the torque sources [W]
+    torques: dict[str, sp.Expr] = field(default_factory=dict)  # element → its .tau
 
     def index(self, name: str) -> int:
         return self.coordinates.index(name)
@@ -53,20 +56,27 @@ def assemble(system: System) -> Assembly:
         acc["M"][(i, i)] += node.inertia
         acc["C"][(i, i)] += node.damping
     rows: list[ConstraintRow] = []
-    for contribution in contributions(system):
+    forces: defaultdict[int, sp.Expr] = defaultdict(lambda: sp.S.Zero)
+    power_in: sp.Expr = sp.S.Zero
+    torques: dict[str, sp.Expr] = {}
+    for element, contribution in zip(system.elements, contributions(system), strict=True):
         slots = [index.get(p) if p is not None else None for p in contribution.ports]
         for key, local in (("M", contribution.mass), ("C", contribution.damping),
                            ("K", contribution.stiffness)):
             if local is not None:
                 _scatter(acc[key], local, slots)
         rows.extend(contribution.constraints)
+        for node, force in contribution.forces:
+            forces[index[node]] += force
+        power_in += contribution.power_in
+        torques[element.name] = contribution.torque
     matrices = {key: {ij: v for ij, v in m.items() if v != 0} for key, m in acc.items()}
     values = system.values()
     massless = frozenset(name for i, name in enumerate(coords)
                          if evaluate(matrices["M"].get((i, i), sp.Integer(0)), values) == 0.0)
     order = elimination_order(coords, massless, frozenset(system.keep))
     return Assembly(coords, matrices["M"], matrices["C"], matrices["K"], tuple(rows), order,
-                    massless)
+                    massless, dict(forces), power_in, torques)
 
 
 def _scatter(target: defaultdict, local: LocalMatrix, slots: list[int | None]) -> None:

@@ -17,6 +17,7 @@ import sympy as sp
 
 from ..dsl.diagnostics import SourceFile, Span
 from ..dsl.units import Dim
+from .functions import Table
 
 GROUND = "ground"
 
@@ -80,6 +81,31 @@ class GearState:
 
 
 @dataclass(frozen=True)
+class InitialCondition:
+    """Initial angle [rad] and/or speed [rad/s] of a node (None: not given, 0 by default)."""
+
+    node: str
+    phi: sp.Expr | None
+    w: sp.Expr | None
+    span: Span
+
+
+@dataclass(frozen=True)
+class Probe:
+    """An extra output: an expression of time, node angles and speeds, element torques."""
+
+    name: str
+    expr: sp.Expr
+    dim: Dim
+    span: Span
+    doc: str | None = None
+
+    @property
+    def unit(self) -> str:
+        return self.dim.si_unit()
+
+
+@dataclass(frozen=True)
 class System:
     """A whole elaborated model."""
 
@@ -91,6 +117,10 @@ class System:
     states: tuple[GearState, ...]
     keep: tuple[str, ...] = ()
     files: tuple[SourceFile, ...] = ()
+    tables: tuple[Table, ...] = ()
+    initial: tuple[InitialCondition, ...] = ()
+    probes: tuple[Probe, ...] = ()
+    breakpoints: tuple[sp.Expr, ...] = ()  # constant times where sources are not smooth
 
     def parameter(self, name: str) -> Parameter:
         return next(p for p in self.parameters if p.name == name)

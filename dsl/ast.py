@@ -163,7 +163,62 @@ class KeepDecl:
     span: Span
 
 
-Statement = ModelDecl | IncludeDecl | ParamDecl | NodeDecl | ElementDecl | StateDecl | KeepDecl
+@dataclass(frozen=True)
+class SourceDecl:
+    """``torque NAME at NODE = …``, ``torque NAME a -- b = …``, ``speed|angle NAME at NODE = …``."""
+
+    kind: Ident
+    name: Ident
+    ports: tuple[Ident, ...]  # one node (``at``) or two (``a -- b``)
+    value: Expr
+    doc: str | None
+    span: Span
+
+
+@dataclass(frozen=True)
+class InitialDecl:
+    """``initial NODE phi = …, w = …``."""
+
+    node: Ident
+    attrs: tuple[Attr, ...]
+    doc: str | None
+    span: Span
+
+
+@dataclass(frozen=True)
+class ProbeDecl:
+    """``probe NAME = expression``: an extra output column."""
+
+    name: Ident
+    value: Expr
+    doc: str | None
+    span: Span
+
+
+@dataclass(frozen=True)
+class TableFile:
+    """``csv("file.csv", "unit", …)`` as the body of a table or map."""
+
+    func: Ident
+    args: tuple[tuple[str, Span], ...]
+    span: Span
+
+
+@dataclass(frozen=True)
+class TableDecl:
+    """``table NAME = [x, y; …]`` (1-D) or ``map NAME = [_, y…; x, z…; …]`` (2-D), inline
+    or from a CSV file."""
+
+    kind: Ident
+    name: Ident
+    rows: tuple[tuple[Expr, ...], ...] | None
+    file: TableFile | None
+    doc: str | None
+    span: Span
+
+
+Statement = (ModelDecl | IncludeDecl | ParamDecl | NodeDecl | ElementDecl | StateDecl | KeepDecl
+             | SourceDecl | InitialDecl | ProbeDecl | TableDecl)
 
 
 @dataclass(frozen=True)

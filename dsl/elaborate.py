@@ -15,18 +15,42 @@ from pathlib import Path
 import sympy as sp
 
 from ..compiler.elements import AttributeSpec, element_kind, element_kinds
-from ..compiler.ir import GROUND, Element, GearState, Node, Parameter, System, evaluate
+from ..compiler.functions import Table
+from ..compiler.ir import (
+    GROUND,
+    Element,
+    GearState,
+    InitialCondition,
+    Node,
+    Parameter,
+    Probe,
+    System,
+    evaluate,
+)
 from . import ast
 from .diagnostics import DiagnosticSink, ModelError, Span, UsageError, did_you_mean
-from .expressions import CONSTANTS, FUNCTIONS, ExpressionBuilder, Quantity, describe_dim
+from .expressions import (
+    CONSTANTS,
+    FUNCTIONS,
+    ExpressionBuilder,
+    Quantity,
+    Scope,
+    describe_dim,
+)
 from .includes import Program
 from .parser import parse_expression
 from .syntax_errors import KEYWORDS
-from .units import INERTIA, TORSIONAL_DAMPING, Dim
+from .tables import build_table
+from .units import ANGLE, ANGULAR_SPEED, INERTIA, TORSIONAL_DAMPING, Dim
 
 RESERVED = (
     {GROUND, "t", "lock", "open"} | set(CONSTANTS) | set(FUNCTIONS) | set(KEYWORDS)
-    | set(keyword.kwlist) | {"step", "ramp", "sine", "pulse", "table", "map"}
+    | set(keyword.kwlist) | {"step", "ramp", "sine", "pulse", "table", "map", "at"}
+)
+
+INITIAL_ATTRIBUTES = (
+    AttributeSpec("phi", ANGLE, "angle", "initial angle [rad]", default=sp.Integer(0)),
+    AttributeSpec("w", ANGULAR_SPEED, "speed", "initial speed [rad/s]", default=sp.Integer(0)),
 )
 
 NODE_ATTRIBUTES = (
@@ -59,14 +83,22 @@ class _Elaborator:
         self.params: dict[str, Quantity] = {}
         self.values: dict[sp.Symbol, float] = {}
         self.failed: set[str] = set()  # parameters whose value had an error
+        self.tables: dict[str, tuple[int, Table]] = {}
+        self.breakpoints: list[sp.Expr] = []
 
     def run(self) -> System:
         stmts = self.program.statements
         self._declare(stmts)
         self._check_overrides()
         parameters = self._parameters([s for s in stmts if isinstance(s, ast.ParamDecl)])
+        tables = [self._table(s) for s in stmts if isinstance(s, ast.TableDecl)]
+        self.tables = {t.name: (i, t) for i, t in enumerate(t for t in tables if t)}
         nodes = [self._node(s) for s in stmts if isinstance(s, ast.NodeDecl)]
-        elements = [self._element(s) for s in stmts if isinstance(s, ast.ElementDecl)]
+        elements = [self._element(s) if isinstance(s, ast.ElementDecl) else self._source(s)
+                    for s in stmts if isinstance(s, ast.ElementDecl | ast.SourceDecl)]
+        elements = [e for e in elements if e]
+        initial = self._initial([s for s in stmts if isinstance(s, ast.InitialDecl)], elements)
+        probes = [self._probe(s) for s in stmts if isinstance(s, ast.ProbeDecl)]
         states = [self._state(s) for s in stmts if isinstance(s, ast.StateDecl)]
         keep = self._keep([s for s in stmts if isinstance(s, ast.KeepDecl)])
         name, description = self._header()
@@ -74,14 +106,17 @@ class _Elaborator:
         if not states:
             states = [GearState("default", frozenset(), None, "the only state")]
         return System(name, description, tuple(parameters), tuple(n for n in nodes if n),
-                      tuple(e for e in elements if e), tuple(s for s in states if s),
-                      keep, self.program.files)
+                      tuple(elements), tuple(s for s in states if s),
+                      keep, self.program.files, tuple(t for _, t in self.tables.values()),
+                      tuple(initial), tuple(p for p in probes if p),
+                      tuple(_unique(self.breakpoints)))
 
     # --- names -----------------------------------------------------------------------------
 
     def _declare(self, stmts: tuple[ast.Statement, ...]) -> None:
         kinds = {ast.ParamDecl: "parameter", ast.NodeDecl: "node", ast.ElementDecl: "element",
-                 ast.StateDecl: "state"}
+                 ast.StateDecl: "state", ast.SourceDecl: "source", ast.ProbeDecl: "probe",
+                 ast.TableDecl: "table"}
         for stmt in stmts:
             what = kinds.get(type(stmt))
             if what is None:
@@ -235,8 +270,8 @@ class _Elaborator:
             kind = element_kind(decl.kind.name)
         except KeyError:
             self.sink.error(decl.kind.span, f"unknown element kind '{decl.kind.name}'"
-                            + (did_you_mean(decl.kind.name, [*element_kinds(), *KEYWORDS])
-                               or f" (kinds: {', '.join(sorted(element_kinds()))})"))
+                            + (did_you_mean(decl.kind.name, [*_element_kinds(), *KEYWORDS])
+                               or f" (kinds: {', '.join(_element_kinds())})"))
             return None
         owner = f"{decl.kind.name} '{decl.name.name}'"
         ports = tuple(self._port(p, owner) for p in decl.ports)
@@ -264,6 +299,100 @@ class _Elaborator:
         if problems:
             return None
         return Element(decl.name.name, decl.kind.name, ports, values, decl.span, spans, decl.doc)
+
+    # --- sources, tables, initial conditions, probes ---------------------------------------
+
+    def _source(self, decl: ast.SourceDecl) -> Element | None:
+        kind = element_kind(decl.kind.name)
+        owner = f"{decl.kind.name} source '{decl.name.name}'"
+        prescribed = decl.kind.name != "torque"
+        if prescribed and len(decl.ports) != 1:
+            self.sink.error(decl.ports[0].span, f"a prescribed {decl.kind.name} acts at one "
+                            f"node: '{decl.kind.name} NAME at NODE = …'")
+            return None
+        ports = tuple(self._port(p, owner) for p in decl.ports)
+        if any(p is False for p in ports):
+            return None
+        if len(ports) == 1:
+            if ports[0] is None:
+                self.sink.error(decl.ports[0].span, f"{owner} acts at a node, not at ground")
+                return None
+            ports = (None, ports[0])  # acts on the node, reacting on ground
+        elif ports[0] == ports[1]:
+            self.sink.error(decl.ports[1].span, f"both ends of {owner} are "
+                            f"'{decl.ports[1].name}'")
+            return None
+        nodes = frozenset() if prescribed else self._node_names()
+        where = f"a prescribed {decl.kind.name}" if prescribed else "a torque source"
+        spec = kind.attributes[0]
+        q = self._build(decl.value, Scope(where, time=True, nodes=nodes, tables=self.tables))
+        if q is None:
+            return None
+        if not q.dim.compatible(spec.dim):
+            self.sink.error(decl.value.span, f"{owner} must be {_a(spec.quantity)} "
+                            f"({spec.dim.si_unit()}), but '{decl.value.span.text}' is "
+                            f"{describe_dim(q.dim)}")
+            return None
+        return Element(decl.name.name, decl.kind.name, ports, {"value": q.expr}, decl.span,
+                       {"value": decl.value.span}, decl.doc)
+
+    def _build(self, expr: ast.Expr, scope: Scope) -> Quantity | None:
+        builder = self._builder(scope=scope)
+        try:
+            q = builder.build(expr)
+        except ModelError as err:
+            self.sink.add(err)
+            return None
+        self.breakpoints.extend(builder.breakpoints)
+        return q
+
+    def _node_names(self) -> frozenset[str]:
+        return frozenset(n for n, d in self.declared.items() if d.what == "node")
+
+    def _table(self, decl: ast.TableDecl) -> Table | None:
+        try:
+            return build_table(decl, self._builder())
+        except ModelError as err:
+            self.sink.add(err)
+            return None
+
+    def _initial(self, decls: list[ast.InitialDecl], elements: list[Element]
+                 ) -> list[InitialCondition]:
+        prescribed = {e.ports[1]: e for e in elements if e.kind in ("speed", "angle")}
+        seen: dict[str, Span] = {}
+        result = []
+        for decl in decls:
+            node = decl.node.name
+            if self._what(node) != "node":
+                self._port(decl.node, "an initial condition")
+                continue
+            if node in seen:
+                self.sink.error(decl.node.span, f"initial conditions of '{node}' are given "
+                                "twice", (seen[node], "first given here"))
+                continue
+            seen[node] = decl.node.span
+            values, spans = self._attributes(decl.attrs, INITIAL_ATTRIBUTES,
+                                             f"initial '{node}'", decl.node.span)
+            source = prescribed.get(node)
+            for attr in ("w",) if source is not None and source.kind == "speed" else (
+                    ("phi", "w") if source is not None else ()):
+                if attr in spans:
+                    self.sink.error(spans[attr], f"the {'speed' if attr == 'w' else 'angle'} "
+                                    f"of '{node}' is prescribed by {source.kind} source "
+                                    f"'{source.name}'")
+            phi, w = (values.get(a) if a in spans else None for a in ("phi", "w"))
+            result.append(InitialCondition(node, phi, w, decl.span))
+        return result
+
+    def _probe(self, decl: ast.ProbeDecl) -> Probe | None:
+        torques = frozenset(n for n, d in self.declared.items() if d.what in ("element",
+                                                                               "source"))
+        scope = Scope("a probe", time=True, nodes=self._node_names(), torques=torques,
+                      tables=self.tables)
+        q = self._build(decl.value, scope)
+        if q is None:
+            return None
+        return Probe(decl.name.name, q.expr, q.dim, decl.span, decl.doc)
 
     def _port(self, ident: ast.Ident, owner: str) -> str | None | bool:
         if ident.name == GROUND:
@@ -332,6 +461,19 @@ def _evaluates(expr: sp.Expr, values: dict[sp.Symbol, float]) -> bool:
         return _finite(evaluate(expr, values))
     except ValueError:
         return False
+
+
+def _element_kinds() -> list[str]:
+    """Kinds that the element statement ``KIND NAME a -- b …`` declares (not sources)."""
+    return sorted(k for k, kind in element_kinds().items() if not kind.is_source)
+
+
+def _unique(exprs: list[sp.Expr]) -> list[sp.Expr]:
+    out: list[sp.Expr] = []
+    for e in exprs:
+        if e not in out:
+            out.append(e)
+    return out
 
 
 def _finite(value: float) -> bool:

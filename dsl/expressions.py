@@ -8,14 +8,34 @@ become the parameter's SymPy symbol.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from fractions import Fraction
 
 import sympy as sp
 
+from ..compiler.functions import (
+    TIME,
+    Interp1,
+    Interp2,
+    Table,
+    angle_of,
+    speed_of,
+    time_helper,
+    torque_of,
+)
 from . import ast
 from .diagnostics import ModelError, did_you_mean
-from .units import DIMENSIONLESS, UNITS, Dim, parse_unit
+from .units import (
+    ANGLE,
+    ANGULAR_SPEED,
+    DIMENSIONLESS,
+    FREQUENCY,
+    TORQUE,
+    UNITS,
+    Dim,
+    parse_unit,
+)
+from .units import TIME as TIME_DIM
 
 
 @dataclass(frozen=True)
@@ -47,22 +67,54 @@ FUNCTIONS: dict[str, _Function] = {
 
 CONSTANTS: dict[str, sp.Expr] = {"pi": sp.pi}
 
+# name: (fewest arguments, most arguments, dimension of each argument)
+TIME_HELPERS: dict[str, tuple[int, int, tuple[Dim, ...]]] = {
+    "step": (1, 1, (TIME_DIM,)),
+    "ramp": (2, 2, (TIME_DIM, TIME_DIM)),
+    "pulse": (2, 2, (TIME_DIM, TIME_DIM)),
+    "sine": (1, 2, (FREQUENCY, DIMENSIONLESS)),
+}
+
+_NODE_QUANTITIES = {"phi": (angle_of, ANGLE), "w": (speed_of, ANGULAR_SPEED)}
+
+
+@dataclass(frozen=True)
+class Scope:
+    """What an expression may refer to besides parameters and literals.
+
+    ``time``: ``t`` and the time helpers (sources, probes); ``nodes``: ``NODE.phi`` and
+    ``NODE.w`` of these nodes; ``torques``: ``NAME.tau`` of these elements (probes);
+    ``tables``: table and map names, callable as functions. ``where`` words the place for
+    messages ("a parameter", "a source").
+    """
+
+    where: str = "a parameter or attribute"
+    time: bool = False
+    nodes: frozenset[str] = frozenset()
+    torques: frozenset[str] = frozenset()
+    tables: Mapping[str, tuple[int, Table]] = field(default_factory=dict)
+
+
+PARAMETERS_ONLY = Scope()
+
 
 class ExpressionBuilder:
     """Turns expression ASTs into :class:`Quantity` objects.
 
-    ``names`` maps a parameter name to its symbol and dimension. ``context`` words the
-    place the expression appears in, for the message when a node quantity is used where
-    only parameters are allowed.
+    ``names`` maps a parameter name to its symbol and dimension; ``scope`` says what else may
+    be referred to. Constant times at which the expression stops being smooth (the edges of
+    step, ramp and pulse) are collected in :attr:`breakpoints`.
     """
 
     def __init__(self, names: Mapping[str, Quantity], *, all_names: frozenset[str] = frozenset(),
                  declared_later: Mapping[str, str] | None = None,
-                 failed: frozenset[str] = frozenset()):
+                 failed: frozenset[str] = frozenset(), scope: Scope = PARAMETERS_ONLY):
         self.names = names
         self.all_names = all_names or frozenset(names)
         self.declared_later = declared_later or {}
         self.failed = failed  # names whose own declaration had an error: no second report
+        self.scope = scope
+        self.breakpoints: list[sp.Expr] = []
 
     def build(self, node: ast.Expr) -> Quantity:
         method = getattr(self, f"_{type(node).__name__.lower()}")
@@ -82,7 +134,12 @@ class ExpressionBuilder:
             raise ModelError([])
         if node.name in CONSTANTS:
             return Quantity(CONSTANTS[node.name], DIMENSIONLESS)
-        if node.name in FUNCTIONS:
+        if node.name == "t":
+            if not self.scope.time:
+                raise ModelError.at(node.span, f"'t' (time) cannot be used in "
+                                               f"{self.scope.where}")
+            return Quantity(TIME, TIME_DIM)
+        if node.name in FUNCTIONS or node.name in TIME_HELPERS:
             raise ModelError.at(node.span, f"'{node.name}' is a function: write "
                                            f"{node.name}(…)")
         if node.name in self.declared_later:
@@ -96,9 +153,25 @@ class ExpressionBuilder:
         raise ModelError.at(node.span, f"unknown name '{node.name}'{hint}")
 
     def _member(self, node: ast.Member) -> Quantity:
-        raise ModelError.at(node.span, f"'{node.base.name}.{node.attr.name}' refers to a "
-                                       "quantity of the simulation; only parameters and "
-                                       "literals may be used here")
+        base, attr = node.base.name, node.attr.name
+        if base in self.scope.nodes and attr in _NODE_QUANTITIES:
+            symbol, dim = _NODE_QUANTITIES[attr]
+            return Quantity(symbol(base), dim)
+        if base in self.scope.torques and attr == "tau":
+            return Quantity(torque_of(base), TORQUE)
+        if not (self.scope.nodes or self.scope.torques):
+            raise ModelError.at(node.span, f"'{base}.{attr}' is a quantity of the simulation; "
+                                           f"{self.scope.where} may use only parameters and "
+                                           "literals")
+        if base in self.scope.nodes:
+            raise ModelError.at(node.attr.span, f"a node has 'phi' (angle) and 'w' (speed), "
+                                                f"not '{attr}'")
+        if base in self.scope.torques:
+            raise ModelError.at(node.attr.span, f"an element has 'tau' (its torque), "
+                                                f"not '{attr}'")
+        known = sorted(self.scope.nodes | self.scope.torques)
+        raise ModelError.at(node.base.span, f"unknown node or element '{base}'"
+                            + did_you_mean(base, known))
 
     def _unary(self, node: ast.Unary) -> Quantity:
         q = self.build(node.operand)
@@ -130,10 +203,15 @@ class ExpressionBuilder:
 
     def _call(self, node: ast.Call) -> Quantity:
         name = node.func.name
+        if name in self.scope.tables:
+            return self._lookup(node, *self.scope.tables[name])
+        if name in TIME_HELPERS:
+            return self._time_helper(node)
         fn = FUNCTIONS.get(name)
         if fn is None:
+            known = [*FUNCTIONS, *TIME_HELPERS, *self.scope.tables]
             raise ModelError.at(node.func.span, f"unknown function '{name}'"
-                                + did_you_mean(name, FUNCTIONS.keys()))
+                                + did_you_mean(name, known))
         lo, hi = fn.arity
         n = len(node.args)
         if n < lo or (hi is not None and n > hi):
@@ -157,6 +235,46 @@ class ExpressionBuilder:
             return Quantity(fn.build(*[q.expr for q in args]), dim)
         assert fn.rule == "sqrt"
         return Quantity(sp.sqrt(args[0].expr), args[0].dim ** Fraction(1, 2))
+
+    def _lookup(self, node: ast.Call, index: int, table: Table) -> Quantity:
+        want = [table.x_dim, table.y_dim] if table.is_map else [table.x_dim]
+        kind = "map" if table.is_map else "table"
+        if len(node.args) != len(want):
+            raise ModelError.at(node.span, f"{kind} '{table.name}' takes {len(want)} "
+                                           f"argument{'s' if len(want) > 1 else ''}, "
+                                           f"got {len(node.args)}")
+        args = [self.build(a) for a in node.args]
+        for arg, q, dim in zip(node.args, args, want, strict=True):
+            if not q.dim.compatible(dim):
+                raise ModelError.at(arg.span, f"{kind} '{table.name}' is indexed by "
+                                              f"{describe_dim(dim)}, not "
+                                              f"{describe_dim(q.dim)}")
+        func = Interp2 if table.is_map else Interp1
+        return Quantity(func(sp.Integer(index), *[q.expr for q in args]), table.value_dim)
+
+    def _time_helper(self, node: ast.Call) -> Quantity:
+        name = node.func.name
+        if not self.scope.time:
+            raise ModelError.at(node.func.span, f"{name}() is a function of time and cannot "
+                                                f"be used in {self.scope.where}")
+        lo, hi, dims = TIME_HELPERS[name]
+        if not lo <= len(node.args) <= hi:
+            want = f"{lo}" if lo == hi else f"{lo} or {hi}"
+            raise ModelError.at(node.span, f"{name}() takes {want} arguments, "
+                                           f"got {len(node.args)}")
+        args = []
+        for arg, dim in zip(node.args, dims, strict=False):
+            q = self.build(arg)
+            if not q.dim.compatible(dim):
+                raise ModelError.at(arg.span, f"argument of {name}() must be "
+                                              f"{describe_dim(dim)}, not {describe_dim(q.dim)}")
+            if q.expr.free_symbols - {p.expr for p in self.names.values()}:
+                raise ModelError.at(arg.span, f"the arguments of {name}() must be constant "
+                                              "(parameters and literals)")
+            args.append(q.expr)
+        expr, edges = time_helper(name, args)
+        self.breakpoints.extend(edges)
+        return Quantity(expr, DIMENSIONLESS)
 
 
 def describe_dim(dim: Dim) -> str:

@@ -11,17 +11,37 @@ from importlib import resources
 
 from lark import Lark, Token, Transformer, v_args
 from lark.exceptions import UnexpectedInput
+from lark.lark import PostLex
 
 from . import ast
 from .diagnostics import ModelError, SourceFile, Span
 from .syntax_errors import syntax_error
 
 
+class _BracketNewlines(PostLex):
+    """Drops line breaks inside ( ) and [ ], so tables and long expressions may span lines."""
+
+    always_accept = ("_NL",)
+    _open = {"LPAR", "LSQB"}
+    _close = {"RPAR", "RSQB"}
+
+    def process(self, stream):
+        depth = 0
+        for tok in stream:
+            if tok.type in self._open:
+                depth += 1
+            elif tok.type in self._close:
+                depth = max(0, depth - 1)
+            elif tok.type == "_NL" and depth:
+                continue
+            yield tok
+
+
 @cache
 def _parser() -> Lark:
     grammar = resources.files(__package__).joinpath("grammar.lark").read_text()
     return Lark(grammar, parser="lalr", lexer="contextual", propagate_positions=True,
-                maybe_placeholders=False)
+                maybe_placeholders=False, postlex=_BracketNewlines())
 
 
 def parse(source: SourceFile) -> ast.Module:
@@ -121,6 +141,45 @@ class _Builder(Transformer):
     def keep_decl(self, meta, children):
         names = [c for c in children if isinstance(c, Token) and c.type == "NAME"]
         return ast.KeepDecl(tuple(map(self._ident, names)), self._span(meta))
+
+    @v_args(meta=True)
+    def source_decl(self, meta, children):
+        rest, _, doc = self._split(children)
+        names = [c for c in rest if isinstance(c, Token) and c.type == "NAME"]
+        value = next(c for c in rest if not isinstance(c, Token))
+        return ast.SourceDecl(self._ident(rest[0]), self._ident(names[0]),
+                              tuple(map(self._ident, names[1:])), value, doc, self._span(meta))
+
+    @v_args(meta=True)
+    def initial_decl(self, meta, children):
+        rest, attrs, doc = self._split(children)
+        return ast.InitialDecl(self._ident(rest[1]), attrs, doc, self._span(meta))
+
+    @v_args(meta=True)
+    def probe_decl(self, meta, children):
+        rest, _, doc = self._split(children)
+        return ast.ProbeDecl(self._ident(rest[1]), rest[3], doc, self._span(meta))
+
+    @v_args(meta=True)
+    def table_decl(self, meta, children):
+        rest, _, doc = self._split(children)
+        body = rest[3]
+        rows = body if isinstance(body, tuple) else None
+        file = body if isinstance(body, ast.TableFile) else None
+        return ast.TableDecl(self._ident(rest[0]), self._ident(rest[1]), rows, file, doc,
+                             self._span(meta))
+
+    def inline_table(self, children):
+        return tuple(c for c in children if isinstance(c, tuple))
+
+    def table_row(self, children):
+        return tuple(c for c in children if not isinstance(c, Token))
+
+    @v_args(meta=True)
+    def file_table(self, meta, children):
+        strings = tuple((_unquote(c), self._tok(c)) for c in children
+                        if isinstance(c, Token) and c.type == "STRING")
+        return ast.TableFile(self._ident(children[0]), strings, self._span(meta))
 
     def attrs(self, children):
         return _Attrs(tuple(c for c in children if isinstance(c, ast.Attr)))

@@ -14,11 +14,12 @@ from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput
 
 from .diagnostics import ModelError, SourceFile, Span, did_you_mean
 
-KEYWORDS = ("model", "include", "param", "inertia", "state", "keep")
+KEYWORDS = ("model", "include", "param", "inertia", "state", "keep", "torque", "speed", "angle",
+            "initial", "probe", "table", "map")
 
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 _VALUE_START = {"NUMBER", "LPAR", "MINUS", "PLUS"}  # tokens that can only start a value
-_KEYWORD_TERMINALS = {k.upper() for k in KEYWORDS} | {"STATE_ACTION"}
+_KEYWORD_TERMINALS = {k.upper() for k in KEYWORDS} | {"LOCK", "OPEN", "AT"}
 _TERMINAL_WORDS = {
     "NAME": "a name",
     "NUMBER": "a number",
@@ -26,7 +27,6 @@ _TERMINAL_WORDS = {
     "STRING": "a quoted string",
     "_NL": "the end of the line",
     "$END": "the end of the file",
-    "STATE_ACTION": "'lock' or 'open'",
 }
 
 
@@ -45,9 +45,23 @@ def syntax_error(source: SourceFile, err: UnexpectedInput, parser: Lark) -> Mode
         assert isinstance(err, UnexpectedToken)
         tok = err.token
         line, col = tok.line, tok.column
+        if tok.type == "_NL":  # a line break token may start with a trailing comment
+            col += len(tok.value.split("\n", 1)[0].split("\r", 1)[0])
     width = 1 if tok.type in ("_NL", "$END") else max(1, (tok.end_column or col + 1) - col)
-    message = _unexpected_token(source, tok, set(err.expected or ()), parser)
+    message = _unexpected_token(source, tok, _accepted(err), parser)
     return ModelError.at(Span(source, line, col, line, col + width), message)
+
+
+def _accepted(err: UnexpectedInput) -> set[str]:
+    """The terminals the parser really accepts at the error. lark's ``expected`` also lists
+    the line break that the bracket post-lexer asks every state to accept."""
+    interactive = getattr(err, "interactive_parser", None)
+    if interactive is not None:
+        try:
+            return set(interactive.accepts())
+        except Exception:  # pragma: no cover - lark internals; fall back to its list
+            pass
+    return set(getattr(err, "expected", None) or ())
 
 
 def _unexpected_character(text: str, col: int) -> str:
@@ -128,7 +142,7 @@ def _describe(tok: Token, kind: str) -> str:
     if kind == "$END":
         return "the end of the file"
     if kind == "NAME":
-        return f"keyword '{tok}'" if tok in (*KEYWORDS, "lock", "open") else f"name '{tok}'"
+        return f"keyword '{tok}'" if tok in (*KEYWORDS, "lock", "open", "at") else f"name '{tok}'"
     if kind == "NUMBER":
         return f"number '{tok}'"
     if kind == "STRING":

@@ -9,11 +9,14 @@ import numpy as np
 import sympy as sp
 
 from .compiler import printing
+from .compiler.equations import Equations, build_equations
 from .compiler.reduction import ReducedSystem
 from .driver import Compilation, compile_model
 from .dsl.diagnostics import UsageError
 from .dsl.elaborate import Override
 from .runtime.modal import Mode, modal_analysis
+from .runtime.results import Results
+from .simulation import Compiled, run
 
 
 @dataclass(frozen=True)
@@ -43,6 +46,8 @@ class Model:
         self.compilation = compilation
         self.system = compilation.system
         self.overrides = dict(overrides or {})
+        self._equations: Equations | None = None
+        self._compiled: Compiled | None = None
 
     @property
     def name(self) -> str:
@@ -89,9 +94,44 @@ class Model:
         return {"model": self.name, "state": self.reduced(state).state,
                 "modes": [m.as_dict() for m in self.modes(state)]}
 
+    @property
+    def equations(self) -> Equations:
+        """The simulation equations (full coordinates), built on first use."""
+        if self._equations is None:
+            self._equations = build_equations(self.system, self.compilation.assembly)
+        return self._equations
+
+    @property
+    def compiled(self) -> Compiled:
+        if self._compiled is None:
+            self._compiled = Compiled(self.equations)
+        return self._compiled
+
+    def emit(self, target: str) -> dict[str, str]:
+        """Generated code: {file name: text} for target ``python`` or ``c``."""
+        if target == "python":
+            return {f"{_file_stem(self.name)}.py": self.compiled.python_source}
+        if target == "c":
+            from .compiler.emit_c import emit_c
+            return emit_c(self.equations)
+        raise UsageError(f"unknown target '{target}' (python or c)")
+
+    def simulate(self, t_end: float, *, backend: str = "c",
+                 params: Mapping[str, object] | None = None, dt_out: float | None = None,
+                 method: str = "dopri5", rtol: float = 1e-6, atol: float = 1e-9,
+                 dt: float | None = None, state: str | None = None) -> Results:
+        """Simulate from t = 0 to ``t_end`` [s]. ``params`` maps parameter names to SI
+        numbers or to arrays (a batch: one run per element, stacked results)."""
+        return run(self.compiled, t_end, backend=backend, params=params, dt_out=dt_out,
+                   method=method, rtol=rtol, atol=atol, dt=dt, state=state)
+
     def with_params(self, params: Mapping[str, Override]) -> Model:
         """The same model file recompiled with these overrides on top of the current ones."""
         return load(self.system.files[0].name, {**self.overrides, **params})
+
+
+def _file_stem(name: str) -> str:
+    return "".join(ch if ch.isalnum() or ch == "_" else "_" for ch in name) or "model"
 
 
 def load(path: str, params: Mapping[str, Override] | None = None) -> Model:

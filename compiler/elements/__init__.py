@@ -5,7 +5,7 @@ subclass of :class:`~ptmc.compiler.elements.base.ElementKind` decorated with ``@
 its import in this file, and a test.
 """
 
-from . import coupling, damper, gear, mesh, shaft, spring  # noqa: F401  (registration)
+from . import coupling, damper, gear, mesh, shaft, sources, spring  # noqa: F401  (registration)
 from .base import (
     AttributeSpec,
     ConstraintRow,

@@ -17,6 +17,7 @@ from typing import ClassVar
 import sympy as sp
 
 from ...dsl.units import Dim
+from ..functions import angle_of, speed_of
 from ..ir import Element
 
 LocalMatrix = tuple[tuple[sp.Expr, ...], ...]
@@ -39,28 +40,44 @@ class AttributeSpec:
 
 @dataclass(frozen=True)
 class ConstraintRow:
-    """A linear holonomic constraint Σ coeff·θ = rhs on full coordinates.
+    """A linear holonomic constraint Σ coeff·θ = r(t) on full coordinates.
 
     ``lockable`` rows hold only in states that lock their element (couplings); the others
-    always hold (rigid gears). ``grounded`` is true when one port of the element is ground.
+    always hold (rigid gears, prescribed motions). ``grounded`` is true when one port of the
+    element is ground. A prescribed motion has ``prescribed`` set and gives ṙ (``speed``),
+    r̈ (``accel``) and, for a prescribed angle, r itself (``angle``; None for a prescribed
+    speed, whose angle is integrated). Free-vibration analysis treats r as 0 (a fixed end).
     """
 
     element: str
     terms: tuple[tuple[str, sp.Expr], ...]
     grounded: bool
     lockable: bool
-    rhs: sp.Expr = sp.Integer(0)
+    prescribed: bool = False
+    speed: sp.Expr = sp.Integer(0)
+    accel: sp.Expr = sp.Integer(0)
+    angle: sp.Expr | None = None
 
 
 @dataclass(frozen=True)
 class Contribution:
-    """What one element adds: local M, C, K over its ports, and constraint rows."""
+    """What one element adds to the equations and outputs.
+
+    Local M, C, K over its ports (the linear part, whose energy and dissipation follow from
+    the matrices); explicit generalized ``forces`` on nodes (sources, later nonlinear laws)
+    with their ``power_in`` [W]; constraint rows; and ``torque``, the element's ``.tau``
+    output: the torque it applies to its b end [N·m], in the symbols of
+    :mod:`ptmc.compiler.functions` (node angles and speeds, its constraint forces λ).
+    """
 
     ports: tuple[str | None, ...]
     mass: LocalMatrix | None = None
     damping: LocalMatrix | None = None
     stiffness: LocalMatrix | None = None
     constraints: tuple[ConstraintRow, ...] = ()
+    forces: tuple[tuple[str, sp.Expr], ...] = ()
+    power_in: sp.Expr = sp.Integer(0)
+    torque: sp.Expr = sp.Integer(0)
 
 
 class ElementKind(ABC):
@@ -71,6 +88,7 @@ class ElementKind(ABC):
     attributes: ClassVar[tuple[AttributeSpec, ...]] = ()
     lockable: ClassVar[bool] = False
     allow_ground: ClassVar[bool] = True
+    is_source: ClassVar[bool] = False  # declared with a source statement: KIND NAME at N = v
 
     @abstractmethod
     def contribute(self, element: Element) -> Contribution:
@@ -118,6 +136,16 @@ def lumped(a: sp.Expr, b: sp.Expr) -> LocalMatrix:
     """diag(a, b): inertias lumped on the two ports."""
     zero = sp.Integer(0)
     return ((a, zero), (zero, b))
+
+
+def angle(port: str | None) -> sp.Expr:
+    """θ of a port [rad]; 0 for ground."""
+    return angle_of(port) if port is not None else sp.Integer(0)
+
+
+def speed(port: str | None) -> sp.Expr:
+    """ω of a port [rad/s]; 0 for ground."""
+    return speed_of(port) if port is not None else sp.Integer(0)
 
 
 def port_terms(ports: tuple[str | None, ...], coeffs: tuple[sp.Expr, ...]

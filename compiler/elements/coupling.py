@@ -2,13 +2,15 @@
 
 Locked (in a state that says ``lock NAME``) it is the rigid constraint θ_a = θ_b, or θ_a = 0
 when b is ground (a brake). Open it transmits nothing. Which states lock it is declared with
-``state``; it is open in every state that does not lock it.
+``state``; it is open in every state that does not lock it. Its ``.tau`` is the torque it
+passes to b, −λ (λ being the constraint torque on a; zero while open).
 """
 
 from __future__ import annotations
 
 import sympy as sp
 
+from ..functions import constraint_force
 from ..ir import Element
 from .base import ConstraintRow, Contribution, ElementKind, port_terms, register
 
@@ -22,4 +24,5 @@ class Coupling(ElementKind):
     def contribute(self, element: Element) -> Contribution:
         terms = port_terms(element.ports, (sp.Integer(1), sp.Integer(-1)))
         row = ConstraintRow(element.name, terms, grounded=None in element.ports, lockable=True)
-        return Contribution(element.ports, constraints=(row,))
+        return Contribution(element.ports, constraints=(row,),
+                            torque=-constraint_force(element.name))

@@ -1,10 +1,13 @@
-"""``damper NAME a -- b c = …``: a viscous torsional damper, τ = c·(ω_b − ω_a) [N·m]."""
+"""``damper NAME a -- b c = …``: a viscous torsional damper.
+
+Its torque on b is τ = c·(ω_a − ω_b) [N·m] (and −τ acts on a).
+"""
 
 from __future__ import annotations
 
 from ...dsl.units import TORSIONAL_DAMPING
 from ..ir import Element
-from .base import AttributeSpec, Contribution, ElementKind, register, two_port
+from .base import AttributeSpec, Contribution, ElementKind, register, speed, two_port
 
 
 @register
@@ -16,4 +19,6 @@ class Damper(ElementKind):
     )
 
     def contribute(self, element: Element) -> Contribution:
-        return Contribution(element.ports, damping=two_port(element.attr("c")))
+        a, b = element.ports
+        return Contribution(element.ports, damping=two_port(element.attr("c")),
+                            torque=element.attr("c") * (speed(a) - speed(b)))

@@ -3,7 +3,8 @@
 n = ω_a/ω_b (input over output when written ``input -- output``); a negative n states an
 explicit reversal. Both coordinates are positive in their own drive direction, so a plain
 external pair has n > 0. The constraint is eliminated from the equations, never replaced
-by a stiff spring. Optional gear inertias Ja, Jb [kg·m²] add to the two nodes.
+by a stiff spring. Optional gear inertias Ja, Jb [kg·m²] add to the two nodes. Its ``.tau``
+is the constraint torque on b, −n·λ, with λ the constraint torque on a.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import sympy as sp
 
 from ...dsl.units import DIMENSIONLESS, INERTIA
+from ..functions import constraint_force
 from ..ir import Element
 from .base import AttributeSpec, ConstraintRow, Contribution, ElementKind, lumped, register
 
@@ -42,4 +44,5 @@ class Gear(ElementKind):
         row = ConstraintRow(element.name, ((a, sp.Integer(1)), (b, -element.attr("ratio"))),
                             grounded=False, lockable=False)
         return Contribution(element.ports, mass=lumped(ja, jb) if (ja, jb) != (0, 0) else None,
-                            constraints=(row,))
+                            constraints=(row,),
+                            torque=-element.attr("ratio") * constraint_force(element.name))

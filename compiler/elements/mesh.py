@@ -7,6 +7,7 @@ base helix angle β (seed 002). F acts −ra·F on a and +rb·F on b, so
     K_e = k_eff·[[ra², −ra·rb], [−ra·rb, rb²]],  C_e likewise with c_eff.
 
 At rest (δ = 0) the kinematic ratio is ω_a/ω_b = rb/ra. Optional gear inertias Ja, Jb.
+Its ``.tau`` is the torque on gear b, rb·F [N·m].
 """
 
 from __future__ import annotations
@@ -15,7 +16,16 @@ import sympy as sp
 
 from ...dsl.units import ANGLE, INERTIA, LENGTH, LINEAR_DAMPING, LINEAR_STIFFNESS
 from ..ir import Element
-from .base import AttributeSpec, Contribution, ElementKind, LocalMatrix, lumped, register
+from .base import (
+    AttributeSpec,
+    Contribution,
+    ElementKind,
+    LocalMatrix,
+    angle,
+    lumped,
+    register,
+    speed,
+)
 
 ZERO = sp.Integer(0)
 
@@ -52,8 +62,13 @@ class Mesh(ElementKind):
         projection = sp.cos(element.attr("helix")) ** 2
         ja, jb = element.attr("Ja"), element.attr("Jb")
         c = element.attr("c")
+        a, b = element.ports
+        deflection = ra * angle(a) - rb * angle(b)
+        rate = ra * speed(a) - rb * speed(b)
+        force = projection * (element.attr("k") * deflection + c * rate)
         return Contribution(
             element.ports,
+            torque=rb * force,
             mass=lumped(ja, jb) if (ja, jb) != (0, 0) else None,
             damping=line_of_action(c * projection, ra, rb) if c != 0 else None,
             stiffness=line_of_action(element.attr("k") * projection, ra, rb),

@@ -1,7 +1,7 @@
 """``shaft NAME a -- b k = …, c = …, J = …``: spring and damper in parallel.
 
-τ = k·(θ_b − θ_a) + c·(ω_b − ω_a) [N·m]. An optional shaft inertia J [kg·m²] is lumped
-half on each end (the half on a ground end is dropped).
+Its torque on b is τ = k·(θ_a − θ_b) + c·(ω_a − ω_b) [N·m] (and −τ acts on a). An optional
+shaft inertia J [kg·m²] is lumped half on each end (the half on a ground end is dropped).
 """
 
 from __future__ import annotations
@@ -10,7 +10,16 @@ import sympy as sp
 
 from ...dsl.units import INERTIA, TORSIONAL_DAMPING, TORSIONAL_STIFFNESS
 from ..ir import Element
-from .base import AttributeSpec, Contribution, ElementKind, lumped, register, two_port
+from .base import (
+    AttributeSpec,
+    Contribution,
+    ElementKind,
+    angle,
+    lumped,
+    register,
+    speed,
+    two_port,
+)
 
 ZERO = sp.Integer(0)
 
@@ -29,8 +38,11 @@ class Shaft(ElementKind):
 
     def contribute(self, element: Element) -> Contribution:
         half = element.attr("J") / 2
+        a, b = element.ports
+        k, c = element.attr("k"), element.attr("c")
         return Contribution(
             element.ports,
+            torque=k * (angle(a) - angle(b)) + c * (speed(a) - speed(b)),
             mass=lumped(half, half) if element.attr("J") != 0 else None,
             damping=two_port(element.attr("c")) if element.attr("c") != 0 else None,
             stiffness=two_port(element.attr("k")),

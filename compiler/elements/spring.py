@@ -1,10 +1,14 @@
-"""``spring NAME a -- b k = …``: a massless torsional spring, τ = k·(θ_b − θ_a) [N·m]."""
+"""``spring NAME a -- b k = …``: a massless torsional spring.
+
+Its torque on b is τ = k·(θ_a − θ_b) [N·m]: positive when a leads b, i.e. when the spring
+passes drive torque from a to b (and −τ acts on a).
+"""
 
 from __future__ import annotations
 
 from ...dsl.units import TORSIONAL_STIFFNESS
 from ..ir import Element
-from .base import AttributeSpec, Contribution, ElementKind, register, two_port
+from .base import AttributeSpec, Contribution, ElementKind, angle, register, two_port
 
 
 @register
@@ -16,4 +20,6 @@ class Spring(ElementKind):
     )
 
     def contribute(self, element: Element) -> Contribution:
-        return Contribution(element.ports, stiffness=two_port(element.attr("k")))
+        a, b = element.ports
+        return Contribution(element.ports, stiffness=two_port(element.attr("k")),
+                            torque=element.attr("k") * (angle(a) - angle(b)))

@@ -1,0 +1,105 @@
+"""The simulation equations: what both code generators print.
+
+From the System and its full-coordinate Assembly this builds, in SymPy,
+
+    M(p) q̈ = f(t, q, ω, p) + Gᵀ(p) λ,     G q = r(t)  (active rows)
+
+with f = −K q − C ω + the explicit forces of the elements (sources), the constraint rows
+with their prescribed motion (ṙ, r̈, and r for a prescribed angle), the outputs (every
+element's torque, then the probes), the energy terms and the initial conditions. Symbols:
+``t``; ``NODE.phi``/``NODE.w`` for q, ω; the parameter symbols; ``ELEMENT.lambdaK`` for the
+constraint forces (outputs only). Probes that name ``ELEMENT.tau`` have it substituted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from .assembly import Assembly
+from .functions import Table, angle_of, speed_of, torque_of
+from .ir import Parameter, System
+
+
+@dataclass(frozen=True)
+class Row:
+    """One constraint row Σ c_i q_i = r(t). ``kind``: rigid, lockable or prescribed."""
+
+    element: str
+    coefficients: tuple[tuple[int, sp.Expr], ...]
+    kind: str
+    speed: sp.Expr
+    accel: sp.Expr
+    angle: sp.Expr | None
+
+
+@dataclass(frozen=True)
+class Output:
+    name: str
+    expr: sp.Expr
+    unit: str
+
+
+@dataclass(frozen=True)
+class Equations:
+    model: str
+    description: str | None
+    coordinates: tuple[str, ...]
+    parameters: tuple[Parameter, ...]
+    tables: tuple[Table, ...]
+    mass: tuple[tuple[tuple[int, int], sp.Expr], ...]
+    forces: tuple[sp.Expr, ...]
+    rows: tuple[Row, ...]
+    elimination_priority: tuple[int, ...]  # coordinate indices, eliminated first → last
+    states: tuple[tuple[str, tuple[int, ...]], ...]  # state → lockable rows it locks
+    outputs: tuple[Output, ...]
+    power_in: sp.Expr
+    power_dissipated: sp.Expr
+    potential: sp.Expr
+    initial_phi: tuple[sp.Expr | None, ...]
+    initial_w: tuple[sp.Expr | None, ...]
+    breakpoints: tuple[sp.Expr, ...]
+
+    @property
+    def n(self) -> int:
+        return len(self.coordinates)
+
+
+def build_equations(system: System, assembly: Assembly) -> Equations:
+    coords = assembly.coordinates
+    index = {q: i for i, q in enumerate(coords)}
+    q = [angle_of(c) for c in coords]
+    w = [speed_of(c) for c in coords]
+    forces = [assembly.forces.get(i, sp.S.Zero) for i in range(len(coords))]
+    for (i, j), k in assembly.K.items():
+        forces[i] -= k * q[j]
+    for (i, j), c in assembly.C.items():
+        forces[i] -= c * w[j]
+    dissipated = sum((c * w[i] * w[j] for (i, j), c in assembly.C.items()), sp.S.Zero)
+    potential = sum((k * q[i] * q[j] for (i, j), k in assembly.K.items()), sp.S.Zero) / 2
+
+    rows = tuple(
+        Row(r.element, tuple((index[n], c) for n, c in r.terms),
+            "prescribed" if r.prescribed else ("lockable" if r.lockable else "rigid"),
+            r.speed, r.accel, r.angle)
+        for r in assembly.constraints)
+    states = tuple(
+        (s.name, tuple(k for k, r in enumerate(assembly.constraints)
+                       if r.lockable and r.element in s.locked))
+        for s in system.states)
+
+    torques = {torque_of(name): expr for name, expr in assembly.torques.items()}
+    outputs = [Output(f"{e.name}.tau", assembly.torques[e.name], "N*m")
+               for e in system.elements]
+    outputs += [Output(p.name, p.expr.xreplace(torques), p.unit) for p in system.probes]
+
+    given = {ic.node: ic for ic in system.initial}
+    initial_phi = tuple(given[c].phi if c in given else None for c in coords)
+    initial_w = tuple(given[c].w if c in given else None for c in coords)
+    return Equations(
+        system.name, system.description, coords, system.parameters, system.tables,
+        tuple(sorted(assembly.M.items())), tuple(forces), rows,
+        tuple(index[c] for c in assembly.elimination_order), states, tuple(outputs),
+        assembly.power_in, dissipated, potential, initial_phi, initial_w,
+        system.breakpoints)

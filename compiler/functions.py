@@ -1,0 +1,114 @@
+"""Symbols and functions that model expressions use beyond plain parameters.
+
+- :data:`TIME` (``t`` [s]) and the node quantities ``NODE.phi`` [rad] and ``NODE.w`` [rad/s];
+- ``ELEMENT.tau`` [N·m], the torque an element passes to its b end (probes only);
+- constraint forces λ of constraint rows (element torques of gears, couplings, prescribed
+  motions), which the runtime computes from the full-coordinate equations;
+- table look-ups, as SymPy functions that every printer knows: :class:`Interp1` (linear
+  interpolation in a 1-D table, held constant beyond its ends) and :class:`Interp2`
+  (bilinear in a 2-D map), with the derivative of a 1-D table, :class:`Interp1Slope`.
+
+The time helpers ``step``, ``ramp``, ``pulse`` and ``sine`` are Piecewise/sin expressions in
+:data:`TIME`, built by :func:`time_helper`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from ..dsl.units import Dim
+
+TIME = sp.Symbol("t")
+
+
+def angle_of(node: str) -> sp.Symbol:
+    return sp.Symbol(f"{node}.phi")
+
+
+def speed_of(node: str) -> sp.Symbol:
+    return sp.Symbol(f"{node}.w")
+
+
+def torque_of(element: str) -> sp.Symbol:
+    return sp.Symbol(f"{element}.tau")
+
+
+def constraint_force(element: str, row: int = 0) -> sp.Symbol:
+    """λ of the ``row``-th constraint row of ``element`` [N·m for rotational rows]."""
+    return sp.Symbol(f"{element}.lambda{row}")
+
+
+@dataclass(frozen=True)
+class Table:
+    """A 1-D table y(x) (``z`` is None) or a 2-D map z(x, y); values in SI units.
+
+    ``x`` (and ``y`` for a map) are strictly increasing; ``z[i][j]`` is the value at
+    (x[i], y[j]).
+    """
+
+    name: str
+    x: tuple[float, ...]
+    y: tuple[float, ...]
+    z: tuple[tuple[float, ...], ...] | None
+    x_dim: Dim
+    y_dim: Dim
+    z_dim: Dim | None
+
+    @property
+    def is_map(self) -> bool:
+        return self.z is not None
+
+    @property
+    def value_dim(self) -> Dim:
+        return self.z_dim if self.z_dim is not None else self.y_dim
+
+
+class Interp1(sp.Function):
+    """Interp1(k, x): table number k (an Integer) at x, linear, constant beyond the ends."""
+
+    nargs = 2
+
+    def fdiff(self, argindex: int = 2):
+        if argindex != 2:
+            raise sp.ArgumentIndexError(self, argindex)
+        return Interp1Slope(*self.args)
+
+
+class Interp1Slope(sp.Function):
+    """d/dx of Interp1(k, x): the slope of the segment containing x (0 beyond the ends)."""
+
+    nargs = 2
+
+    def fdiff(self, argindex: int = 2):
+        return sp.Integer(0)  # piecewise constant
+
+
+class Interp2(sp.Function):
+    """Interp2(k, x, y): map number k at (x, y), bilinear, clamped to the map's range."""
+
+    nargs = 3
+
+
+def time_helper(name: str, args: list[sp.Expr]) -> tuple[sp.Expr, list[sp.Expr]]:
+    """The expression of a time helper and the times at which it is not smooth.
+
+    step(t0): 0 before t0, 1 from t0 on. ramp(t0, t1): 0 before t0, rising linearly to 1 at
+    t1, 1 after. pulse(t0, width): 1 for t0 ≤ t < t0 + width, 0 otherwise.
+    sine(f [, phase]): sin(2π·f·t + phase).
+    """
+    t = TIME
+    if name == "step":
+        (t0,) = args
+        return sp.Piecewise((0, t < t0), (1, True)), [t0]
+    if name == "ramp":
+        t0, t1 = args
+        return sp.Piecewise((0, t < t0), ((t - t0) / (t1 - t0), t < t1), (1, True)), [t0, t1]
+    if name == "pulse":
+        t0, width = args
+        return sp.Piecewise((0, t < t0), (1, t < t0 + width), (0, True)), [t0, t0 + width]
+    if name == "sine":
+        phase = args[1] if len(args) > 1 else sp.Integer(0)
+        return sp.sin(2 * sp.pi * args[0] * t + phase), []
+    raise KeyError(name)

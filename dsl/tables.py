@@ -1,0 +1,176 @@
+"""Elaboration of ``table`` (1-D) and ``map`` (2-D) declarations, inline or from CSV.
+
+    table mu = [0 rad/s, 0.5; 10 rad/s, 0.4]          rows "x, y"
+    map torque = [_, 0, 1; 1000 rpm, 0 N*m, 90 N*m]    first row "_, y…", then "x, z…"
+    table load = csv("load.csv", "s", "N*m")          two columns x, y; units of each column
+    map torque = csv("engine.csv", "rpm", "1", "N*m")  header row of y, then rows x, z…
+
+Entries are constants (literals with units); every column has one dimension; x (and y) must
+increase strictly. A CSV path is relative to the model file; lines starting with '#' and
+blank lines are skipped, and a first row that is not numeric is taken as a header.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from pathlib import Path
+
+from ..compiler.functions import Table
+from ..compiler.ir import evaluate
+from . import ast
+from .diagnostics import ModelError, Span
+from .expressions import ExpressionBuilder, describe_dim
+from .includes import STDLIB_PREFIX
+from .units import DIMENSIONLESS, Dim, parse_unit
+
+
+def build_table(decl: ast.TableDecl, builder: ExpressionBuilder) -> Table:
+    """The Table of one declaration (SI values). Raises ModelError."""
+    is_map = decl.kind.name == "map"
+    if decl.rows is not None:
+        return _inline(decl, builder, is_map)
+    return _from_file(decl, is_map)
+
+
+def _constant(expr: ast.Expr, builder: ExpressionBuilder) -> tuple[float, Dim]:
+    q = builder.build(expr)
+    if q.expr.free_symbols:
+        raise ModelError.at(expr.span, "table entries must be literals (numbers with units)")
+    return evaluate(q.expr, {}), q.dim
+
+
+def _inline(decl: ast.TableDecl, builder: ExpressionBuilder, is_map: bool) -> Table:
+    rows = list(decl.rows)
+    name = decl.name.name
+    if is_map:
+        header, rows = rows[0], rows[1:]
+        if not (isinstance(header[0], ast.Name) and header[0].name == "_"):
+            raise ModelError.at(header[0].span, "the first row of a map starts with '_', then "
+                                                "the y values: [_, y1, y2; x1, z11, z12; …]")
+        if not rows:
+            raise ModelError.at(decl.span, f"map '{name}' has no rows of values")
+        ys, y_dim = _column([(c, c.span) for c in header[1:]], builder, "y")
+        width = len(header)
+    else:
+        width, ys, y_dim = 2, None, DIMENSIONLESS
+    for row in rows:
+        if len(row) != width:
+            raise ModelError.at(row[0].span, f"a row of {'map' if is_map else 'table'} '{name}' "
+                                f"has {len(row)} values, expected {width}"
+                                + ("" if is_map else " (x, y)"))
+    xs, x_dim = _column([(r[0], r[0].span) for r in rows], builder, "x")
+    _increasing(xs, [r[0].span for r in rows], "x")
+    if is_map:
+        _increasing(ys, [c.span for c in header[1:]], "y")
+        cells = [(c, c.span) for r in rows for c in r[1:]]
+        flat, z_dim = _column(cells, builder, "value")
+        n = len(ys)
+        z = tuple(tuple(flat[i * n:(i + 1) * n]) for i in range(len(xs)))
+        return Table(name, tuple(xs), tuple(ys), z, x_dim, y_dim, z_dim)
+    vals, v_dim = _column([(r[1], r[1].span) for r in rows], builder, "y")
+    return Table(name, tuple(xs), tuple(vals), None, x_dim, v_dim, None)
+
+
+def _column(cells, builder: ExpressionBuilder, what: str) -> tuple[list[float], Dim]:
+    values, dim = [], None
+    for expr, span in cells:
+        value, d = _constant(expr, builder)
+        if dim is None:
+            dim = d
+        elif not d.compatible(dim):
+            raise ModelError.at(span, f"every {what} of a table has one dimension: "
+                                      f"{describe_dim(dim)}, not {describe_dim(d)}")
+        values.append(value)
+    return values, dim or DIMENSIONLESS
+
+
+def _increasing(values: list[float], spans: list[Span], what: str) -> None:
+    for i in range(1, len(values)):
+        if not values[i] > values[i - 1]:
+            raise ModelError.at(spans[i], f"table {what} values must increase strictly")
+
+
+def _from_file(decl: ast.TableDecl, is_map: bool) -> Table:
+    file = decl.file
+    name = decl.name.name
+    if file.func.name != "csv":
+        raise ModelError.at(file.func.span, f"a table is read with csv(\"file.csv\", …), "
+                                            f"not {file.func.name}(…)")
+    if not file.args:
+        raise ModelError.at(file.span, "csv() needs the file name")
+    (path_text, path_span), units = file.args[0], file.args[1:]
+    want = 3 if is_map else 2
+    if units and len(units) != want:
+        columns = "x, y, value" if is_map else "x, y"
+        raise ModelError.at(file.span, f"csv() of a {'map' if is_map else 'table'} takes the "
+                                       f"file and {want} units ({columns}), got {len(units)}")
+    parsed = [parse_unit(u, span.shifted(1, len(u))) for u, span in units]
+    factors = [float(u.factor) for u in parsed] or [1.0] * want
+    dims = [u.dim for u in parsed] or [DIMENSIONLESS] * want
+    rows = _read_csv(decl, path_text, path_span)
+    where = path_text
+    try:
+        if is_map:
+            (_, header), body = rows[0], rows[1:]
+            ys = [float(v) * factors[1] for v in header[1:]]
+            xs, z = [], []
+            for line, row in body:
+                if len(row) != len(header):
+                    raise ValueError(f"line {line}: {len(row)} values, expected {len(header)}")
+                xs.append(float(row[0]) * factors[0])
+                z.append(tuple(float(v) * factors[2] for v in row[1:]))
+        else:
+            xs, ys = [], []
+            for line, row in rows:
+                if len(row) != 2:
+                    raise ValueError(f"line {line}: {len(row)} values, expected 2 (x, y)")
+                xs.append(float(row[0]) * factors[0])
+                ys.append(float(row[1]) * factors[1])
+    except ValueError as err:
+        raise ModelError.at(path_span, f"{where}: {err}") from None
+    for label, values in (("x", xs), ("y", ys)) if is_map else (("x", xs),):
+        if any(not b > a for a, b in zip(values, values[1:], strict=False)):
+            raise ModelError.at(path_span, f"{where}: table {label} values must increase "
+                                           "strictly")
+    if not xs:
+        raise ModelError.at(path_span, f"{where}: no rows of values")
+    if is_map:
+        return Table(name, tuple(xs), tuple(ys), tuple(z), dims[0], dims[1], dims[2])
+    return Table(name, tuple(xs), tuple(ys), None, dims[0], dims[1], None)
+
+
+def _read_csv(decl: ast.TableDecl, path_text: str, span: Span):
+    """Rows of the file as (line number, cells); for a map the first row is (line, header)."""
+    model = decl.span.source.name
+    if model.startswith(STDLIB_PREFIX):
+        from importlib import resources
+        entry = resources.files("ptmc.stdlib_models").joinpath(path_text)
+        text = entry.read_text() if entry.is_file() else None
+    else:
+        path = Path(model).parent / path_text
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError):
+            text = None
+    if text is None:
+        raise ModelError.at(span, f"cannot read table file '{path_text}'")
+    rows = []
+    for number, cells in enumerate(csv.reader(io.StringIO(text)), 1):
+        cells = [c.strip() for c in cells]
+        if not cells or not any(cells) or cells[0].startswith("#"):
+            continue
+        rows.append((number, cells))
+    if not rows:
+        raise ModelError.at(span, f"{path_text}: the file has no rows")
+    if decl.kind.name != "map" and not _numeric(rows[0][1]):
+        rows = rows[1:]  # a header row
+    return rows
+
+
+def _numeric(cells: list[str]) -> bool:
+    try:
+        [float(c) for c in cells]
+    except ValueError:
+        return False
+    return True

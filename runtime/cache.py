@@ -1,0 +1,55 @@
+"""The on-disk cache of generated and compiled code.
+
+``$XDG_CACHE_HOME/ptmc`` (default ``~/.cache/ptmc``), or ``$PTMC_CACHE_DIR``. Entries are
+named by a content hash of what they were made from, written to a temporary file and
+renamed into place, so concurrent runs never see a partial file and agree on the result.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import sys
+import tempfile
+from pathlib import Path
+from types import ModuleType
+
+
+def cache_dir() -> Path:
+    root = os.environ.get("PTMC_CACHE_DIR")
+    if root:
+        path = Path(root)
+    else:
+        base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+        path = Path(base) / "ptmc"
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def write_atomic(path: Path, data: str | bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same folder."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    mode = "wb" if isinstance(data, bytes) else "w"
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode) as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_module(source: str, key: str, name: str) -> ModuleType:
+    """Import generated Python source from the cache (written there first if missing)."""
+    path = cache_dir() / f"{name}_{key}.py"
+    if not path.exists() or path.read_text() != source:
+        write_atomic(path, source)
+    module_name = f"_ptmc_generated_{name}_{key}"
+    if module_name in sys.modules:
+        return sys.modules[module_name]
+    spec = importlib.util.spec_from_file_location(module_name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    sys.modules[module_name] = module
+    return module

@@ -1,0 +1,82 @@
+"""Numeric constraint elimination for one configuration, for a batch of parameter sets.
+
+The active rows G (m × n) with motion r(t) are reduced by Gauss–Jordan elimination in row
+order; each row eliminates, among the coordinates it still involves, the first in the
+model's elimination priority (massless nodes, then nodes with inertia, ``keep`` nodes last;
+later-declared first) — the rule of the symbolic reduction, so both agree on which
+coordinates survive. The result is
+
+    q = T q_r + U r,      T: n × n_r,  U: n × m
+
+A row that reduces to zero is redundant (its column of U is zero). The pivot structure is
+taken from the first batch member; a member for which a pivot vanishes is an error.
+This mirrors ``runtime/c/ptmc_runtime.c`` (``ptmc_eliminate``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+PIVOT_TOLERANCE = 1e-12  # relative to the row's largest original coefficient
+
+
+class ConstraintError(ValueError):
+    """The constraints cannot be eliminated for some parameter set."""
+
+
+@dataclass(frozen=True)
+class Elimination:
+    survivors: np.ndarray  # indices of the reduced coordinates, in coordinate order
+    T: np.ndarray          # (batch, n, n_r)
+    U: np.ndarray          # (batch, n, m)
+
+    @property
+    def identity(self) -> bool:
+        return self.U.shape[2] == 0
+
+
+def eliminate(G: np.ndarray, priority: tuple[int, ...] | list[int]) -> Elimination:
+    """Eliminate the rows of G (batch, m, n) in order; see the module docstring."""
+    batch, m, n = G.shape
+    if m == 0:
+        eye = np.broadcast_to(np.eye(n), (batch, n, n)).copy()
+        return Elimination(np.arange(n), eye, np.zeros((batch, n, 0)))
+    rank = np.empty(n, dtype=int)
+    rank[list(priority)] = np.arange(n)
+    A = G.astype(float).copy()
+    B = np.broadcast_to(np.eye(m), (batch, m, m)).copy()
+    pivots: list[tuple[int, int]] = []  # (row, column)
+    for i in range(m):
+        for r, c in pivots:
+            factor = A[:, i, c].copy()
+            A[:, i, :] -= factor[:, None] * A[:, r, :]
+            B[:, i, :] -= factor[:, None] * B[:, r, :]
+        scale = np.max(np.abs(G[0, i, :])) or 1.0
+        live = np.flatnonzero(np.abs(A[0, i, :]) > PIVOT_TOLERANCE * scale)
+        if live.size == 0:
+            continue  # redundant row
+        c = int(live[np.argmin(rank[live])])
+        head = A[:, i, c].copy()
+        small = np.abs(head) <= PIVOT_TOLERANCE * np.max(np.abs(G[:, i, :]), axis=1)
+        if np.any(small):
+            raise ConstraintError(f"for parameter set {int(np.flatnonzero(small)[0])} the "
+                                  "constraints are degenerate (a pivot vanishes)")
+        A[:, i, :] /= head[:, None]
+        B[:, i, :] /= head[:, None]
+        for r, _ in pivots:
+            factor = A[:, r, c].copy()
+            A[:, r, :] -= factor[:, None] * A[:, i, :]
+            B[:, r, :] -= factor[:, None] * B[:, i, :]
+        pivots.append((i, c))
+    eliminated = {c: r for r, c in pivots}
+    survivors = np.array([j for j in range(n) if j not in eliminated], dtype=int)
+    T = np.zeros((batch, n, len(survivors)))
+    U = np.zeros((batch, n, m))
+    for k, s in enumerate(survivors):
+        T[:, s, k] = 1.0
+    for c, r in eliminated.items():
+        T[:, c, :] = -A[:, r, survivors]
+        U[:, c, :] = B[:, r, :]
+    return Elimination(survivors, T, U)

@@ -1,0 +1,242 @@
+"""Explicit integrators over a batch, each member with its own time and step size.
+
+``dopri5``: Dormand–Prince 5(4), FSAL, with Hairer's error norm, step-size control
+(h ← h·min(10, max(0.2, 0.9·err^(−1/5))), no growth right after a rejection), starting step
+and 4th-order continuous extension for output between steps. ``rk4``: the classical
+fixed-step Runge–Kutta method; output times are step ends.
+
+Members advance together, one step attempt per iteration, but every member has its own
+step size and error test, so a member of a batch follows exactly the steps it would take
+alone. Each member stops exactly at its *stops* (times where the equations change:
+discontinuities of the sources, the end); at a stop other than the end, ``on_stop`` may
+replace the state before integration continues. ``runtime/c/ptmc_runtime.c`` implements
+the same algorithm for one member.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+# Dormand–Prince 5(4) tableau (Hairer, Nørsett & Wanner, Solving ODE I, table 5.2).
+C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
+A = [
+    [],
+    [1 / 5],
+    [3 / 40, 9 / 40],
+    [44 / 45, -56 / 15, 32 / 9],
+    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729],
+    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656],
+    [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
+]
+E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40])
+D = np.array([-12715105075 / 11282082432, 0.0, 87487479700 / 32700410799,
+              -10690763975 / 1880347072, 701980252875 / 199316789632,
+              -1453857185 / 822651844, 69997945 / 29380423])
+SAFETY, FAC_MIN, FAC_MAX = 0.9, 0.2, 10.0
+
+Rhs = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]  # (members, t, y) → y'
+
+
+@dataclass(frozen=True)
+class Options:
+    method: str = "dopri5"   # "dopri5" or "rk4"
+    rtol: float = 1e-6
+    atol: float = 1e-9
+    dt: float | None = None  # rk4 step [s]
+    max_steps: int = 10_000_000
+
+
+@dataclass
+class Trajectory:
+    """States on the output grid: ``y[member, k]`` at ``grid[k]``; step statistics."""
+
+    grid: np.ndarray
+    y: np.ndarray
+    steps: np.ndarray
+    rejected: np.ndarray
+    evaluations: np.ndarray
+
+
+class IntegrationError(RuntimeError):
+    """The integration could not continue (step size underflow, too many steps)."""
+
+
+def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
+              options: Options, on_stop: Callable | None = None) -> Trajectory:
+    """Integrate from t = grid[0] to stops[:, -1].
+
+    ``y0``: (batch, N). ``grid``: output times, increasing, shared by all members.
+    ``stops``: (batch, S) increasing stop times per member, padded with +inf, each row
+    containing the end time. ``on_stop(members, t, y) → y`` is called at stops before the end.
+    """
+    if options.method not in ("dopri5", "rk4"):
+        raise ValueError(f"unknown method '{options.method}' (dopri5 or rk4)")
+    batch, size = y0.shape
+    t_end = np.max(stops[np.isfinite(stops)], initial=grid[0])
+    out = np.full((batch, len(grid), size), np.nan)
+    members = np.arange(batch)
+    t = np.full(batch, float(grid[0]))
+    y = y0.astype(float).copy()
+    evaluations = np.zeros(batch, dtype=int)
+    f = rhs(members, t, y)
+    evaluations += 1
+    g = np.zeros(batch, dtype=int)  # next grid index per member
+    _fill_at(out, grid, g, members, t, y)
+    stop_k = np.zeros(batch, dtype=int)
+    steps = np.zeros(batch, dtype=int)
+    rejected = np.zeros(batch, dtype=int)
+    done = np.zeros(batch, dtype=bool)
+    rk4 = options.method == "rk4"
+    if rk4:
+        if not options.dt or options.dt <= 0:
+            raise ValueError("rk4 needs a positive step dt")
+        h = np.full(batch, float(options.dt))
+    else:
+        h = _initial_step(rhs, members, t, y, f, stops[:, 0] - t, options)
+        evaluations += 1
+    just_rejected = np.zeros(batch, dtype=bool)
+    scale_t = max(abs(t_end), 1.0)
+
+    while not done.all():
+        idx = np.flatnonzero(~done)
+        if np.any(steps[idx] + rejected[idx] > options.max_steps):
+            raise IntegrationError(f"more than {options.max_steps} steps")
+        t_i, y_i, f_i = t[idx], y[idx], f[idx]
+        t_stop = stops[idx, stop_k[idx]]
+        if rk4:
+            # land exactly on the next output time as well as on the next stop
+            t_next_grid = grid[np.minimum(g[idx], len(grid) - 1)]
+            t_next_grid = np.where(g[idx] < len(grid), t_next_grid, np.inf)
+            t_target = np.minimum(t_stop, np.where(t_next_grid > t_i, t_next_grid, np.inf))
+        else:
+            t_target = t_stop
+        h_i = np.minimum(h[idx], t_target - t_i)
+        # a step that would leave a sliver before the target goes all the way to it
+        hits = (t_target - t_i) - h_i <= 1e-8 * h_i
+        h_i = np.where(hits, t_target - t_i, h_i)
+        if np.any(h_i <= 1e-14 * scale_t):
+            raise IntegrationError(f"step size underflow at t = {float(t_i[h_i.argmin()]):.17g}")
+        if rk4:
+            y_new, f_new = _rk4_step(rhs, idx, t_i, y_i, f_i, h_i)
+            evaluations[idx] += 4
+            accept = np.ones(len(idx), dtype=bool)
+            dense = None
+        else:
+            y_new, f_new, err, dense = _dopri_step(rhs, idx, t_i, y_i, f_i, h_i, options)
+            evaluations[idx] += 6
+            accept = err <= 1.0
+            fac = np.clip(SAFETY * np.where(err > 0, err, 1e-10) ** -0.2, FAC_MIN, FAC_MAX)
+            fac = np.where(accept & just_rejected[idx], np.minimum(fac, 1.0), fac)
+            h[idx] = h_i * fac
+            just_rejected[idx] = ~accept
+        rejected[idx[~accept]] += 1
+        if not accept.any():
+            continue
+        acc = idx[accept]
+        t_new = t_i[accept] + h_i[accept]
+        t_new = np.where(hits[accept], t_target[accept], t_new)
+        if dense is not None:
+            _fill_dense(out, grid, g, acc, t_i[accept], h_i[accept], t_new,
+                        [d[accept] for d in dense])
+        t[acc], y[acc], f[acc] = t_new, y_new[accept], f_new[accept]
+        steps[acc] += 1
+        at_stop = acc[hits[accept] & (t_target[accept] == t_stop[accept])]
+        finished = at_stop[np.isinf(_next_stop(stops, stop_k, at_stop))]
+        middle = np.setdiff1d(at_stop, finished)
+        if middle.size:
+            if on_stop is not None:
+                y[middle] = on_stop(middle, t[middle], y[middle])
+                f[middle] = rhs(middle, t[middle], y[middle])
+                evaluations[middle] += 1
+            stop_k[middle] += 1
+        _fill_at(out, grid, g, acc, t[acc], y[acc])
+        done[finished] = True
+    return Trajectory(grid, out, steps, rejected, evaluations)
+
+
+def _next_stop(stops: np.ndarray, stop_k: np.ndarray, members: np.ndarray) -> np.ndarray:
+    k = stop_k[members] + 1
+    ok = k < stops.shape[1]
+    nxt = np.full(len(members), np.inf)
+    nxt[ok] = stops[members[ok], k[ok]]
+    return nxt
+
+
+def _fill_at(out, grid, g, members, t, y):
+    """Rows for grid times equal to t (to rounding), from the state y at t."""
+    for _ in range(len(grid)):
+        pending = g[members] < len(grid)
+        if not pending.any():
+            return
+        k = np.minimum(g[members], len(grid) - 1)
+        here = pending & (np.abs(grid[k] - t) <= 1e-12 * np.maximum(1.0, np.abs(t)))
+        if not here.any():
+            return
+        sel = members[here]
+        out[sel, g[sel]] = y[here]
+        g[sel] += 1
+
+
+def _fill_dense(out, grid, g, members, t0, h, t1, dense):
+    """Rows for grid times strictly inside (t0, t1), from the continuous extension."""
+    r1, r2, r3, r4, r5 = dense
+    for _ in range(len(grid)):
+        pending = g[members] < len(grid)
+        k = np.minimum(g[members], len(grid) - 1)
+        inside = pending & (grid[k] < t1 - 1e-12 * np.maximum(1.0, np.abs(t1)))
+        if not inside.any():
+            return
+        theta = ((grid[k] - t0) / h)[inside][:, None]
+        row = r1[inside] + theta * (r2[inside] + (1 - theta) * (
+            r3[inside] + theta * (r4[inside] + (1 - theta) * r5[inside])))
+        sel = members[inside]
+        out[sel, g[sel]] = row
+        g[sel] += 1
+
+
+def _norm(x: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.mean((x / scale) ** 2, axis=1))
+
+
+def _initial_step(rhs, members, t, y, f, span, options):
+    """Hairer's starting step size (Solving ODE I, II.4)."""
+    scale = options.atol + options.rtol * np.abs(y)
+    d0, d1 = _norm(y, scale), _norm(f, scale)
+    h0 = np.where((d0 < 1e-5) | (d1 < 1e-5), 1e-6, 0.01 * d0 / np.where(d1 > 0, d1, 1.0))
+    h0 = np.minimum(h0, span)
+    f1 = rhs(members, t + h0, y + h0[:, None] * f)
+    d2 = _norm(f1 - f, scale) / h0
+    top = np.maximum(d1, d2)
+    h1 = np.where(top <= 1e-15, np.maximum(1e-6, h0 * 1e-3),
+                  (0.01 / np.where(top > 0, top, 1.0)) ** 0.2)
+    return np.minimum(np.minimum(100 * h0, h1), span)
+
+
+def _dopri_step(rhs, idx, t, y, f, h, options):
+    hh = h[:, None]
+    k = [f]
+    for s in range(1, 7):
+        ys = y + hh * sum(a * kk for a, kk in zip(A[s], k, strict=False) if a != 0.0)
+        k.append(rhs(idx, t + C[s] * h, ys))
+    y_new = y + hh * sum(a * kk for a, kk in zip(A[6], k, strict=False) if a != 0.0)
+    err_vec = hh * sum(e * kk for e, kk in zip(E, k, strict=True) if e != 0.0)
+    scale = options.atol + options.rtol * np.maximum(np.abs(y), np.abs(y_new))
+    err = _norm(err_vec, scale)
+    ydiff = y_new - y
+    bspl = hh * k[0] - ydiff
+    dense = (y, ydiff, bspl, ydiff - hh * k[6] - bspl,
+             hh * sum(d * kk for d, kk in zip(D, k, strict=True) if d != 0.0))
+    return y_new, k[6], err, dense
+
+
+def _rk4_step(rhs, idx, t, y, f, h):
+    hh = h[:, None]
+    k1 = f
+    k2 = rhs(idx, t + h / 2, y + hh / 2 * k1)
+    k3 = rhs(idx, t + h / 2, y + hh / 2 * k2)
+    k4 = rhs(idx, t + h, y + hh * k3)
+    y_new = y + hh / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return y_new, rhs(idx, t + h, y_new)

@@ -1,0 +1,138 @@
+"""Simulation results: a time grid and named signals, for one run or a batch.
+
+Columns (SI units): ``NODE.phi`` [rad] and ``NODE.w`` [rad/s] for every node,
+``ELEMENT.tau`` [N·m] for every element and source (the torque it applies to its b end;
+for a prescribed speed or angle, the reaction torque on its node), then the probes.
+Energies [J] are kept beside them: kinetic, potential, dissipated, input (work of the
+sources).
+
+For a single run every signal has shape (rows,); for a batch (batch, rows).
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ENERGY_NAMES = ("kinetic", "potential", "dissipated", "input")
+
+
+@dataclass
+class Results:
+    model: str
+    backend: str
+    time: np.ndarray
+    columns: dict[str, np.ndarray]          # in CSV order
+    units: dict[str, str]
+    energies: dict[str, np.ndarray]
+    parameters: dict[str, np.ndarray | float]
+    nodes: tuple[str, ...]
+    elements: tuple[str, ...]
+    probes: tuple[str, ...]
+    batch: bool = False
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+    # --- access ------------------------------------------------------------------------
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        if name == "time":
+            return self.time
+        if name in self.columns:
+            return self.columns[name]
+        raise KeyError(f"no signal '{name}' (signals: time, {', '.join(self.columns)})")
+
+    def angle(self, node: str) -> np.ndarray:
+        return self[f"{node}.phi"]
+
+    def speed(self, node: str) -> np.ndarray:
+        return self[f"{node}.w"]
+
+    def torque(self, element: str) -> np.ndarray:
+        return self[f"{element}.tau"]
+
+    def probe(self, name: str) -> np.ndarray:
+        return self[name]
+
+    @property
+    def angles(self) -> dict[str, np.ndarray]:
+        return {n: self.angle(n) for n in self.nodes}
+
+    @property
+    def speeds(self) -> dict[str, np.ndarray]:
+        return {n: self.speed(n) for n in self.nodes}
+
+    @property
+    def torques(self) -> dict[str, np.ndarray]:
+        return {e: self.torque(e) for e in self.elements}
+
+    def member(self, k: int) -> Results:
+        """Member k of a batch as a single-run Results."""
+        if not self.batch:
+            raise ValueError("not a batch")
+        pick = {name: values[k] for name, values in self.columns.items()}
+        energies = {name: values[k] for name, values in self.energies.items()}
+        params = {n: float(np.asarray(v)[k]) for n, v in self.parameters.items()}
+        meta = {key: (value[k] if isinstance(value, np.ndarray) and value.ndim else value)
+                for key, value in self.metadata.items()}
+        return Results(self.model, self.backend, self.time, pick, self.units, energies, params,
+                       self.nodes, self.elements, self.probes, False, meta)
+
+    # --- export ------------------------------------------------------------------------
+
+    def to_csv(self, path: str | Path | None = None, *, energies: bool = False) -> str:
+        """Write CSV (header ``time``, the columns, optionally ``energy.*``); return the text
+        when ``path`` is None. A batch gets a leading ``member`` column."""
+        names = list(self.columns)
+        extra = [f"energy.{e}" for e in ENERGY_NAMES] if energies else []
+        header = (["member"] if self.batch else []) + ["time"] + names + extra
+        lines = [",".join(header)]
+        members = range(len(next(iter(self.columns.values())))) if self.batch else [None]
+        for k in members:
+            cols = [self.time] + [self.columns[n] if k is None else self.columns[n][k]
+                                  for n in names]
+            if energies:
+                cols += [self.energies[e] if k is None else self.energies[e][k]
+                         for e in ENERGY_NAMES]
+            table = np.column_stack(cols)
+            prefix = "" if k is None else f"{k},"
+            lines.extend(prefix + ",".join(_number(x) for x in row) for row in table)
+        text = "\n".join(lines) + "\n"
+        if path is not None:
+            Path(path).write_text(text)
+        return text
+
+    def to_npz(self, path: str | Path) -> None:
+        """Write every signal, the energies and the parameters to a NumPy .npz archive."""
+        arrays = {"time": self.time, **self.columns,
+                  **{f"energy.{k}": v for k, v in self.energies.items()},
+                  **{f"param.{k}": np.asarray(v) for k, v in self.parameters.items()}}
+        np.savez(path, **arrays)
+
+    def to_pandas(self):
+        """A pandas DataFrame indexed by time (by member and time for a batch)."""
+        try:
+            import pandas as pd
+        except ImportError as err:
+            raise ImportError("to_pandas() needs pandas: pip install pandas") from err
+        if not self.batch:
+            return pd.DataFrame(self.columns, index=pd.Index(self.time, name="time"))
+        frames = {k: pd.DataFrame({n: v[k] for n, v in self.columns.items()},
+                                  index=pd.Index(self.time, name="time"))
+                  for k in range(len(next(iter(self.columns.values()))))}
+        return pd.concat(frames, names=["member"])
+
+
+def _number(x: float) -> str:
+    return repr(float(x))
+
+
+def read_csv(path: str | Path) -> dict[str, np.ndarray]:
+    """Columns of a results CSV (as written by :meth:`Results.to_csv` or the C program)."""
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    header, body = rows[0], np.array(rows[1:], dtype=float)
+    return {name: body[:, k] for k, name in enumerate(header)}
