@@ -11,11 +11,15 @@ import json
 import os
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from . import __version__
 from .api import Model, load
 from .compiler import printing
 from .dsl.diagnostics import ModelError, UsageError
+from .runtime.constraints import ConstraintError
+from .runtime.integrate import IntegrationError
+from .runtime.simulate import SimulationError
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -31,6 +35,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as err:
         print(f"ptmc: error: {err}", file=sys.stderr)
         return 2
+    except (SimulationError, IntegrationError, ConstraintError) as err:
+        print(f"ptmc: error: simulation failed: {err}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         return 130
     except BrokenPipeError:
@@ -46,7 +53,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ptmc", description="Powertrain torsional model compiler: check .ptm models, "
-        "print their symbolic matrices per gear state, and analyse their modes.")
+        "print their symbolic matrices per gear state, analyse their modes, simulate them "
+        "and emit standalone Python or C code.")
     parser.add_argument("--version", action="version", version=f"ptmc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
@@ -75,6 +83,33 @@ def _parser() -> argparse.ArgumentParser:
     modes.add_argument("--state", help="gear state (default: the first declared)")
     modes.add_argument("--json", action="store_true", help="print JSON")
     modes.set_defaults(run=_modes)
+
+    sim = sub.add_parser("simulate", parents=[common], help="simulate a transient",
+                         description="Simulate from t = 0 to --t-end and write the results "
+                         "(CSV: time, NODE.phi, NODE.w per node, ELEMENT.tau, probes; SI).")
+    sim.add_argument("--t-end", type=float, required=True, metavar="T", help="end time [s]")
+    sim.add_argument("--dt-out", type=float, metavar="H",
+                     help="output interval [s] (default: t-end/500)")
+    sim.add_argument("--backend", choices=("c", "python"), default="c",
+                     help="generated C in-process (default) or the numpy module")
+    sim.add_argument("--method", choices=("dopri5", "rk4"), default="dopri5",
+                     help="adaptive Dormand-Prince 5(4) (default) or fixed-step RK4")
+    sim.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance (dopri5)")
+    sim.add_argument("--atol", type=float, default=1e-9, help="absolute tolerance (dopri5)")
+    sim.add_argument("--dt", type=float, help="fixed step [s] (rk4)")
+    sim.add_argument("--state", help="gear state at t = 0 (default: the first declared)")
+    sim.add_argument("-o", "--output", metavar="FILE",
+                     help="write results to FILE (.csv or .npz); default: CSV on stdout")
+    sim.add_argument("--energies", action="store_true",
+                     help="add energy.kinetic, .potential, .dissipated, .input to the CSV")
+    sim.add_argument("--plot", metavar="PNG", help="plot speeds and torques to a PNG file")
+    sim.set_defaults(run=_simulate)
+
+    emit = sub.add_parser("emit", parents=[common], help="write generated code",
+                          description="Write the standalone generated code of the model.")
+    emit.add_argument("--target", choices=("python", "c"), required=True)
+    emit.add_argument("-o", "--output", metavar="DIR", required=True, help="output folder")
+    emit.set_defaults(run=_emit)
     return parser
 
 
@@ -123,6 +158,38 @@ def _modes(model: Model, args: argparse.Namespace) -> int:
         zeta = "-" if m.damping_ratio is None else f"{m.damping_ratio:.4g}"
         shape = " ".join(f"{v:+.4f}" for v in m.shape.values())
         print(f"{m.index:>4}  {m.frequency_hz:>12.6g}  {fd:>12}  {zeta:>8}  {shape}")
+    return 0
+
+
+def _simulate(model: Model, args: argparse.Namespace) -> int:
+    if args.dt_out is not None and not args.dt_out > 0:
+        raise UsageError("--dt-out must be positive")
+    results = model.simulate(args.t_end, backend=args.backend, dt_out=args.dt_out,
+                             method=args.method, rtol=args.rtol, atol=args.atol, dt=args.dt,
+                             state=args.state)
+    if args.output is None:
+        sys.stdout.write(results.to_csv(energies=args.energies))
+    elif args.output.endswith(".npz"):
+        results.to_npz(args.output)
+    elif args.output.endswith(".csv"):
+        results.to_csv(args.output, energies=args.energies)
+    else:
+        raise UsageError(f"-o {args.output}: the results file ends in .csv or .npz")
+    if args.plot:
+        from .runtime.plot import PlotUnavailable, plot_results
+        try:
+            plot_results(results, args.plot)
+        except PlotUnavailable as err:
+            raise UsageError(str(err)) from None
+    return 0
+
+
+def _emit(model: Model, args: argparse.Namespace) -> int:
+    folder = Path(args.output)
+    folder.mkdir(parents=True, exist_ok=True)
+    for name, text in model.emit(args.target).items():
+        (folder / name).write_text(text)
+        print(folder / name)
     return 0
 
 

@@ -127,7 +127,7 @@ class Results:
 
 
 def _number(x: float) -> str:
-    return repr(float(x))
+    return repr(float(x) + 0.0)  # no "-0.0"
 
 
 def read_csv(path: str | Path) -> dict[str, np.ndarray]:

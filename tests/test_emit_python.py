@@ -1,0 +1,108 @@
+"""The generated Python module: standalone (numpy only), deterministic, batch-shaped."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+
+import ptmc
+
+from support import STDLIB, run_ptmc
+
+FIRST = str(STDLIB / "modelica_first.ptm")
+
+
+def test_same_model_same_bytes():
+    a = ptmc.load(FIRST).emit("python")
+    b = ptmc.load(FIRST).emit("python")
+    assert a == b and list(a) == ["modelica_first.py"]
+    other = ptmc.load(str(STDLIB / "seed000_manual_3dof.ptm")).emit("python")
+    assert other != a
+
+
+def test_module_imports_with_numpy_only(tmp_path):
+    (tmp_path / "gen.py").write_text(ptmc.load(FIRST).emit("python")["modelica_first.py"])
+    script = textwrap.dedent("""
+        import sys, importlib.abc
+        class Block(importlib.abc.MetaPathFinder):
+            def find_spec(self, name, path, target=None):
+                if name.split(".")[0] in ("sympy", "scipy", "lark", "ptmc", "mpmath"):
+                    raise ImportError("blocked: " + name)
+        sys.meta_path.insert(0, Block())
+        import gen, numpy
+        p = numpy.array([gen.DEFAULTS] * 4)
+        q = numpy.zeros((4, gen.N)); w = numpy.ones((4, gen.N))
+        f = gen.forces(numpy.full(4, 0.05), q, w, p)
+        assert f.shape == (4, gen.N), f.shape
+        assert gen.mass(p).shape == (4, gen.N, gen.N)
+        print("ok", gen.COORDINATES)
+    """)
+    result = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True,
+                            text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.startswith("ok ('inertia1', 'inertia2', 'inertia3')")
+
+
+def test_docstring_lists_state_parameter_and_output_order():
+    text = ptmc.load(FIRST).emit("python")["modelica_first.py"]
+    doc = text.split('"""')[1]
+    assert "0  inertia1" in doc and "J1 [kg*m^2] = 0.1" in doc and "spring.tau [N*m]" in doc
+
+
+def test_model_text_cannot_inject_code(write_model):
+    evil = ('model evil "\\"\\"\\" ; import os; os.system(\'echo pwned\') #"\n'
+            "inertia a J = 1 kg*m^2\n")
+    path = write_model(evil)
+    code = ptmc.load(str(path)).emit("python")["evil.py"]
+    namespace: dict = {}
+    exec(compile(code, "evil.py", "exec"), namespace)  # the generated module, not model text
+    assert "os.system" in namespace["DESCRIPTION"]  # kept as data, never run
+    assert namespace["N"] == 1
+
+
+def test_forces_match_the_symbolic_matrices():
+    model = ptmc.load(str(STDLIB / "seed000_manual_3dof.ptm"))
+    gen = ptmc.simulation.Compiled(model.equations).module
+    p = np.array([gen.DEFAULTS])
+    rng = np.random.default_rng(1)
+    q, w = rng.normal(size=(1, gen.N)), rng.normal(size=(1, gen.N))
+    full = model.compilation.assembly
+    values = model.system.values()
+    from ptmc.compiler.ir import evaluate
+    K = np.zeros((gen.N, gen.N))
+    C = np.zeros((gen.N, gen.N))
+    for (i, j), e in full.K.items():
+        K[i, j] = evaluate(e, values)
+    for (i, j), e in full.C.items():
+        C[i, j] = evaluate(e, values)
+    np.testing.assert_allclose(gen.forces(0.0, q, w, p)[0], -(K @ q[0] + C @ w[0]), rtol=1e-13)
+
+
+def test_cli_emit_and_simulate(tmp_path):
+    result = run_ptmc("emit", FIRST, "--target", "python", "-o", tmp_path / "out")
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "out" / "modelica_first.py").exists()
+    result = run_ptmc("simulate", FIRST, "--t-end", "0.02", "--dt-out", "0.01",
+                      "--backend", "python")
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    assert lines[0].startswith("time,inertia1.phi,inertia1.w,") and len(lines) == 4
+    result = run_ptmc("simulate", FIRST, "--t-end", "0.02", "--backend", "python", "-o",
+                      tmp_path / "r.npz", "--plot", tmp_path / "r.png")
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "r.npz").exists() and (tmp_path / "r.png").stat().st_size > 1000
+    bad = run_ptmc("simulate", FIRST, "--t-end", "0.02", "--backend", "python", "-o", "r.txt")
+    assert bad.returncode == 2 and "ends in .csv or .npz" in bad.stderr
+
+
+def test_plot_without_matplotlib_is_one_line(monkeypatch, tmp_path, capsys):
+    from ptmc import cli
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    status = cli.main(["simulate", FIRST, "--t-end", "0.01", "--backend", "python", "-o",
+                       str(tmp_path / "r.csv"), "--plot", str(tmp_path / "r.png")])
+    err = capsys.readouterr().err
+    assert status == 2 and err.strip().count("\n") == 0 and "pip install 'ptmc[plot]'" in err
+    assert (tmp_path / "r.csv").exists()
