@@ -67,6 +67,9 @@ def functions(eqs: Equations) -> tuple[Function, ...]:
     return (
         Function("mass", ("p",), (n, n), tuple(((i, j), e) for (i, j), e in eqs.mass),
                  "full-coordinate mass matrix M [kg*m^2]"),
+        Function("mass_entries", ("p",), (len(eqs.mass),),
+                 tuple(((k,), e) for k, (_, e) in enumerate(eqs.mass)),
+                 "the nonzero entries of M, at MASS_POSITIONS [kg*m^2]"),
         Function("forces", ("t", "q", "w", "p"), (n,),
                  tuple(((i,), e) for i, e in enumerate(eqs.forces)),
                  "generalized forces f = -K q - C w + sources [N*m]"),

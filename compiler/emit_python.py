@@ -33,10 +33,22 @@ class ModulePrinter(NumPyPrinter):
     def _print_Symbol(self, expr: sp.Symbol) -> str:
         if expr in self.arguments:
             array, index = self.arguments[expr]
-            return "t" if array == "t" else f"{array}[:, {index}]"
+            return "t" if array == "t" else f"{array}[{index}]"
         if expr.name.startswith("_x"):
             return expr.name  # a CSE temporary
         raise ValueError(f"symbol {expr} has no place in the generated code")
+
+    def _print_Min(self, expr) -> str:
+        return self._nested("numpy.minimum", expr.args)
+
+    def _print_Max(self, expr) -> str:
+        return self._nested("numpy.maximum", expr.args)
+
+    def _nested(self, func: str, args) -> str:
+        text = self._print(args[-1])
+        for arg in reversed(args[:-1]):
+            text = f"{func}({self._print(arg)}, {text})"
+        return text
 
     def _print_Interp1(self, expr) -> str:
         return f"_interp1({int(expr.args[0])}, {self._print(expr.args[1])})"
@@ -62,11 +74,11 @@ def emit_python(eqs: Equations) -> str:
 def _derive(eqs: Equations, printer: ModulePrinter) -> str:
     lines = ["def derive(p, fixed):",
              '    """Parameters defined from others, recomputed in order unless fixed[k]."""',
-             "    p = numpy.array(p, dtype=float)"]
+             "    p = numpy.array(numpy.asarray(p, dtype=float).T)"]
     for k, expr in derived_parameters(eqs):
         lines.append(f"    if not fixed[{k}]:")
-        lines.append(f"        p[:, {k}] = {printer.doprint(expr)}")
-    lines.append("    return p")
+        lines.append(f"        p[{k}] = {printer.doprint(expr)}")
+    lines.append("    return numpy.ascontiguousarray(p.T)")
     return "\n" + "\n".join(lines) + "\n"
 
 
@@ -106,6 +118,7 @@ def _metadata(eqs: Equations) -> str:
         f"ROW_KINDS = {tuple(r.kind for r in eqs.rows)!r}",
         f"ROW_HAS_ANGLE = {tuple(r.angle is not None for r in eqs.rows)!r}",
         f"ELIMINATION_PRIORITY = {tuple(eqs.elimination_priority)!r}",
+        f"MASS_POSITIONS = {tuple(ij for ij, _ in eqs.mass)!r}",
         f"STATES = {tuple(eqs.states)!r}",
         f"OUTPUTS = {tuple(o.name for o in eqs.outputs)!r}",
         f"OUTPUT_UNITS = {tuple(o.unit for o in eqs.outputs)!r}",
@@ -159,15 +172,24 @@ def _interp2(k, x, y):
 
 
 def _function(fn: Function, printer: ModulePrinter) -> str:
+    """One function. Inside, arrays are transposed to (column, batch) so that every column
+    is contiguous (elementwise numpy is several times faster on contiguous rows); the result
+    is returned with the batch axis first, as the docstring says."""
     targets = [t for t, _ in fn.results]
     replacements, reduced = common_subexpressions([e for _, e in fn.results])
+    shape = ", ".join(map(str, fn.shape))
     lines = [f"def {fn.name}({', '.join(fn.args)}):",
-             f'    """{fn.doc}; shape (batch, {", ".join(map(str, fn.shape))})."""',
-             f"    out = numpy.zeros((p.shape[0],{''.join(f' {d},' for d in fn.shape)}))"]
+             f'    """{fn.doc}; shape (batch, {shape})."""',
+             "    batch = p.shape[0]"]
+    for arg in fn.args:
+        if arg != "t":
+            lines.append(f"    {arg} = numpy.ascontiguousarray(numpy.asarray({arg}, "
+                         f"dtype=float).T)")
+    lines.append(f"    out = numpy.zeros(({shape}, batch))")
     for symbol, expr in replacements:
         lines.append(f"    {symbol.name} = {printer.doprint(expr)}")
     for target, expr in zip(targets, reduced, strict=True):
         index = ", ".join(str(i) for i in target)
-        lines.append(f"    out[:, {index}] = {printer.doprint(expr)}")
-    lines.append("    return out")
+        lines.append(f"    out[{index}] = {printer.doprint(expr)}")
+    lines.append("    return numpy.moveaxis(out, -1, 0)")
     return "\n" + "\n".join(lines) + "\n"

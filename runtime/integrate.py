@@ -22,7 +22,7 @@ import numpy as np
 
 # Dormand–Prince 5(4) tableau (Hairer, Nørsett & Wanner, Solving ODE I, table 5.2).
 C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
-A = [
+A = [np.array(row) for row in (
     [],
     [1 / 5],
     [3 / 40, 9 / 40],
@@ -30,7 +30,7 @@ A = [
     [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729],
     [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656],
     [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
-]
+)]
 E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40])
 D = np.array([-12715105075 / 11282082432, 0.0, 87487479700 / 32700410799,
               -10690763975 / 1880347072, 701980252875 / 199316789632,
@@ -217,18 +217,18 @@ def _initial_step(rhs, members, t, y, f, span, options):
 
 def _dopri_step(rhs, idx, t, y, f, h, options):
     hh = h[:, None]
-    k = [f]
+    k = np.empty((7, *y.shape))
+    k[0] = f
     for s in range(1, 7):
-        ys = y + hh * sum(a * kk for a, kk in zip(A[s], k, strict=False) if a != 0.0)
-        k.append(rhs(idx, t + C[s] * h, ys))
-    y_new = y + hh * sum(a * kk for a, kk in zip(A[6], k, strict=False) if a != 0.0)
-    err_vec = hh * sum(e * kk for e, kk in zip(E, k, strict=True) if e != 0.0)
+        ys = y + hh * np.tensordot(A[s], k[:s], axes=1)
+        k[s] = rhs(idx, t + C[s] * h, ys)
+    y_new = y + hh * np.tensordot(A[6], k[:6], axes=1)
+    err_vec = hh * np.tensordot(E, k, axes=1)
     scale = options.atol + options.rtol * np.maximum(np.abs(y), np.abs(y_new))
     err = _norm(err_vec, scale)
     ydiff = y_new - y
     bspl = hh * k[0] - ydiff
-    dense = (y, ydiff, bspl, ydiff - hh * k[6] - bspl,
-             hh * sum(d * kk for d, kk in zip(D, k, strict=True) if d != 0.0))
+    dense = (y, ydiff, bspl, ydiff - hh * k[6] - bspl, hh * np.tensordot(D, k, axes=1))
     return y_new, k[6], err, dense
 
 

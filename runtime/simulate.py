@@ -28,22 +28,58 @@ class SimulationError(RuntimeError):
     """A simulation could not be set up or run (message names the node or element)."""
 
 
+def shared(a: np.ndarray) -> np.ndarray:
+    """``a[:1]`` when every batch member has the same values (stored once), else ``a``."""
+    return a[:1] if a.shape[0] > 1 and np.array_equal(a, np.broadcast_to(a[:1], a.shape)) else a
+
+
+def take(a: np.ndarray, members) -> np.ndarray:
+    """The rows of ``a`` for ``members`` (``a`` itself when stored once for all)."""
+    return a if a.shape[0] == 1 or members is None else a[members]
+
+
+def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Batched A·x with broadcasting over a shared A of leading size 1."""
+    return np.matmul(A, x[..., None])[..., 0]
+
+
 @dataclass(frozen=True)
 class Configuration:
-    """Numeric reduction of one set of active rows, for every batch member."""
+    """Numeric reduction of one set of active rows, for every batch member.
+
+    Arrays have a leading batch axis of the batch size, or of 1 when all members share them
+    (the constraint rows and masses rarely depend on swept parameters). With no active row
+    and a diagonal M the reduction is the identity and only ``inverse_mass`` is kept.
+    """
 
     active: np.ndarray     # indices of the active rows
     survivors: np.ndarray  # indices of the reduced coordinates
     kinds: tuple[str, ...]  # kind of each active row
-    T: np.ndarray          # (batch, n, n_r)
-    U: np.ndarray          # (batch, n, m)
-    M: np.ndarray          # (batch, n, n)
-    MU: np.ndarray         # (batch, n, m)
-    reduce: np.ndarray     # (batch, n_r, n): (TᵀMT)⁻¹ Tᵀ
-    lam: np.ndarray        # (batch, m, n): pinv(Gᵀ), λ = lam (M q̈ − f)
-    inverse_mass: np.ndarray | None  # (batch, n) when M is diagonal and nothing is active
+    M: np.ndarray          # (·, n, n)
+    inverse_mass: np.ndarray | None  # (·, n), when the reduction is the identity
+    T: np.ndarray | None   # (·, n, n_r)
+    U: np.ndarray | None   # (·, n, m)
+    MU: np.ndarray | None  # (·, n, m)
+    reduce: np.ndarray | None  # (·, n_r, n): (TᵀMT)⁻¹ Tᵀ
+    lam: np.ndarray | None     # (·, m, n): pinv(Gᵀ), λ = lam (M q̈ − f)
     prescribed: np.ndarray  # positions (within active) of prescribed rows
     has_angle: np.ndarray   # per active row: r is a known angle
+
+
+def mass_matrix(module: ModuleType, p: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """(M, its diagonal when M is diagonal) with the shared-batch convention."""
+    entries = shared(module.mass_entries(p))
+    n = module.N
+    positions = module.MASS_POSITIONS
+    M = np.zeros((entries.shape[0], n, n))
+    for k, (i, j) in enumerate(positions):
+        M[:, i, j] = entries[:, k]
+    if all(i == j for i, j in positions):
+        diagonal = np.zeros((entries.shape[0], n))
+        for k, (i, _) in enumerate(positions):
+            diagonal[:, i] = entries[:, k]
+        return M, diagonal
+    return M, None
 
 
 def configure(module: ModuleType, p: np.ndarray, state: str) -> Configuration:
@@ -54,22 +90,27 @@ def configure(module: ModuleType, p: np.ndarray, state: str) -> Configuration:
     locked = set(states[state])
     active = np.array([k for k, kind in enumerate(module.ROW_KINDS)
                        if kind != "lockable" or k in locked], dtype=int)
-    G = module.constraint_matrix(p)[:, active, :]
-    elim = eliminate(G, module.ELIMINATION_PRIORITY)
-    M = module.mass(p)
-    T, U = elim.T, elim.U
-    Mr = np.einsum("bji,bjk,bkl->bil", T, M, T)
-    _check_mass(module, Mr, elim.survivors, state)
-    reduce = np.linalg.solve(Mr, np.swapaxes(T, 1, 2))
-    n = M.shape[1]
-    lam = np.linalg.pinv(np.swapaxes(G, 1, 2)) if active.size else np.zeros((len(p), 0, n))
-    diagonal = not active.size and bool(np.all(M == M * np.eye(n)))
     kinds = tuple(module.ROW_KINDS[k] for k in active)
-    return Configuration(
-        active, elim.survivors, kinds, T, U, M, np.einsum("bij,bjk->bik", M, U), reduce, lam,
-        1.0 / np.diagonal(M, axis1=1, axis2=2) if diagonal else None,
-        np.array([k for k, kind in enumerate(kinds) if kind == "prescribed"], dtype=int),
-        np.array([module.ROW_HAS_ANGLE[k] for k in active], dtype=bool))
+    prescribed = np.array([k for k, kind in enumerate(kinds) if kind == "prescribed"], dtype=int)
+    has_angle = np.array([module.ROW_HAS_ANGLE[k] for k in active], dtype=bool)
+    M, diagonal = mass_matrix(module, p)
+    n = module.N
+    if not active.size:
+        _check_mass(module, M, np.arange(n), state)
+        inverse = 1.0 / diagonal if diagonal is not None else None
+        reduce = np.linalg.inv(M) if diagonal is None else None
+        return Configuration(active, np.arange(n), kinds, M, inverse, None, None, None,
+                             reduce, None, prescribed, has_angle)
+    G = shared(module.constraint_matrix(p)[:, active, :])
+    elim = eliminate(G, module.ELIMINATION_PRIORITY)
+    T, U = elim.T, elim.U
+    Tt = np.swapaxes(T, 1, 2)
+    Mr = Tt @ M @ T
+    _check_mass(module, Mr, elim.survivors, state)
+    reduce = np.linalg.solve(Mr, np.broadcast_to(Tt, (Mr.shape[0], *Tt.shape[1:])))
+    lam = np.linalg.pinv(np.swapaxes(G, 1, 2))
+    return Configuration(active, elim.survivors, kinds, M, None, T, U, M @ U, reduce, lam,
+                         prescribed, has_angle)
 
 
 def _check_mass(module, Mr, survivors, state):
@@ -83,59 +124,74 @@ def _check_mass(module, Mr, survivors, state):
 
 
 class PythonSystem:
-    """The equations of a generated module for a batch of parameter sets."""
+    """The equations of a generated module for a batch of parameter sets.
+
+    ``members`` arguments select batch members (an index array, one per row of q and ω);
+    ``None`` means all members in order, which avoids copying per-member arrays.
+    """
 
     def __init__(self, module: ModuleType, p: np.ndarray, state: str):
         self.module = module
         self.p = p
         self.n = module.N
         self.config = configure(module, p, state)
+        self._dy: np.ndarray | None = None
 
-    def accelerations(self, members, t, q, w):
-        """(q̈, f, r', λ-able) for the given members at (t, q, ω)."""
+    def _params(self, members) -> np.ndarray:
+        return self.p if members is None else self.p[members]
+
+    def accelerations(self, members, t, q, w, p=None):
+        """(q̈, f, motion of the active rows or None) at (t, q, ω); ``p`` defaults to the
+        members' parameters (one row per row of q)."""
         c, mod = self.config, self.module
-        p = self.p[members]
+        p = self._params(members) if p is None else p
         f = mod.forces(t, q, w, p)
-        if c.inverse_mass is not None:
-            return f * c.inverse_mass[members], f, None
+        if c.T is None:
+            if c.inverse_mass is not None:
+                return f * take(c.inverse_mass, members), f, None
+            return matvec(take(c.reduce, members), f), f, None
         motion = mod.constraint_motion(t, p)[:, :, c.active]
         rdd = motion[:, 2]
-        g = f - np.einsum("bij,bj->bi", c.MU[members], rdd)
-        ar = np.einsum("bij,bj->bi", c.reduce[members], g)
-        qdd = np.einsum("bij,bj->bi", c.T[members], ar) + np.einsum("bij,bj->bi",
-                                                                     c.U[members], rdd)
+        g = f - matvec(take(c.MU, members), rdd)
+        ar = matvec(take(c.reduce, members), g)
+        qdd = matvec(take(c.T, members), ar) + matvec(take(c.U, members), rdd)
         return qdd, f, motion
 
     def constraint_forces(self, members, q, qdd, f):
         c = self.config
-        if not c.active.size:
-            return np.zeros((len(members), 0))
-        residual = np.einsum("bij,bj->bi", c.M[members], qdd) - f
-        return np.einsum("bij,bj->bi", c.lam[members], residual)
+        if c.lam is None:
+            return np.zeros((len(q), 0))
+        return matvec(take(c.lam, members), matvec(take(c.M, members), qdd) - f)
 
     def rhs(self, members, t, y):
         n = self.n
+        if members is not None and len(members) == len(self.p):
+            members = None  # everyone, in order: no per-member copies
         q, w = y[:, :n], y[:, n:2 * n]
         qdd, f, motion = self.accelerations(members, t, q, w)
-        powers = self.module.powers(t, q, w, self.p[members])
-        p_in = powers[:, 0]
+        powers = self.module.powers(t, q, w, self._params(members))
+        dy = np.empty_like(y)
+        dy[:, :n] = w
+        dy[:, n:2 * n] = qdd
+        dy[:, 2 * n] = powers[:, 0]
+        dy[:, 2 * n + 1] = powers[:, 1]
         if motion is not None and self.config.prescribed.size:
             lam = self.constraint_forces(members, q, qdd, f)
             k = self.config.prescribed
-            p_in = p_in + np.sum(lam[:, k] * motion[:, 1, k], axis=1)
-        return np.concatenate([w, qdd, p_in[:, None], powers[:, 1:2]], axis=1)
+            dy[:, 2 * n] += np.sum(lam[:, k] * motion[:, 1, k], axis=1)
+        return dy
 
     def project(self, members, t, y):
         """Re-impose the constraints on positions and speeds, momentum-consistently:
         q_r = (TᵀMT)⁻¹TᵀM(q − U r), q = T q_r + U r (likewise for ω with ṙ)."""
         c, n = self.config, self.n
-        if not c.active.size:
+        if c.T is None:
             return y
-        p = self.p[members]
+        p = self._params(members)
         motion = self.module.constraint_motion(t, p)[:, :, c.active]
         G = self.module.constraint_matrix(p)[:, c.active, :]
         q, w = y[:, :n], y[:, n:2 * n]
-        r = np.where(c.has_angle[None, :], motion[:, 0], np.einsum("bij,bj->bi", G, q))
+        r = np.where(c.has_angle[None, :], motion[:, 0], matvec(G, q))
         out = y.copy()
         out[:, :n] = self._project(members, q, r)
         out[:, n:2 * n] = self._project(members, w, motion[:, 1])
@@ -143,11 +199,10 @@ class PythonSystem:
 
     def _project(self, members, values, target):
         c = self.config
-        U = c.U[members]
-        base = values - np.einsum("bij,bj->bi", U, target)
-        reduced = np.einsum("bij,bjk,bk->bi", c.reduce[members], c.M[members], base)
-        return np.einsum("bij,bj->bi", c.T[members], reduced) + np.einsum("bij,bj->bi", U,
-                                                                           target)
+        U = take(c.U, members)
+        base = values - matvec(U, target)
+        reduced = matvec(take(c.reduce, members), matvec(take(c.M, members), base))
+        return matvec(take(c.T, members), reduced) + matvec(U, target)
 
 
 def initial_state(system: PythonSystem) -> np.ndarray:
@@ -158,17 +213,19 @@ def initial_state(system: PythonSystem) -> np.ndarray:
     batch = len(system.p)
     given = mod.initial(system.p)
     phi0, w0 = given[:, 0], given[:, 1]
+    y = np.zeros((batch, 2 * n + 2))
+    if c.T is None:
+        y[:, :n], y[:, n:2 * n] = phi0, w0
+        return y
     motion = mod.constraint_motion(np.zeros(batch), system.p)[:, :, c.active]
     G = mod.constraint_matrix(system.p)[:, c.active, :]
     prescribed = np.array([kind == "prescribed" for kind in c.kinds], dtype=bool)
     # the angle of a prescribed speed starts at the node's own initial angle
     r = np.where(c.has_angle[None, :], motion[:, 0],
-                 np.where(prescribed[None, :], np.einsum("bij,bj->bi", G, phi0), 0.0))
-    y = np.zeros((batch, 2 * n + 2))
+                 np.where(prescribed[None, :], matvec(G, phi0), 0.0))
     for k, (values, mask, target, what) in enumerate((
             (phi0, mod.GIVEN_PHI, r, "angle"), (w0, mod.GIVEN_W, motion[:, 1], "speed"))):
-        full = (np.einsum("bij,bj->bi", c.T, values[:, c.survivors])
-                + np.einsum("bij,bj->bi", c.U, target))
+        full = matvec(c.T, values[:, c.survivors]) + matvec(c.U, target)
         _check_consistent(mod, values, full, mask, what)
         y[:, k * n:(k + 1) * n] = full
     return y
@@ -228,19 +285,23 @@ def _results(system: PythonSystem, trajectory, backend: str, batch: bool,
     mod, n = system.module, system.n
     y = trajectory.y  # (batch, rows, N)
     B, R, _ = y.shape
-    members = np.repeat(np.arange(B), R)
-    t = np.tile(trajectory.grid, B)
-    flat = y.reshape(B * R, -1)
-    q, w = flat[:, :n], flat[:, n:2 * n]
-    qdd, f, _ = system.accelerations(members, t, q, w)
-    lam_active = system.constraint_forces(members, q, qdd, f)
-    lam = np.zeros((B * R, mod.N_ROWS))
-    lam[:, system.config.active] = lam_active
-    p = system.p[members]
-    outputs = mod.outputs(t, q, w, lam, p).reshape(B, R, -1)
-    kinetic = 0.5 * np.einsum("bi,bij,bj->b", w, system.config.M[members], w)
-    energies = {"kinetic": kinetic.reshape(B, R),
-                "potential": mod.potential(q, p)[:, 0].reshape(B, R),
+    grid = trajectory.grid
+    outputs = np.empty((B, R, len(mod.OUTPUTS)))
+    kinetic = np.empty((B, R))
+    potential = np.empty((B, R))
+    for b in range(B):  # one member at a time: its rows share its matrices
+        q, w = y[b, :, :n], y[b, :, n:2 * n]
+        member = np.array([b])  # broadcasts over the rows
+        p = np.broadcast_to(system.p[b], (R, system.p.shape[1]))
+        qdd, f, _ = system.accelerations(member, grid, q, w, p)
+        lam = np.zeros((R, mod.N_ROWS))
+        if system.config.active.size:
+            lam[:, system.config.active] = system.constraint_forces(member, q, qdd, f)
+        outputs[b] = mod.outputs(grid, q, w, lam, p)
+        M = system.config.M[min(b, system.config.M.shape[0] - 1)]
+        kinetic[b] = 0.5 * np.einsum("ri,ij,rj->r", w, M, w)
+        potential[b] = mod.potential(q, p)[:, 0]
+    energies = {"kinetic": kinetic, "potential": potential,
                 "dissipated": y[:, :, 2 * n + 1], "input": y[:, :, 2 * n]}
     columns: dict[str, np.ndarray] = {}
     units: dict[str, str] = {}

@@ -134,7 +134,7 @@ CASES = [
      "parameter 'y' is used before it is declared (at "),
     ("function-used-as-a-value", "param x = sin\n", 1, 11, "'sin' is a function: write sin(…)"),
     ("node-quantity-in-a-parameter", "param x = a.speed\n", 1, 11,
-     "'a.speed' refers to a quantity of the simulation"),
+     "'a.speed' is a quantity of the simulation; a parameter or attribute may use only"),
     # dimensions
     ("stiffness-given-as-inertia", with_nodes("spring s a -- b k = 0.1 kg*m^2"), 4, 21,
      "'k' of spring 's' must be a torsional stiffness (N*m/rad), but '0.1 kg*m^2' is a "

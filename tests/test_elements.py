@@ -28,7 +28,8 @@ def full(write_model, body):
 
 
 def test_registry_has_every_v1_kind():
-    assert set(element_kinds()) >= {"spring", "damper", "shaft", "gear", "mesh", "coupling"}
+    assert set(element_kinds()) >= {"spring", "damper", "shaft", "gear", "mesh", "coupling",
+                                    "torque", "speed", "angle"}
     for kind in element_kinds().values():
         assert kind.summary and kind.keyword
 
@@ -120,8 +121,20 @@ def test_every_kind_assembles_in_a_model(write_model):
         "gear": "gear e a -- b ratio = 2",
         "mesh": "mesh e a -- b ra = r1, rb = r2, k = ka",
         "coupling": "coupling e a -- b",
+        "torque": "torque e a -- b = 2 N*m",
+        "speed": "speed e at a = 3 rad/s",
+        "angle": "angle e at a = 0.1 rad",
     }
     assert set(uses) == set(element_kinds()), "a registered kind has no use in this test"
     for kind, line in uses.items():
         model = ptmc.load(str(write_model(HEADER + line + "\n", name=f"{kind}.ptm")))
         assert model.matrices().M.shape[0] in (1, 2)
+
+
+def test_sources_contribute_forces_and_prescribed_rows(write_model):
+    model, m = full(write_model, "torque T a -- b = 2 N*m\nspeed S at a = 3 rad/s\n")
+    assert m.coordinates == ("b",)  # the prescribed node is eliminated (fixed for vibration)
+    asm = model.compilation.assembly
+    assert asm.forces == {0: -2, 1: 2}
+    (row,) = asm.constraints
+    assert row.prescribed and row.speed == 3 and row.accel == 0 and row.angle is None
