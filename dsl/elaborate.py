@@ -274,17 +274,26 @@ class _Elaborator:
                                or f" (kinds: {', '.join(_element_kinds())})"))
             return None
         owner = f"{decl.kind.name} '{decl.name.name}'"
+        if len(decl.ports) != len(kind.port_names):
+            joined = " -- ".join(kind.port_names)
+            self.sink.error(decl.ports[min(len(decl.ports), len(kind.port_names)) - 1].span,
+                            f"{owner} joins {len(kind.port_names)} nodes: '{joined}', "
+                            f"not {len(decl.ports)}")
+            return None
         ports = tuple(self._port(p, owner) for p in decl.ports)
         values, spans = self._attributes(decl.attrs, kind.attributes, owner, decl.name.span)
         if any(p is False for p in ports) or len(values) != len(kind.attributes):
             return None
-        a, b = decl.ports
-        if a.name == b.name:
-            self.sink.error(b.span, f"both ends of {owner} are '{a.name}'")
-            return None
+        seen: dict[str, ast.Ident] = {}
+        for ident in decl.ports:
+            if ident.name in seen and ident.name != GROUND:
+                which = "both ends" if len(decl.ports) == 2 else "two ports"
+                self.sink.error(ident.span, f"{which} of {owner} are '{ident.name}'")
+                return None
+            seen[ident.name] = ident
         if None in ports and not kind.allow_ground:
-            self.sink.error((a if ports[0] is None else b).span,
-                            f"a {decl.kind.name} cannot connect to ground")
+            bad = decl.ports[ports.index(None)]
+            self.sink.error(bad.span, f"a {decl.kind.name} cannot connect to ground")
             return None
         try:
             numeric = {k: evaluate(v, self.values) for k, v in values.items()}

@@ -121,9 +121,9 @@ class _Builder(Transformer):
     @v_args(meta=True)
     def element_decl(self, meta, children):
         rest, attrs, doc = self._split(children)
-        kind, name, a, _dashes, b = rest
+        kind, name, *ports = [t for t in rest if t.type == "NAME"]
         return ast.ElementDecl(self._ident(kind), self._ident(name),
-                               (self._ident(a), self._ident(b)), attrs, doc, self._span(meta))
+                               tuple(map(self._ident, ports)), attrs, doc, self._span(meta))
 
     @v_args(meta=True)
     def state_decl(self, meta, children):

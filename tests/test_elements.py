@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import sympy as sp
 
 import ptmc
@@ -124,6 +125,7 @@ def test_every_kind_assembles_in_a_model(write_model):
         "torque": "torque e a -- b = 2 N*m",
         "speed": "speed e at a = 3 rad/s",
         "angle": "angle e at a = 0.1 rad",
+        "planetary": "inertia z J = 1 kg*m^2\nplanetary e a -- b -- z zs = 20, zr = 60",
     }
     assert set(uses) == set(element_kinds()), "a registered kind has no use in this test"
     for kind, line in uses.items():
@@ -138,3 +140,37 @@ def test_sources_contribute_forces_and_prescribed_rows(write_model):
     assert asm.forces == {0: -2, 1: 2}
     (row,) = asm.constraints
     assert row.prescribed and row.speed == 3 and row.accel == 0 and row.angle is None
+
+
+PLANETARY = """
+inertia sun J = 0.01 kg*m^2
+inertia carrier J = 0.05 kg*m^2
+inertia ring J = 0.03 kg*m^2
+planetary P sun -- carrier -- ring zs = 30, zr = 70, Jc = 0.02 kg*m^2
+coupling brake ring -- ground
+coupling clutch sun -- carrier
+state first: lock brake
+state direct: lock clutch
+state free: open brake, clutch
+"""
+
+
+def test_planetary_willis_constraint_per_state(write_model):
+    model = ptmc.load(str(write_model(PLANETARY)))
+    sun, carrier = sp.symbols("sun carrier")
+    first = model.matrices("first")
+    assert first.coordinates == ("sun",)
+    assert first.eliminated == {"carrier": 3 * sun / 10, "ring": 0}  # 1 + ρ = 10/3
+    assert first.M == sp.Matrix([[sp.Rational(1, 100) + sp.Rational(7, 100) * sp.Rational(9, 100)]])
+    direct = model.matrices("direct")
+    assert direct.eliminated == {"carrier": sun, "ring": sun}  # locked: turns as a block
+    assert direct.M == sp.Matrix([[sp.Rational(11, 100)]])
+    free = model.matrices("free")
+    assert free.coordinates == ("sun", "carrier")
+    assert sp.simplify(free.eliminated["ring"] - (10 * carrier - 3 * sun) / 7) == 0
+
+
+def test_planetary_needs_three_ports(write_model):
+    text = "inertia a J = 1 kg*m^2\ninertia b J = 1 kg*m^2\nplanetary P a -- b zs = 30, zr = 70\n"
+    with pytest.raises(ptmc.ModelError, match="joins 3 nodes: 'sun -- carrier -- ring', not 2"):
+        ptmc.load(str(write_model(text)))

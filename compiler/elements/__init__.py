@@ -5,7 +5,16 @@ subclass of :class:`~ptmc.compiler.elements.base.ElementKind` decorated with ``@
 its import in this file, and a test.
 """
 
-from . import coupling, damper, gear, mesh, shaft, sources, spring  # noqa: F401  (registration)
+from . import (  # noqa: F401  (registration)
+    coupling,
+    damper,
+    gear,
+    mesh,
+    planetary,
+    shaft,
+    sources,
+    spring,
+)
 from .base import (
     AttributeSpec,
     ConstraintRow,

@@ -89,6 +89,7 @@ class ElementKind(ABC):
     lockable: ClassVar[bool] = False
     allow_ground: ClassVar[bool] = True
     is_source: ClassVar[bool] = False  # declared with a source statement: KIND NAME at N = v
+    port_names: ClassVar[tuple[str, ...]] = ("a", "b")  # what the ports are, in order
 
     @abstractmethod
     def contribute(self, element: Element) -> Contribution:
