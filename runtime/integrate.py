@@ -9,8 +9,10 @@ Members advance together, one step attempt per iteration, but every member has i
 step size and error test, so a member of a batch follows exactly the steps it would take
 alone. Each member stops exactly at its *stops* (times where the equations change:
 discontinuities of the sources, the end); at a stop other than the end, ``on_stop`` may
-replace the state before integration continues. ``runtime/c/ptmc_runtime.c`` implements
-the same algorithm for one member.
+replace the state before integration continues. The stages of a step that ends at a stop
+are evaluated at times below it (clamped to the stop's left neighbour), so a source that
+jumps at the stop does not leak into the step before it. ``runtime/c/ptmc_integrate.c``
+implements the same algorithm for one member.
 """
 
 from __future__ import annotations
@@ -119,13 +121,16 @@ def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
         h_i = np.where(hits, t_target - t_i, h_i)
         if np.any(h_i <= 1e-14 * scale_t):
             raise IntegrationError(f"step size underflow at t = {float(t_i[h_i.argmin()]):.17g}")
+        # a step that ends at a stop sees the equations just before it
+        t_limit = np.where(hits & (t_target == t_stop), np.nextafter(t_stop, -np.inf), np.inf)
         if rk4:
-            y_new, f_new = _rk4_step(rhs, idx, t_i, y_i, f_i, h_i)
+            y_new, f_new = _rk4_step(rhs, idx, t_i, y_i, f_i, h_i, t_limit)
             evaluations[idx] += 4
             accept = np.ones(len(idx), dtype=bool)
             dense = None
         else:
-            y_new, f_new, err, dense = _dopri_step(rhs, idx, t_i, y_i, f_i, h_i, options)
+            y_new, f_new, err, dense = _dopri_step(rhs, idx, t_i, y_i, f_i, h_i, options,
+                                                   t_limit)
             evaluations[idx] += 6
             accept = err <= 1.0
             fac = np.clip(SAFETY * np.where(err > 0, err, 1e-10) ** -0.2, FAC_MIN, FAC_MAX)
@@ -215,13 +220,13 @@ def _initial_step(rhs, members, t, y, f, span, options):
     return np.minimum(np.minimum(100 * h0, h1), span)
 
 
-def _dopri_step(rhs, idx, t, y, f, h, options):
+def _dopri_step(rhs, idx, t, y, f, h, options, t_limit):
     hh = h[:, None]
     k = np.empty((7, *y.shape))
     k[0] = f
     for s in range(1, 7):
         ys = y + hh * np.tensordot(A[s], k[:s], axes=1)
-        k[s] = rhs(idx, t + C[s] * h, ys)
+        k[s] = rhs(idx, np.minimum(t + C[s] * h, t_limit), ys)
     y_new = y + hh * np.tensordot(A[6], k[:6], axes=1)
     err_vec = hh * np.tensordot(E, k, axes=1)
     scale = options.atol + options.rtol * np.maximum(np.abs(y), np.abs(y_new))
@@ -232,11 +237,11 @@ def _dopri_step(rhs, idx, t, y, f, h, options):
     return y_new, k[6], err, dense
 
 
-def _rk4_step(rhs, idx, t, y, f, h):
+def _rk4_step(rhs, idx, t, y, f, h, t_limit):
     hh = h[:, None]
     k1 = f
-    k2 = rhs(idx, t + h / 2, y + hh / 2 * k1)
-    k3 = rhs(idx, t + h / 2, y + hh / 2 * k2)
-    k4 = rhs(idx, t + h, y + hh * k3)
+    k2 = rhs(idx, np.minimum(t + h / 2, t_limit), y + hh / 2 * k1)
+    k3 = rhs(idx, np.minimum(t + h / 2, t_limit), y + hh / 2 * k2)
+    k4 = rhs(idx, np.minimum(t + h, t_limit), y + hh * k3)
     y_new = y + hh / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return y_new, rhs(idx, t + h, y_new)
+    return y_new, rhs(idx, np.minimum(t + h, t_limit), y_new)

@@ -1,0 +1,305 @@
+/* ==== ptmc runtime, part 2 (runtime/c/ptmc_integrate.c): the integrators ====
+ *
+ * runtime/integrate.py for one parameter set: Dormand-Prince 5(4) with Hairer's error
+ * norm, step-size control, starting step and dense output, and fixed-step RK4 that lands
+ * on the output times; both stop exactly at the stops, where the state is projected.
+ */
+
+/* Dormand-Prince 5(4) tableau (Hairer, Norsett & Wanner, Solving ODE I, table 5.2). */
+static const double ptmc_dp_c[7] = {0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0, 1.0};
+static const double ptmc_dp_a[7][6] = {
+    {0.0},
+    {1.0 / 5.0},
+    {3.0 / 40.0, 9.0 / 40.0},
+    {44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0},
+    {19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0},
+    {9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0},
+    {35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0},
+};
+static const double ptmc_dp_e[7] = {71.0 / 57600.0, 0.0, -71.0 / 16695.0, 71.0 / 1920.0,
+                                    -17253.0 / 339200.0, 22.0 / 525.0, -1.0 / 40.0};
+static const double ptmc_dp_d[7] = {-12715105075.0 / 11282082432.0, 0.0,
+                                    87487479700.0 / 32700410799.0,
+                                    -10690763975.0 / 1880347072.0,
+                                    701980252875.0 / 199316789632.0,
+                                    -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0};
+#define PTMC_SAFETY 0.9
+#define PTMC_FAC_MIN 0.2
+#define PTMC_FAC_MAX 10.0
+
+typedef struct {
+    int method;
+    double rtol, atol, dt;
+    long max_steps;
+} ptmc_settings;
+
+/* The integrator's vectors, allocated once per run (no allocation inside the step loop). */
+typedef struct {
+    double y[PTMC_NY], f[PTMC_NY], y_new[PTMC_NY], stage[PTMC_NY], scale[PTMC_NY];
+    double k[7][PTMC_NY];
+    double dense[5][PTMC_NY];
+    double row_state[PTMC_NY];
+} ptmc_work;
+
+/* The output of one run: rows on the grid, step statistics. */
+typedef struct {
+    const double *grid;
+    long n_grid, next;   /* next: the first grid row not yet written */
+    double *data;        /* n_grid x PTMC_NC */
+    long steps, rejected, evaluations;
+} ptmc_output;
+
+/* numpy.minimum and numpy.maximum: a NaN in either argument gives NaN. */
+static double ptmc_minimum(double a, double b)
+{
+    return (a != a || b != b) ? a + b : (a < b ? a : b);
+}
+
+static double ptmc_maximum(double a, double b)
+{
+    return (a != a || b != b) ? a + b : (a > b ? a : b);
+}
+
+/* Sum as numpy's pairwise summation does, so that error norms agree to the last bit. */
+static double ptmc_pairwise_sum(const double *a, long n)
+{
+    long i, j;
+    if (n < 8) {
+        double sum = 0.0;
+        for (i = 0; i < n; ++i)
+            sum += a[i];
+        return sum;
+    }
+    if (n <= 128) {
+        double r[8], sum;
+        for (j = 0; j < 8; ++j)
+            r[j] = a[j];
+        for (i = 8; i < n - (n % 8); i += 8)
+            for (j = 0; j < 8; ++j)
+                r[j] += a[i + j];
+        sum = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]));
+        for (; i < n; ++i)
+            sum += a[i];
+        return sum;
+    } else {
+        long half = n / 2;
+        half -= half % 8;
+        return ptmc_pairwise_sum(a, half) + ptmc_pairwise_sum(a + half, n - half);
+    }
+}
+
+/* sqrt(mean((x / scale)^2)): Hairer's error norm. */
+static double ptmc_norm(const double *x, const double *scale, double *squares)
+{
+    int i;
+    for (i = 0; i < PTMC_NY; ++i) {
+        double v = x[i] / scale[i];
+        squares[i] = v * v;
+    }
+    return sqrt(ptmc_pairwise_sum(squares, PTMC_NY) / PTMC_NY);
+}
+
+/* out = y + h * sum_j coef[j] k[j] over the nonzero coefficients, in order. */
+static void ptmc_combine(const double *y, double h, const double *coef, int count,
+                         double (*k)[PTMC_NY], double *out)
+{
+    int i, j;
+    for (i = 0; i < PTMC_NY; ++i) {
+        double acc = 0.0;
+        for (j = 0; j < count; ++j)
+            if (coef[j] != 0.0)
+                acc += coef[j] * k[j][i];
+        out[i] = y[i] + h * acc;
+    }
+}
+
+/* Hairer's starting step size (Solving ODE I, II.4). */
+static double ptmc_initial_step(ptmc_model_system *s, ptmc_work *w, double t, double span,
+                                const ptmc_settings *o)
+{
+    double d0, d1, d2, h0, h1, top, *f1 = w->k[1], *squares = w->k[2];
+    int i;
+    for (i = 0; i < PTMC_NY; ++i)
+        w->scale[i] = o->atol + o->rtol * fabs(w->y[i]);
+    d0 = ptmc_norm(w->y, w->scale, squares);
+    d1 = ptmc_norm(w->f, w->scale, squares);
+    h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / (d1 > 0 ? d1 : 1.0);
+    h0 = ptmc_minimum(h0, span);
+    for (i = 0; i < PTMC_NY; ++i)
+        w->stage[i] = w->y[i] + h0 * w->f[i];
+    ptmc_model_rhs(s, t + h0, w->stage, f1);
+    for (i = 0; i < PTMC_NY; ++i)
+        w->stage[i] = f1[i] - w->f[i];
+    d2 = ptmc_norm(w->stage, w->scale, squares) / h0;
+    top = ptmc_maximum(d1, d2);
+    h1 = top <= 1e-15 ? ptmc_maximum(1e-6, h0 * 1e-3) : pow(0.01 / (top > 0 ? top : 1.0), 0.2);
+    return ptmc_minimum(ptmc_minimum(100 * h0, h1), span);
+}
+
+/* One Dormand-Prince step from (t, y, f = k[0]): y_new, k[6] = f(y_new) and the dense
+ * output coefficients; returns the error norm. Stage times are clamped to t_limit, the
+ * left neighbour of a stop that the step ends at (+inf otherwise), so that a source that
+ * jumps at the stop does not leak into this step. */
+static double ptmc_dopri_step(ptmc_model_system *s, ptmc_work *w, double t, double h,
+                              double t_limit, const ptmc_settings *o)
+{
+    int i, stage;
+    double *err = w->stage;
+    memcpy(w->k[0], w->f, sizeof w->f);
+    for (stage = 1; stage < 7; ++stage) {
+        ptmc_combine(w->y, h, ptmc_dp_a[stage], stage, w->k, w->stage);
+        ptmc_model_rhs(s, ptmc_minimum(t + ptmc_dp_c[stage] * h, t_limit), w->stage,
+                       w->k[stage]);
+    }
+    ptmc_combine(w->y, h, ptmc_dp_a[6], 6, w->k, w->y_new);
+    for (i = 0; i < PTMC_NY; ++i) {
+        double acc = 0.0;
+        int j;
+        for (j = 0; j < 7; ++j)
+            if (ptmc_dp_e[j] != 0.0)
+                acc += ptmc_dp_e[j] * w->k[j][i];
+        err[i] = h * acc;
+        w->scale[i] = o->atol + o->rtol * ptmc_maximum(fabs(w->y[i]), fabs(w->y_new[i]));
+    }
+    for (i = 0; i < PTMC_NY; ++i) {
+        double ydiff = w->y_new[i] - w->y[i], bspl = h * w->k[0][i] - ydiff, acc = 0.0;
+        int j;
+        for (j = 0; j < 7; ++j)
+            if (ptmc_dp_d[j] != 0.0)
+                acc += ptmc_dp_d[j] * w->k[j][i];
+        w->dense[0][i] = w->y[i];
+        w->dense[1][i] = ydiff;
+        w->dense[2][i] = bspl;
+        w->dense[3][i] = ydiff - h * w->k[6][i] - bspl;
+        w->dense[4][i] = h * acc;
+    }
+    return ptmc_norm(err, w->scale, w->row_state);
+}
+
+/* One classical RK4 step: y_new and k[6] = f(t + h, y_new). */
+static void ptmc_rk4_step(ptmc_model_system *s, ptmc_work *w, double t, double h,
+                          double t_limit)
+{
+    int i;
+    double *k1 = w->f, *k2 = w->k[1], *k3 = w->k[2], *k4 = w->k[3];
+    for (i = 0; i < PTMC_NY; ++i)
+        w->stage[i] = w->y[i] + h / 2 * k1[i];
+    ptmc_model_rhs(s, ptmc_minimum(t + h / 2, t_limit), w->stage, k2);
+    for (i = 0; i < PTMC_NY; ++i)
+        w->stage[i] = w->y[i] + h / 2 * k2[i];
+    ptmc_model_rhs(s, ptmc_minimum(t + h / 2, t_limit), w->stage, k3);
+    for (i = 0; i < PTMC_NY; ++i)
+        w->stage[i] = w->y[i] + h * k3[i];
+    ptmc_model_rhs(s, ptmc_minimum(t + h, t_limit), w->stage, k4);
+    for (i = 0; i < PTMC_NY; ++i)
+        w->y_new[i] = w->y[i] + h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+    ptmc_model_rhs(s, ptmc_minimum(t + h, t_limit), w->y_new, w->k[6]);
+}
+
+/* Rows for grid times equal to t (to rounding), from the state y at t. */
+static void ptmc_fill_at(ptmc_model_system *s, ptmc_output *out, double t, const double *y)
+{
+    double tol = 1e-12 * (fabs(t) > 1.0 ? fabs(t) : 1.0);
+    while (out->next < out->n_grid && fabs(out->grid[out->next] - t) <= tol) {
+        ptmc_model_outputs(s, out->grid[out->next], y, out->data + out->next * PTMC_NC);
+        out->next += 1;
+    }
+}
+
+/* Rows for grid times strictly inside (t0, t1), from the continuous extension. */
+static void ptmc_fill_dense(ptmc_model_system *s, ptmc_work *w, ptmc_output *out, double t0,
+                            double h, double t1)
+{
+    double tol = 1e-12 * (fabs(t1) > 1.0 ? fabs(t1) : 1.0);
+    int i;
+    while (out->next < out->n_grid && out->grid[out->next] < t1 - tol) {
+        double theta = (out->grid[out->next] - t0) / h;
+        for (i = 0; i < PTMC_NY; ++i)
+            w->row_state[i] = w->dense[0][i] + theta * (w->dense[1][i] + (1 - theta) * (
+                w->dense[2][i] + theta * (w->dense[3][i] + (1 - theta) * w->dense[4][i])));
+        ptmc_model_outputs(s, out->grid[out->next], w->row_state,
+                           out->data + out->next * PTMC_NC);
+        out->next += 1;
+    }
+}
+
+/*
+ * Integrate from t = grid[0] to the last stop, stopping exactly at every stop (times where
+ * the equations change); at a stop before the end the state is projected back onto the
+ * constraints. w->y holds the initial state on entry.
+ */
+static int ptmc_integrate(ptmc_model_system *s, ptmc_work *w, ptmc_output *out,
+                          const double *stops, int n_stops, const ptmc_settings *o,
+                          char *message, size_t size)
+{
+    double t = out->grid[0], h, t_end = stops[n_stops - 1];
+    double scale_t = fabs(t_end) > 1.0 ? fabs(t_end) : 1.0;
+    int stop_k = 0, done = 0, just_rejected = 0, rk4 = o->method == PTMC_RK4;
+
+    ptmc_model_rhs(s, t, w->y, w->f);
+    out->evaluations += 1;
+    ptmc_fill_at(s, out, t, w->y);
+    if (rk4) {
+        h = o->dt;
+    } else {
+        h = ptmc_initial_step(s, w, t, stops[0] - t, o);
+        out->evaluations += 1;
+    }
+    while (!done) {
+        double t_stop = stops[stop_k], t_target = t_stop, t_limit = HUGE_VAL, h_i, t_new;
+        int hits, accept = 1;
+        if (out->steps + out->rejected > o->max_steps)
+            return ptmc_fail(message, size, PTMC_ERROR_TOO_MANY_STEPS, "more than %ld steps",
+                             o->max_steps);
+        if (rk4 && out->next < out->n_grid && out->grid[out->next] > t
+            && out->grid[out->next] < t_target)
+            t_target = out->grid[out->next];   /* rk4 lands on the output times too */
+        h_i = ptmc_minimum(h, t_target - t);
+        /* a step that would leave a sliver before the target goes all the way to it */
+        hits = (t_target - t) - h_i <= 1e-8 * h_i;
+        if (hits)
+            h_i = t_target - t;
+        if (h_i <= 1e-14 * scale_t)
+            return ptmc_fail(message, size, PTMC_ERROR_STEP_UNDERFLOW,
+                             "step size underflow at t = %.17g", t);
+        if (hits && t_target == t_stop)
+            t_limit = nextafter(t_stop, -HUGE_VAL);   /* see the equations before the stop */
+        if (rk4) {
+            ptmc_rk4_step(s, w, t, h_i, t_limit);
+            out->evaluations += 4;
+        } else {
+            double err = ptmc_dopri_step(s, w, t, h_i, t_limit, o), fac;
+            out->evaluations += 6;
+            accept = err <= 1.0;
+            fac = PTMC_SAFETY * pow(err > 0 ? err : 1e-10, -0.2);
+            fac = ptmc_minimum(ptmc_maximum(fac, PTMC_FAC_MIN), PTMC_FAC_MAX);
+            if (accept && just_rejected)
+                fac = ptmc_minimum(fac, 1.0);   /* no growth right after a rejection */
+            h = h_i * fac;
+            just_rejected = !accept;
+        }
+        if (!accept) {
+            out->rejected += 1;
+            continue;
+        }
+        t_new = hits ? t_target : t + h_i;
+        if (!rk4)
+            ptmc_fill_dense(s, w, out, t, h_i, t_new);
+        t = t_new;
+        memcpy(w->y, w->y_new, sizeof w->y);
+        memcpy(w->f, w->k[6], sizeof w->f);
+        out->steps += 1;
+        if (hits && t_target == t_stop) {
+            if (stop_k == n_stops - 1) {
+                done = 1;
+            } else {
+                ptmc_model_project(s, t, w->y);
+                ptmc_model_rhs(s, t, w->y, w->f);
+                out->evaluations += 1;
+                stop_k += 1;
+            }
+        }
+        ptmc_fill_at(s, out, t, w->y);
+    }
+    return PTMC_OK;
+}

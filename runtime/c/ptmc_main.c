@@ -1,0 +1,202 @@
+/* ==== standalone program (runtime/c/ptmc_main.c): CSV on stdout ====
+ *
+ * Compiled unless PTMC_NO_MAIN is defined. The CSV is that of ptmc's Results.to_csv():
+ * header "time", then NODE.phi,NODE.w per node, then the outputs (optionally the
+ * energies), SI units, numbers that read back to the same doubles.
+ */
+#ifndef PTMC_NO_MAIN
+
+static void ptmc_usage(FILE *to, const char *program)
+{
+    int k;
+    fprintf(to, "usage: %s --t-end T [--dt-out H] [--method dopri5|rk4] [--rtol R] "
+            "[--atol A]\n          [--dt H] [--state NAME] [-p NAME=VALUE]... [--energies]\n"
+            "Simulate model %s from t = 0 to T [s] and write CSV to stdout (SI units).\n"
+            "  --dt-out H   output interval [s] (default: T/500)\n"
+            "  --method M   dopri5 (adaptive, default) or rk4 (fixed step --dt)\n"
+            "  --rtol R     relative tolerance (default 1e-6)\n"
+            "  --atol A     absolute tolerance (default 1e-9)\n"
+            "  --state S    gear state at t = 0 (default: %s)\n"
+            "  -p NAME=V    parameter value in SI units (repeatable)\n"
+            "  --energies   add the energy columns\n", program, model_name, model_states[0]);
+    fprintf(to, "states:");
+    for (k = 0; k < PTMC_NS; ++k)
+        fprintf(to, " %s", model_states[k]);
+    fprintf(to, "\nparameters:");
+    for (k = 0; k < PTMC_NP; ++k)
+        fprintf(to, " %s [%s]", model_parameters[k], model_parameter_units[k]);
+    fprintf(to, "\n");
+}
+
+/* A number in full: the shortest of %.15g, %.16g, %.17g that reads back exactly. */
+static void ptmc_print_number(double x)
+{
+    char text[40];
+    int digits;
+    x = x + 0.0;   /* no "-0.0", as Results.to_csv() */
+    if (x != x) {
+        fputs("nan", stdout);
+        return;
+    }
+    for (digits = 15; digits < 17; ++digits) {
+        snprintf(text, sizeof text, "%.*g", digits, x);
+        if (strtod(text, NULL) == x)
+            break;
+    }
+    snprintf(text, sizeof text, "%.*g", digits, x);
+    if (strpbrk(text, ".eni") == NULL)
+        strcat(text, ".0");   /* 2.0, as Python writes it */
+    fputs(text, stdout);
+}
+
+static int ptmc_number_argument(const char *text, double *value)
+{
+    char *end;
+    *value = strtod(text, &end);
+    return end != text && *end == '\0' && isfinite(*value);
+}
+
+static void ptmc_write_csv(const ptmc_model_result *r, int energies)
+{
+    static const char *const energy_names[4] = {"kinetic", "potential", "dissipated", "input"};
+    long row;
+    int i, k;
+    fputs("time", stdout);
+    for (i = 0; i < PTMC_N; ++i)
+        printf(",%s.phi,%s.w", model_coordinates[i], model_coordinates[i]);
+    for (k = 0; k < PTMC_NO; ++k)
+        printf(",%s", model_outputs_names[k]);
+    for (k = 0; energies && k < 4; ++k)
+        printf(",energy.%s", energy_names[k]);
+    fputs("\n", stdout);
+    for (row = 0; row < r->rows; ++row) {
+        const double *v = r->data + row * r->columns;
+        ptmc_print_number(v[0]);
+        for (i = 0; i < PTMC_N; ++i) {
+            putchar(',');
+            ptmc_print_number(v[1 + i]);
+            putchar(',');
+            ptmc_print_number(v[1 + PTMC_N + i]);
+        }
+        for (k = 0; k < PTMC_NO + (energies ? 4 : 0); ++k) {
+            putchar(',');
+            ptmc_print_number(v[1 + 2 * PTMC_N + k]);
+        }
+        putchar('\n');
+    }
+}
+
+/* -p NAME=VALUE: set parameter NAME; returns 0 (with a message on stderr) when it cannot. */
+static int ptmc_set_parameter(const char *program, const char *item, double *p, int *fixed)
+{
+    const char *equal = strchr(item, '=');
+    double value;
+    int k;
+    size_t length = equal != NULL ? (size_t)(equal - item) : 0;
+    if (equal == NULL || length == 0) {
+        fprintf(stderr, "%s: error: -p expects NAME=VALUE, got '%s'\n", program, item);
+        return 0;
+    }
+    for (k = 0; k < PTMC_NP; ++k)
+        if (strlen(model_parameters[k]) == length && strncmp(model_parameters[k], item, length) == 0)
+            break;
+    if (k == PTMC_NP) {
+        fprintf(stderr, "%s: error: the model has no parameter '%.*s'\n", program, (int)length,
+                item);
+        return 0;
+    }
+    if (!ptmc_number_argument(equal + 1, &value)) {
+        fprintf(stderr, "%s: error: parameter '%s': expected a finite SI number, got '%s'\n",
+                program, model_parameters[k], equal + 1);
+        return 0;
+    }
+    p[k] = value;
+    fixed[k] = 1;
+    return 1;
+}
+
+int main(int argc, char **argv)
+{
+    double p[PTMC_DIM(PTMC_NP)], t_end = 0.0, dt_out = 0.0, rtol = 1e-6, atol = 1e-9, dt = 0.0;
+    int fixed[PTMC_DIM(PTMC_NP)], method = PTMC_DOPRI5, state = 0, energies = 0, k, status;
+    const char *program = argc > 0 ? argv[0] : "model";
+    ptmc_model_result *r = NULL;
+
+    for (k = 0; k < PTMC_NP; ++k) {
+        p[k] = model_defaults[k];
+        fixed[k] = 0;
+    }
+    for (k = 1; k < argc; ++k) {
+        const char *option = argv[k], *value = k + 1 < argc ? argv[k + 1] : NULL;
+        double *number = NULL;
+        if (strcmp(option, "--help") == 0 || strcmp(option, "-h") == 0) {
+            ptmc_usage(stdout, program);
+            return 0;
+        }
+        if (strcmp(option, "--energies") == 0) {
+            energies = 1;
+            continue;
+        }
+        if (value == NULL) {
+            fprintf(stderr, "%s: error: %s needs a value (see --help)\n", program, option);
+            return 2;
+        }
+        ++k;
+        if (strcmp(option, "--t-end") == 0) number = &t_end;
+        else if (strcmp(option, "--dt-out") == 0) number = &dt_out;
+        else if (strcmp(option, "--rtol") == 0) number = &rtol;
+        else if (strcmp(option, "--atol") == 0) number = &atol;
+        else if (strcmp(option, "--dt") == 0) number = &dt;
+        else if (strcmp(option, "--method") == 0) {
+            if (strcmp(value, "dopri5") == 0) method = PTMC_DOPRI5;
+            else if (strcmp(value, "rk4") == 0) method = PTMC_RK4;
+            else {
+                fprintf(stderr, "%s: error: unknown method '%s' (dopri5 or rk4)\n", program,
+                        value);
+                return 2;
+            }
+        } else if (strcmp(option, "--state") == 0) {
+            for (state = 0; state < PTMC_NS && strcmp(model_states[state], value) != 0;)
+                ++state;
+            if (state == PTMC_NS) {
+                fprintf(stderr, "%s: error: no state '%s' (see --help)\n", program, value);
+                return 2;
+            }
+        } else if (strcmp(option, "-p") == 0 || strcmp(option, "--param") == 0) {
+            if (!ptmc_set_parameter(program, value, p, fixed))
+                return 2;
+        } else {
+            fprintf(stderr, "%s: error: unknown option '%s' (see --help)\n", program, option);
+            return 2;
+        }
+        if (number != NULL && !ptmc_number_argument(value, number)) {
+            fprintf(stderr, "%s: error: %s expects a number, got '%s'\n", program, option, value);
+            return 2;
+        }
+    }
+    if (!(t_end > 0)) {
+        fprintf(stderr, "%s: error: --t-end T (T > 0) is required (see --help)\n", program);
+        return 2;
+    }
+    if (method == PTMC_RK4 && !(dt > 0)) {
+        fprintf(stderr, "%s: error: the rk4 method needs a step: --dt\n", program);
+        return 2;
+    }
+    ptmc_model_derive(p, fixed);
+    status = ptmc_model_simulate(p, t_end, dt_out, method, rtol, atol, dt, state, 0, &r);
+    if (status != PTMC_OK) {
+        fprintf(stderr, "%s: error: simulation failed: %s\n", program,
+                r != NULL ? r->message : "out of memory");
+        ptmc_model_free_result(r);
+        return 1;
+    }
+    ptmc_write_csv(r, energies);
+    ptmc_model_free_result(r);
+    if (fflush(stdout) != 0 || ferror(stdout)) {
+        fprintf(stderr, "%s: error: cannot write the results\n", program);
+        return 1;
+    }
+    return 0;
+}
+
+#endif /* PTMC_NO_MAIN */

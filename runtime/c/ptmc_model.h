@@ -1,0 +1,132 @@
+/*
+ * Public interface of the model (from ptmc's template runtime/c/ptmc_model.h).
+ *
+ * Conventions: SI units (rad, rad/s, N*m, J, s). The state of one simulation is
+ * y = [q (n angles), w (n speeds), W_in (work of the sources), E_diss (dissipated
+ * energy)], n = the number of nodes (full coordinates). Parameters are a vector of
+ * n_parameters SI values in the model's order (ptmc_model_info()->parameters); those
+ * defined from others are recomputed by ptmc_model_derive().
+ *
+ * A result row holds, in this order: time, q (n), w (n), the outputs (every element's
+ * torque, then the probes), then the energies kinetic, potential, dissipated, input.
+ *
+ * Everything is re-entrant: there is no mutable global state. A system object (and a
+ * result) belongs to its caller; use one system per thread.
+ */
+#ifndef PTMC_MODEL_H
+#define PTMC_MODEL_H
+
+#include <stddef.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* @MODEL_MACROS@ */
+
+#ifndef PTMC_STATUS_CODES
+#define PTMC_STATUS_CODES
+/* Status codes, shared by every ptmc model. */
+#define PTMC_OK 0
+#define PTMC_ERROR_ARGUMENT 1         /* a bad argument (t_end, dt_out, method, state) */
+#define PTMC_ERROR_MEMORY 2           /* out of memory */
+#define PTMC_ERROR_DEGENERATE 3       /* the constraints are degenerate */
+#define PTMC_ERROR_SINGULAR_MASS 4    /* a massless node is not removed by a constraint */
+#define PTMC_ERROR_INCONSISTENT 5     /* initial conditions contradict the constraints */
+#define PTMC_ERROR_STEP_UNDERFLOW 6   /* the step size became too small */
+#define PTMC_ERROR_TOO_MANY_STEPS 7   /* more steps than max_steps */
+
+/* Integration methods. */
+#define PTMC_DOPRI5 0                 /* adaptive Dormand-Prince 5(4), dense output */
+#define PTMC_RK4 1                    /* classical Runge-Kutta with fixed step dt */
+
+#define PTMC_MESSAGE_SIZE 512
+#endif
+
+/* The result of ptmc_model_simulate(); release it with ptmc_model_free_result(). */
+typedef struct ptmc_model_result {
+    int status;                        /* PTMC_OK or an error code */
+    char message[PTMC_MESSAGE_SIZE];   /* why, when status != PTMC_OK */
+    long rows;                         /* output rows: the time grid */
+    int columns;                       /* 1 + 2n + n_outputs + 4 */
+    double *data;                      /* rows x columns, row-major (see above) */
+    long steps;                        /* accepted steps */
+    long rejected;                     /* rejected steps (dopri5) */
+    long evaluations;                  /* right-hand side evaluations */
+} ptmc_model_result;
+
+/* Static description of the model: names, units, defaults. */
+typedef struct ptmc_model_model_info {
+    const char *model;                   /* model name */
+    const char *description;             /* "" when the model has none */
+    const char *generator;               /* ptmc generator version */
+    int n_coordinates;                   /* n: nodes, in coordinate order */
+    int n_parameters;
+    int n_outputs;
+    int n_rows;                          /* constraint rows */
+    int n_states;                        /* gear states; the first is the default */
+    int n_columns;                       /* columns of a result row */
+    const char *const *coordinates;      /* n_coordinates node names */
+    const char *const *parameters;       /* n_parameters names */
+    const char *const *parameter_units;  /* their SI units */
+    const double *defaults;              /* their default SI values */
+    const char *const *outputs;          /* n_outputs names: ELEMENT.tau, then probes */
+    const char *const *output_units;
+    const char *const *states;           /* n_states names */
+} ptmc_model_model_info;
+
+/* One configured system: the model at one parameter set in one gear state. */
+typedef struct ptmc_model_system ptmc_model_system;
+
+/* The model's names, units and defaults. */
+const ptmc_model_model_info *ptmc_model_info(void);
+
+/* Recompute, in declaration order, the parameters defined from others, except those with
+ * fixed[k] != 0 (fixed may be NULL: none fixed). */
+void ptmc_model_derive(double *p, const int *fixed);
+
+/*
+ * Simulate from t = 0 to t_end [s] with parameters p in gear state `state` (an index into
+ * ptmc_model_info()->states). Output every dt_out [s] (0: t_end/500) and at t_end.
+ * method: PTMC_DOPRI5 (tolerances rtol, atol) or PTMC_RK4 (fixed step dt [s]).
+ * max_steps <= 0 means 10000000. *result receives a new result (NULL only when even that
+ * cannot be allocated); the return value is its status.
+ */
+int ptmc_model_simulate(const double *p, double t_end, double dt_out, int method,
+                        double rtol, double atol, double dt, int state, long max_steps,
+                        ptmc_model_result **result);
+
+/* Release a result of ptmc_model_simulate() (NULL is allowed). */
+void ptmc_model_free_result(ptmc_model_result *result);
+
+/*
+ * Check that parameters p can be simulated in `state` (constraints, mass matrix, initial
+ * conditions) without integrating. `member` is the parameter-set index that messages name
+ * (for callers that run a batch; 0 otherwise). Returns a status; the message is written to
+ * message[0..size).
+ */
+int ptmc_model_check(const double *p, int state, int member, char *message, size_t size);
+
+/* A configured system for own integrators; NULL on error (*status and message say why). */
+ptmc_model_system *ptmc_model_system_new(const double *p, int state, int *status,
+                                         char *message, size_t size);
+void ptmc_model_system_free(ptmc_model_system *system);
+
+/* The consistent initial state y (2n + 2 values) at t = 0; returns a status. */
+int ptmc_model_initial_state(ptmc_model_system *system, double *y, char *message,
+                             size_t size);
+
+/* dy/dt (2n + 2 values) at time t [s] and state y. */
+void ptmc_model_rhs(ptmc_model_system *system, double t, const double *y, double *dydt);
+
+/* One result row (n_columns values: time, q, w, outputs, energies) at t and y. */
+void ptmc_model_outputs(ptmc_model_system *system, double t, const double *y, double *row);
+
+/* Re-impose the constraints on y at time t (momentum-consistent projection). */
+void ptmc_model_project(ptmc_model_system *system, double t, double *y);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif /* PTMC_MODEL_H */

@@ -1,0 +1,317 @@
+"""The ``c`` backend: the generated C99 compiled by the system compiler, called via ctypes.
+
+:meth:`CLibrary.build` emits the model's ``.c``/``.h`` (:func:`~ptmc.compiler.emit_c.emit_c`),
+compiles them with ``$CC`` (default ``cc``) into a shared library in the cache of
+:mod:`ptmc.runtime.cache`, keyed by a hash of the C text, the compiler command and flags and
+the compiler's ``--version`` (compiled under a temporary name and renamed into place, so
+concurrent builds are safe), and loads it. :meth:`CLibrary.simulate` runs one C simulation
+per parameter set (the C runtime mirrors the Python one for a single set) and returns the
+same :class:`~ptmc.runtime.results.Results` as the ``python`` backend, with the same errors.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import os
+import shlex
+import subprocess
+import tempfile
+from pathlib import Path
+from types import ModuleType
+
+import numpy as np
+
+from ..compiler.codegen import GENERATOR_VERSION, content_hash
+from ..compiler.emit_c import emit_c, identifier
+from ..compiler.equations import Equations
+from ..dsl.diagnostics import UsageError
+from .cache import cache_dir
+from .constraints import ConstraintError
+from .integrate import IntegrationError, Options
+from .results import Results
+from .simulate import SimulationError, output_grid
+
+# -ffp-contract=off: no fused multiply-adds, so the C arithmetic rounds as numpy's does.
+CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-shared", "-fPIC", "-DPTMC_NO_MAIN")
+LIBS = ("-lm",)
+COMPILE_TIMEOUT = 600  # s
+
+# Status codes of runtime/c/ptmc_model.h.
+OK, ARGUMENT, MEMORY, DEGENERATE, SINGULAR_MASS, INCONSISTENT, STEP_UNDERFLOW, TOO_MANY = (
+    range(8))
+METHODS = {"dopri5": 0, "rk4": 1}
+MESSAGE_SIZE = 512
+
+
+class CompilerError(UsageError):
+    """No usable C compiler, or the generated C did not compile."""
+
+
+class _Result(ctypes.Structure):
+    _fields_ = [("status", ctypes.c_int), ("message", ctypes.c_char * MESSAGE_SIZE),
+                ("rows", ctypes.c_long), ("columns", ctypes.c_int),
+                ("data", ctypes.POINTER(ctypes.c_double)), ("steps", ctypes.c_long),
+                ("rejected", ctypes.c_long), ("evaluations", ctypes.c_long)]
+
+
+_Names = ctypes.POINTER(ctypes.c_char_p)
+
+
+class _Info(ctypes.Structure):
+    _fields_ = [("model", ctypes.c_char_p), ("description", ctypes.c_char_p),
+                ("generator", ctypes.c_char_p), ("n_coordinates", ctypes.c_int),
+                ("n_parameters", ctypes.c_int), ("n_outputs", ctypes.c_int),
+                ("n_rows", ctypes.c_int), ("n_states", ctypes.c_int),
+                ("n_columns", ctypes.c_int), ("coordinates", _Names), ("parameters", _Names),
+                ("parameter_units", _Names), ("defaults", ctypes.POINTER(ctypes.c_double)),
+                ("outputs", _Names), ("output_units", _Names), ("states", _Names)]
+
+
+def compiler_command() -> list[str]:
+    """The C compiler command: ``$CC`` (split like a shell would) or ``cc``."""
+    return shlex.split(os.environ.get("CC", "").strip() or "cc")
+
+
+def _missing_compiler(command: list[str], why: str) -> CompilerError:
+    source = "$CC" if os.environ.get("CC", "").strip() else "the default compiler 'cc'"
+    return CompilerError(
+        f"the C backend needs a C compiler, but {source} ('{' '.join(command)}') {why}. "
+        "Install one (e.g. gcc or clang), set CC to a working C compiler, or use the "
+        "Python backend (backend='python', or --backend python on the command line)")
+
+
+@functools.lru_cache(maxsize=8)
+def compiler_version(command: tuple[str, ...]) -> str:
+    """The compiler's ``--version`` text (part of the cache key)."""
+    try:
+        proc = subprocess.run([*command, "--version"], capture_output=True, text=True,
+                              timeout=60)
+    except (OSError, subprocess.SubprocessError) as err:
+        raise _missing_compiler(list(command), f"cannot be run ({err.__class__.__name__}: "
+                                f"{err})") from None
+    if proc.returncode != 0:
+        raise _missing_compiler(list(command), f"fails on --version ({proc.stderr.strip()})")
+    return proc.stdout
+
+
+def compile_library(files: dict[str, str], command: list[str], target: Path) -> None:
+    """Compile the generated ``.c`` (with its ``.h``) into the shared library ``target``."""
+    source = next(name for name in files if name.endswith(".c"))
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        with tempfile.TemporaryDirectory(prefix="ptmc-c-") as folder:
+            for name, text in files.items():
+                Path(folder, name).write_text(text, encoding="utf-8")
+            argv = [*command, *CFLAGS, "-o", tmp, source, *LIBS]
+            try:
+                proc = subprocess.run(argv, cwd=folder, capture_output=True, text=True,
+                                      timeout=COMPILE_TIMEOUT)
+            except (OSError, subprocess.SubprocessError) as err:
+                raise _missing_compiler(command, f"cannot be run ({err})") from None
+        if proc.returncode != 0:
+            tail = "\n".join((proc.stderr or proc.stdout).strip().splitlines()[-20:])
+            raise CompilerError(
+                f"the C compiler failed on the generated code ({' '.join(argv)}):\n{tail}\n"
+                "Check CC, or use the Python backend (backend='python', --backend python)")
+        os.replace(tmp, target)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+class CLibrary:
+    """A compiled model: its shared library and the ABI functions of its ``.h``."""
+
+    def __init__(self, path: Path, model: str):
+        self.path = path
+        self.prefix = f"ptmc_{identifier(model)}_"
+        self.lib = ctypes.CDLL(str(path))
+        double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
+        self._simulate = self._function("simulate", ctypes.c_int, [
+            double_p, ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_double,
+            ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_long,
+            ctypes.POINTER(ctypes.POINTER(_Result))])
+        self._free_result = self._function("free_result", None, [ctypes.POINTER(_Result)])
+        self._check = self._function("check", ctypes.c_int, [
+            double_p, ctypes.c_int, ctypes.c_int, ctypes.c_char_p, ctypes.c_size_t])
+        self._info = self._function("info", ctypes.POINTER(_Info), [])
+        self._derive = self._function("derive", None, [double_p, int_p])
+        self._system_new = self._function("system_new", ctypes.c_void_p, [
+            double_p, ctypes.c_int, int_p, ctypes.c_char_p, ctypes.c_size_t])
+        self._system_free = self._function("system_free", None, [ctypes.c_void_p])
+        self._rhs = self._function("rhs", None, [ctypes.c_void_p, ctypes.c_double, double_p,
+                                                 double_p])
+        self.info = self._info().contents
+
+    def _function(self, name: str, restype, argtypes):
+        fn = getattr(self.lib, self.prefix + name)
+        fn.restype, fn.argtypes = restype, argtypes
+        return fn
+
+    @classmethod
+    def build(cls, eqs: Equations) -> CLibrary:
+        """Emit, compile (unless cached) and load the model's C code."""
+        files = emit_c(eqs)
+        command = compiler_command()
+        version = compiler_version(tuple(command))
+        key = content_hash(*(files[name] for name in sorted(files)), "\0".join(command),
+                           " ".join(CFLAGS + LIBS), version, GENERATOR_VERSION)
+        stem = Path(next(name for name in files if name.endswith(".c"))).stem
+        target = cache_dir() / f"{stem}_{key}.so"
+        if not target.exists():
+            compile_library(files, command, target)
+        return cls(target, eqs.model)
+
+    # --- running --------------------------------------------------------------------
+
+    def simulate(self, module: ModuleType, p: np.ndarray, t_end: float, *,
+                 dt_out: float | None, options: Options, state: str | None = None,
+                 batch: bool = False) -> Results:
+        """Simulate every row of ``p`` (SI parameters, derived ones already computed) from
+        t = 0 to ``t_end`` [s]; the same checks, errors and Results as the Python backend."""
+        if not t_end > 0:
+            raise SimulationError("t_end must be positive")
+        p = np.atleast_2d(np.asarray(p, dtype=float))
+        self._check_layout(module, p)
+        names = [name for name, _ in module.STATES]
+        state = state or names[0]
+        if state not in names:
+            raise SimulationError(f"no state '{state}' (states: {', '.join(names)})")
+        index = names.index(state)
+        self._check_members(p, index)
+        grid = output_grid(t_end, dt_out)
+        if options.method == "rk4" and not options.dt:
+            raise SimulationError("the rk4 method needs a step: --dt")
+        if options.method not in METHODS:
+            raise ValueError(f"unknown method '{options.method}' (dopri5 or rk4)")
+        if options.method == "rk4" and not options.dt > 0:
+            raise ValueError("rk4 needs a positive step dt")
+        runs = [self._run(row, t_end, dt_out or 0.0, options, index) for row in p]
+        data = np.stack([r[0] for r in runs])
+        if data.shape[1] != len(grid) or not np.array_equal(data[0, :, 0], grid):
+            raise RuntimeError("the C runtime's output grid differs from the Python one")
+        stats = {key: np.array([r[1][key] for r in runs], dtype=int)
+                 for key in ("steps", "rejected", "evaluations")}
+        return _results(module, p, grid, data, stats, batch, options)
+
+    def _run(self, row: np.ndarray, t_end: float, dt_out: float, options: Options,
+             state: int) -> tuple[np.ndarray, dict[str, int]]:
+        row = np.ascontiguousarray(row, dtype=float)
+        result = ctypes.POINTER(_Result)()
+        status = self._simulate(_pointer(row), t_end, dt_out, METHODS[options.method],
+                                options.rtol, options.atol, float(options.dt or 0.0), state,
+                                int(options.max_steps), ctypes.byref(result))
+        if not result:
+            raise MemoryError("the C runtime could not allocate its result")
+        try:
+            r = result.contents
+            if status != OK:
+                raise _error(status, r.message.decode("utf-8", "replace"))
+            data = np.ctypeslib.as_array(r.data, shape=(r.rows, r.columns)).copy()
+            return data, {"steps": r.steps, "rejected": r.rejected,
+                          "evaluations": r.evaluations}
+        finally:
+            self._free_result(result)
+
+    def _check_members(self, p: np.ndarray, state: int) -> None:
+        """Set-up errors of every member before any integration, reported in the Python
+        backend's order: degenerate constraints, then singular masses, then initial
+        angles, then initial speeds (first member of the first kind found)."""
+        buffer = ctypes.create_string_buffer(1 << 16)
+        failures = []
+        for b, row in enumerate(p):
+            row = np.ascontiguousarray(row, dtype=float)
+            status = self._check(_pointer(row), state, b, buffer, len(buffer))
+            if status != OK:
+                message = buffer.value.decode("utf-8", "replace")
+                rank = {DEGENERATE: 0, SINGULAR_MASS: 1}.get(status, 4)
+                if status == INCONSISTENT:
+                    rank = 3 if message.startswith("the initial speed") else 2
+                failures.append((rank, b, status, message))
+        if failures:
+            _, _, status, message = min(failures)
+            raise _error(status, message)
+
+    def _check_layout(self, module: ModuleType, p: np.ndarray) -> None:
+        info = self.info
+        if (info.n_coordinates, info.n_parameters, info.n_outputs, info.n_states) != (
+                module.N, len(module.PARAMETERS), len(module.OUTPUTS), len(module.STATES)):
+            raise RuntimeError(f"the C library {self.path} does not match the model's module")
+        if p.shape[1] != info.n_parameters:
+            raise ValueError(f"expected {info.n_parameters} parameters per row, got "
+                             f"{p.shape[1]}")
+
+    # --- direct access (tests, own integrators) ----------------------------------------
+
+    def derive(self, p: np.ndarray, fixed: np.ndarray | None = None) -> np.ndarray:
+        """The C ``derive``: parameters defined from others, unless fixed, for one row."""
+        p = np.array(p, dtype=float)
+        flags = None
+        if fixed is not None:
+            flags = np.ascontiguousarray(fixed, dtype=np.intc)
+            flags = flags.ctypes.data_as(ctypes.POINTER(ctypes.c_int))
+        self._derive(_pointer(p), flags)
+        return p
+
+    def rhs(self, p: np.ndarray, state: int, t: float, y: np.ndarray) -> np.ndarray:
+        """dy/dt of the C runtime for one parameter row at (t, y): y = [q, ω, W_in, E_diss]."""
+        p = np.ascontiguousarray(p, dtype=float)
+        y = np.ascontiguousarray(y, dtype=float)
+        out = np.empty_like(y)
+        status = ctypes.c_int()
+        message = ctypes.create_string_buffer(1 << 12)
+        system = self._system_new(_pointer(p), state, ctypes.byref(status), message,
+                                  len(message))
+        if not system:
+            raise _error(status.value, message.value.decode("utf-8", "replace"))
+        try:
+            self._rhs(system, float(t), _pointer(y), _pointer(out))
+        finally:
+            self._system_free(system)
+        return out
+
+
+def _pointer(a: np.ndarray):
+    return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+
+def _error(status: int, message: str) -> Exception:
+    """The exception the Python backend raises for the same failure."""
+    if status == DEGENERATE:
+        return ConstraintError(message)
+    if status in (STEP_UNDERFLOW, TOO_MANY):
+        return IntegrationError(message)
+    if status == MEMORY:
+        return MemoryError(message)
+    return SimulationError(message)
+
+
+def _results(module: ModuleType, p: np.ndarray, grid: np.ndarray, data: np.ndarray,
+             stats: dict[str, np.ndarray], batch: bool, options: Options) -> Results:
+    """Results laid out as runtime/simulate.py's ``_results``; ``data``: (batch, rows,
+    columns) with columns time, q, ω, outputs, kinetic, potential, dissipated, input."""
+    n, n_out = module.N, len(module.OUTPUTS)
+    energy = 1 + 2 * n + n_out
+    energies = {"kinetic": data[:, :, energy], "potential": data[:, :, energy + 1],
+                "dissipated": data[:, :, energy + 2], "input": data[:, :, energy + 3]}
+    columns: dict[str, np.ndarray] = {}
+    units: dict[str, str] = {}
+    for i, node in enumerate(module.COORDINATES):
+        columns[f"{node}.phi"], units[f"{node}.phi"] = data[:, :, 1 + i], "rad"
+        columns[f"{node}.w"], units[f"{node}.w"] = data[:, :, 1 + n + i], "rad/s"
+    for k, name in enumerate(module.OUTPUTS):
+        columns[name], units[name] = data[:, :, 1 + 2 * n + k], module.OUTPUT_UNITS[k]
+    elements = tuple(o[:-4] for o in module.OUTPUTS if o.endswith(".tau"))
+    probes = tuple(o for o in module.OUTPUTS if not o.endswith(".tau"))
+    if not batch:
+        columns = {k: v[0] for k, v in columns.items()}
+        energies = {k: v[0] for k, v in energies.items()}
+    params = {name: (p[:, k] if batch else float(p[0, k]))
+              for k, name in enumerate(module.PARAMETERS)}
+    meta = {key: (values if batch else int(values[0])) for key, values in stats.items()}
+    meta.update(method=options.method, rtol=options.rtol, atol=options.atol)
+    return Results(module.MODEL, "c", grid, columns, units, energies, params,
+                   tuple(module.COORDINATES), elements, probes, batch, meta)

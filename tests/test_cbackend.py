@@ -1,0 +1,606 @@
+"""C backend: generated C99 against the Python backend; warnings, sanitizers, ABI, errors.
+
+Every model is compiled once (module-level cache, in a private cache folder). Agreement is
+checked per column relative to the column's largest |value|. Adaptive runs agree only
+while both backends take the same steps: for stiff models (kHz modes) step-size control
+at the stability limit is chaotic, so rounding-level differences give different, equally
+valid step sequences; those models are compared with fixed-step RK4, where both backends
+do the same arithmetic.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+import shutil
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import ptmc
+from ptmc.compiler.emit_c import emit_c
+from ptmc.dsl.diagnostics import UsageError
+from ptmc.runtime.cbackend import CLibrary, CompilerError, compiler_command
+from ptmc.runtime.integrate import IntegrationError, Options
+from ptmc.runtime.results import Results, read_csv
+from ptmc.runtime.simulate import PythonSystem, SimulationError
+from ptmc.runtime.simulate import simulate as simulate_python
+
+from support import STDLIB, run_ptmc
+
+HAVE_CC = shutil.which(compiler_command()[0]) is not None
+needs_cc = pytest.mark.skipif(not HAVE_CC, reason="no C compiler (set CC)")
+STRICT = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2")
+TIGHT = {"rtol": 1e-10, "atol": 1e-12}
+STDLIB_MODELS = sorted(STDLIB.glob("*.ptm"))
+
+# Sources, tables, prescribed speed and angle, a gear onto a massless node, a lockable
+# brake, a torque between nodes, derived parameters, probes with min/max/abs/atan2, and a
+# description that tries to close comments and strings. Smooth between stops: the tables
+# are of t, with their points at the ramps' edges (kinks elsewhere would make adaptive step
+# control sensitive to rounding, see test_state_dependent_tables_agree_with_python).
+FEATURES = r'''
+model features "Features: */ end /* \" ??/ \\ %s"
+param J1 = 0.1 kg*m^2          "first inertia"
+param k1 = 1000 N*m/rad
+param k2 = 2*k1                "follows k1"
+param c1 = 0.5 N*m*s/rad
+table profile = [0 s, 0 N*m; 0.1 s, 8 N*m; 0.3 s, 3 N*m; 1 s, 3 N*m]
+map gain = [_, 0, 1; 0 s, 1, 2; 1 s, 2, 4]
+inertia a J = J1, c = 0.02 N*m*s/rad
+inertia b J = 0.2 kg*m^2
+inertia hub                    "massless, removed by the gear"
+inertia c J = 0.3 kg*m^2
+inertia d J = 0.05 kg*m^2
+inertia e J = 0.02 kg*m^2
+shaft s1 a -- b k = k1, c = c1
+gear g b -- hub ratio = 3
+shaft s2 hub -- c k = k2, c = c1
+spring s3 c -- d k = 500 N*m/rad
+spring s4 d -- e k = 300 N*m/rad
+coupling brake c -- ground
+torque drive at a = profile(t) * gain(t, 0.5) + 2 N*m * sin(2*pi*7 Hz * t)
+torque inner b -- c = 1 N*m * ramp(0.1 s, 0.3 s)
+speed sp at d = 5 rad/s * ramp(0.05 s, 0.25 s) + 1 rad/s * sine(3 Hz)
+angle an at e = 0.2 rad * sin(2*pi*4 Hz * t)
+initial a w = 2 rad/s
+state free: open brake
+state braked: lock brake
+probe te = max(a.phi, b.phi) - min(c.phi, abs(d.phi)) + atan2(a.w, 1 rad/s)
+probe s1_twice = 2 * s1.tau
+'''
+
+# A state-dependent table (kinks where a.w crosses its points) and a map of the state.
+KINKS = '''
+model kinks "State-dependent tables"
+table drag = [0 rad/s, 0 N*m; 10 rad/s, -1 N*m; 50 rad/s, -3 N*m]
+map eng = [_, 0, 1; 0 rpm, 0 N*m, 50 N*m; 3000 rpm, 10 N*m, 90 N*m]
+inertia a J = 0.1 kg*m^2
+inertia b J = 0.2 kg*m^2
+shaft s a -- b k = 2000 N*m/rad, c = 1 N*m*s/rad
+torque drive at a = eng(a.w, ramp(0 s, 0.3 s)) + drag(a.w) + drag(b.w - a.w)
+'''
+
+
+# A planetary set (Willis row) between clutch and brake: one to three active rows, and a
+# state that locks the whole set.
+PLANETARY = """
+model planet "Planetary shift"
+inertia engine J = 0.2 kg*m^2
+inertia sun J = 0.01 kg*m^2
+inertia carrier J = 0.05 kg*m^2
+inertia ring
+inertia wheel J = 1.5 kg*m^2
+shaft input engine -- sun k = 3000 N*m/rad, c = 2 N*m*s/rad
+planetary P sun -- carrier -- ring zs = 30, zr = 70, Jc = 0.02 kg*m^2, Jr = 0.03 kg*m^2
+shaft output carrier -- wheel k = 8000 N*m/rad, c = 5 N*m*s/rad
+coupling brake ring -- ground
+coupling clutch sun -- carrier
+torque drive at engine = 50 N*m * ramp(0 s, 0.1 s) + 5 N*m * sin(2*pi*9 Hz * t)
+damper road wheel -- ground c = 4 N*m*s/rad
+state first: lock brake
+state direct: lock clutch
+state free: open brake, clutch
+state locked: lock brake, clutch
+initial engine w = 10 rad/s
+"""
+
+
+@pytest.fixture(scope="module", autouse=True)
+def private_cache(tmp_path_factory):
+    """Compiled libraries and modules go to a fresh cache folder, so the build path runs."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("PTMC_CACHE_DIR", str(tmp_path_factory.mktemp("ptmc-cache")))
+        yield
+
+
+@pytest.fixture(scope="module")
+def model_dir(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("models")
+    (folder / "features.ptm").write_text(FEATURES.lstrip())
+    (folder / "kinks.ptm").write_text(KINKS.lstrip())
+    (folder / "planet.ptm").write_text(PLANETARY.lstrip())
+    for path in STDLIB_MODELS:  # each stdlib model driven by a torque at its first node
+        first = ptmc.load(str(path)).equations.coordinates[0]
+        (folder / f"driven_{path.stem}.ptm").write_text(
+            f'model driven_{path.stem} "{path.stem}, driven"\n'
+            f'include "stdlib:{path.name}"\n'
+            f"torque ptmc_test_drive at {first} = 5 N*m * sin(2*pi*11 Hz * t) "
+            f"+ 2 N*m * ramp(0.02 s, 0.06 s)\n")
+    return folder
+
+
+@functools.cache
+def load(path: str) -> ptmc.Model:
+    """One Model per file for the whole module: each compiles its C once."""
+    return ptmc.load(path)
+
+
+def assert_agree(a: Results, b: Results, tol: float) -> float:
+    """Same layout; every column and energy within tol of its largest |value| (energies
+    relative to the largest energy). Returns the worst relative difference."""
+    assert (a.model, a.nodes, a.elements, a.probes, a.batch) == (
+        b.model, b.nodes, b.elements, b.probes, b.batch)
+    assert list(a.columns) == list(b.columns) and a.units == b.units
+    assert list(a.energies) == list(b.energies)
+    assert a.parameters.keys() == b.parameters.keys()
+    for name, value in a.parameters.items():
+        np.testing.assert_array_equal(value, b.parameters[name])
+    assert a.metadata.keys() == b.metadata.keys()
+    np.testing.assert_array_equal(a.time, b.time)
+    worst = 0.0
+    energy_scale = max(np.max(np.abs(v)) for v in a.energies.values())
+    pairs = [(name, a[name], b[name], np.max(np.abs(a[name]))) for name in a.columns]
+    pairs += [(f"energy.{k}", v, b.energies[k], energy_scale) for k, v in a.energies.items()]
+    for name, x, y, scale in pairs:
+        assert x.shape == y.shape, name
+        difference = float(np.max(np.abs(x - y))) / (scale or 1.0)
+        assert difference <= tol, f"{name}: {difference:.3g} > {tol:g}"
+        worst = max(worst, difference)
+    return worst
+
+
+def both(model: ptmc.Model, t_end: float, **options) -> tuple[Results, Results]:
+    return (model.simulate(t_end, backend="python", **options),
+            model.simulate(t_end, backend="c", **options))
+
+
+@functools.cache
+def simulated(path: str, backend: str, t_end: float, **options) -> Results:
+    """A run shared by the tests that need the same one (do not modify the result)."""
+    return load(path).simulate(t_end, backend=backend, **options)
+
+
+def highest_frequency(model: ptmc.Model) -> float:
+    """The highest natural frequency over the model's states [Hz]."""
+    return max((m.natural_frequency_hz for s in model.states for m in model.modes(s)),
+               default=1.0)
+
+
+# --- agreement with the Python backend ------------------------------------------------
+
+
+@needs_cc
+@pytest.mark.parametrize("path", STDLIB_MODELS, ids=lambda p: p.stem)
+def test_stdlib_models_agree_with_python(path):
+    model = load(str(path))
+    for state in model.states:
+        a, b = (simulated(str(path), backend, 0.5, dt_out=1e-3, state=state, **TIGHT)
+                for backend in ("python", "c"))
+        assert_agree(a, b, 1e-10)
+        assert b.backend == "c" and b.metadata["steps"] == a.metadata["steps"]
+
+
+@needs_cc
+@pytest.mark.parametrize("stem", [p.stem for p in STDLIB_MODELS])
+def test_driven_stdlib_models_agree_with_python(model_dir, stem):
+    """Each stdlib model with a torque source, in every state: adaptive where its modes
+    are slow enough for the run to be accuracy-limited, fixed-step RK4 always."""
+    model = load(str(model_dir / f"driven_{stem}.ptm"))
+    top = highest_frequency(model)
+    dt = min(1e-3, 0.25 / (2 * math.pi * top))
+    t_end = min(0.5, 1000 * dt)
+    for state in model.states:
+        if top < 500:
+            a, b = both(model, 0.5, dt_out=1e-3, state=state, **TIGHT)
+            assert_agree(a, b, 1e-10)
+            assert a.metadata["steps"] == b.metadata["steps"]
+        a, b = both(model, t_end, dt_out=t_end / 200, state=state, method="rk4", dt=dt)
+        assert_agree(a, b, 1e-10)
+        assert a.metadata == b.metadata
+
+
+@needs_cc
+@pytest.mark.parametrize("state", ["free", "braked"])
+def test_features_agree_with_python(model_dir, state):
+    model = load(str(model_dir / "features.ptm"))
+    a, b = both(model, 0.4, dt_out=1e-3, state=state, **TIGHT)
+    assert_agree(a, b, 1e-10)
+    assert a.metadata == {**b.metadata}
+    a, b = both(model, 0.3, dt_out=0.01, state=state, method="rk4", dt=5e-4)
+    assert_agree(a, b, 1e-10)
+
+
+@needs_cc
+def test_planetary_states_agree_with_python(model_dir):
+    model = load(str(model_dir / "planet.ptm"))
+    for state in model.states:
+        a, b = both(model, 0.15, dt_out=1e-3, state=state, **TIGHT)
+        assert_agree(a, b, 1e-10)
+
+
+@needs_cc
+def test_state_dependent_tables_agree_with_python(model_dir):
+    """Kinks in the state make step-size control sensitive to rounding: the backends take
+    slightly different steps, so agreement is at the level of the integration error."""
+    model = load(str(model_dir / "kinks.ptm"))
+    a, b = both(model, 0.3, dt_out=1e-3, **TIGHT)
+    assert_agree(a, b, 1e-6)
+    a, b = both(model, 0.3, dt_out=0.01, method="rk4", dt=5e-4)
+    assert_agree(a, b, 1e-10)
+
+
+def _all_models(model_dir: Path) -> list[Path]:
+    return [*STDLIB_MODELS, *(model_dir / f"{name}.ptm" for name in ("features", "kinks",
+                                                                      "planet"))]
+
+
+@needs_cc
+def test_right_hand_sides_agree_at_random_states(model_dir):
+    """The C rhs against the Python one at random (t, y): equal to rounding."""
+    rng = np.random.default_rng(7)
+    for path in _all_models(model_dir):
+        model = load(str(path))
+        module, library = model.compiled.module, model.compiled.c_library
+        p = np.array([module.DEFAULTS], dtype=float)
+        for index, state in enumerate(model.states):
+            system = PythonSystem(module, p, state)
+            ys = rng.normal(scale=3.0, size=(40, 2 * module.N + 2))
+            ts = rng.uniform(0, 0.5, size=40)
+            want = np.array([system.rhs(np.array([0]), np.array([t]), y[None])[0]
+                             for t, y in zip(ts, ys, strict=True)])
+            got = np.array([library.rhs(p[0], index, t, y) for t, y in zip(ts, ys, strict=True)])
+            scale = np.maximum(np.max(np.abs(want), axis=0), 1e-300)
+            assert np.max(np.abs(got - want) / scale) <= 1e-12, (path.stem, state)
+
+
+@needs_cc
+def test_batch_equals_looped_single_runs():
+    model = load(str(STDLIB / "modelica_first.ptm"))
+    k = np.array([4e3, 1e4, 2.5e4])
+    batch = model.simulate(0.3, backend="c", params={"k_spring": k}, **TIGHT)
+    assert batch.batch and batch["inertia3.w"].shape == (3, len(batch.time))
+    for i, value in enumerate(k):
+        single = model.simulate(0.3, backend="c", params={"k_spring": value}, **TIGHT)
+        for name in single.columns:
+            np.testing.assert_array_equal(batch[name][i], single[name])
+        for name in single.energies:
+            np.testing.assert_array_equal(batch.energies[name][i], single.energies[name])
+        for key in ("steps", "rejected", "evaluations"):
+            assert batch.metadata[key][i] == single.metadata[key]
+    python = model.simulate(0.3, backend="python", params={"k_spring": k}, **TIGHT)
+    for i in range(3):
+        assert_agree(python.member(i), batch.member(i), 1e-10)
+    assert batch.metadata["steps"].dtype == python.metadata["steps"].dtype
+
+
+# --- the generated C itself --------------------------------------------------------------
+
+
+def _emit(model: ptmc.Model, folder: Path) -> Path:
+    for name, text in model.emit("c").items():
+        (folder / name).write_text(text)
+    return folder / f"{model.name}.c"
+
+
+def _compile(args: list[str], cwd: Path) -> subprocess.Popen:
+    return subprocess.Popen([*compiler_command(), *args], cwd=cwd, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+
+
+@pytest.fixture(scope="module")
+def builds(model_dir, tmp_path_factory) -> dict[str, tuple[Path, str]]:
+    """Every model compiled with -std=c99 -pedantic -Wall -Wextra -Werror, as a program
+    (name → (program, compiler output)) and as a shared library (lib<name>), two at a time."""
+    folder = tmp_path_factory.mktemp("build")
+    jobs = []
+    for path in _all_models(model_dir):
+        stem = _emit(load(str(path)), folder).stem
+        jobs.append((stem, [*STRICT, "-o", stem, f"{stem}.c", "-lm"]))
+        jobs.append((f"lib{stem}", [*STRICT, "-shared", "-fPIC", "-DPTMC_NO_MAIN", "-o",
+                                    f"lib{stem}.so", f"{stem}.c", "-lm"]))
+    out = {}
+    for start in range(0, len(jobs), 2):
+        running = [(name, _compile(args, folder)) for name, args in jobs[start:start + 2]]
+        for name, proc in running:
+            output, _ = proc.communicate(timeout=300)
+            out[name] = (folder / name, output if proc.returncode == 0 else output or "failed")
+    return out
+
+
+@needs_cc
+def test_generated_c_compiles_without_warnings(builds):
+    """Every model, as a program and as a shared library."""
+    for name, (_, output) in builds.items():
+        assert not output, f"{name}:\n{output}"
+
+
+def _program(builds, name: str) -> Path:
+    program, output = builds[name]
+    assert not output, output
+    return program
+
+
+def _run(program: Path, *args: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([str(program), *args], capture_output=True, text=True, timeout=120,
+                          env=env)
+
+
+def _csv_columns(text: str, folder: Path) -> dict[str, np.ndarray]:
+    path = folder / "out.csv"
+    path.write_text(text)
+    return read_csv(path)
+
+
+@needs_cc
+def test_standalone_program_writes_the_csv_of_to_csv(model_dir, builds, tmp_path):
+    program = _program(builds, "modelica_first")
+    run = _run(program, "--t-end", "0.5", "--dt-out", "0.001", "--rtol", "1e-10",
+               "--atol", "1e-12", "--state", "default")
+    assert run.returncode == 0 and not run.stderr, run.stderr
+    want = simulated(str(STDLIB / "modelica_first.ptm"), "python", 0.5, dt_out=1e-3,
+                     state="default", **TIGHT).to_csv()
+    assert run.stdout.splitlines()[0] == want.splitlines()[0]
+    _assert_same_table(_csv_columns(run.stdout, tmp_path), _csv_columns(want, tmp_path))
+
+    # derived parameters follow an override; states, rk4 and energies by option
+    features = load(str(model_dir / "features.ptm"))
+    program = _program(builds, "features")
+    run = _run(program, "--t-end", "0.3", "--dt-out", "0.01", "--state", "braked",
+               "--method", "rk4", "--dt", "2e-4", "-p", "k1=1500", "--energies")
+    assert run.returncode == 0, run.stderr
+    want = features.simulate(0.3, backend="python", dt_out=0.01, state="braked",
+                             method="rk4", dt=2e-4, params={"k1": 1500.0}).to_csv(
+                                 energies=True)
+    assert run.stdout.splitlines()[0] == want.splitlines()[0]
+    _assert_same_table(_csv_columns(run.stdout, tmp_path), _csv_columns(want, tmp_path))
+
+
+def _assert_same_table(got: dict[str, np.ndarray], want: dict[str, np.ndarray]) -> None:
+    assert list(got) == list(want)
+    energies = [k for k in want if k.startswith("energy.")]
+    energy_scale = max((np.max(np.abs(want[k])) for k in energies), default=1.0)
+    for name, values in want.items():
+        scale = energy_scale if name in energies else np.max(np.abs(values)) or 1.0
+        assert np.max(np.abs(got[name] - values)) <= 1e-10 * scale, name
+
+
+@needs_cc
+def test_standalone_program_usage_errors(builds):
+    program = _program(builds, "seed000_manual_3dof")
+    assert _run(program, "--help").returncode == 0
+    for args, words in ((["--dt-out", "0.1"], "--t-end"),
+                        (["--t-end", "1", "-p", "nope=1"], "no parameter 'nope'"),
+                        (["--t-end", "1", "-p", "k2=abc"], "finite SI number"),
+                        (["--t-end", "1", "--state", "fourth"], "no state 'fourth'"),
+                        (["--t-end", "1", "--method", "rk4"], "--dt"),
+                        (["--t-end", "x"], "expects a number")):
+        run = _run(program, *args)
+        assert run.returncode == 2 and words in run.stderr and not run.stdout, args
+    run = _run(program, "--t-end", "1", "-p", "J2=0")
+    assert run.returncode == 1 and "singular" in run.stderr
+
+
+USER_PROGRAM = r"""
+#include <stdio.h>
+#include "modelica_first.h"
+#include "seed000_manual_3dof.h"
+
+/* Two generated models in one program, through their public ABI only. */
+int main(void)
+{
+    const ptmc_modelica_first_model_info *info = ptmc_modelica_first_info();
+    double p[PTMC_MODELICA_FIRST_N_PARAMETERS], y[PTMC_MODELICA_FIRST_STATE_SIZE];
+    double dy[PTMC_MODELICA_FIRST_STATE_SIZE], row[PTMC_MODELICA_FIRST_N_COLUMNS];
+    double q[PTMC_SEED000_MANUAL_3DOF_N_PARAMETERS];
+    char message[PTMC_MESSAGE_SIZE];
+    ptmc_modelica_first_result *r = NULL;
+    ptmc_seed000_manual_3dof_result *s = NULL;
+    ptmc_modelica_first_system *system;
+    int k, status;
+    for (k = 0; k < info->n_parameters; ++k)
+        p[k] = info->defaults[k];
+    ptmc_modelica_first_derive(p, NULL);
+    status = ptmc_modelica_first_simulate(p, 0.2, 0.1, PTMC_DOPRI5, 1e-8, 1e-10, 0.0, 0, 0, &r);
+    if (status != PTMC_OK || r->rows != 3 || r->columns != info->n_columns)
+        return 1;
+    /* row 2 (t = 0.2), the column of inertia1.w: after time and the n angles */
+    printf("%s %ld %.17g\n", info->model, r->steps,
+           r->data[2 * r->columns + 1 + info->n_coordinates]);
+    ptmc_modelica_first_free_result(r);
+    system = ptmc_modelica_first_system_new(p, 0, &status, message, sizeof message);
+    if (system == NULL || ptmc_modelica_first_initial_state(system, y, message,
+                                                            sizeof message) != PTMC_OK)
+        return 2;
+    ptmc_modelica_first_rhs(system, 0.01, y, dy);
+    ptmc_modelica_first_outputs(system, 0.01, y, row);
+    ptmc_modelica_first_project(system, 0.01, y);
+    printf("rhs %.17g\n", dy[info->n_coordinates]);
+    ptmc_modelica_first_system_free(system);
+    for (k = 0; k < ptmc_seed000_manual_3dof_info()->n_parameters; ++k)
+        q[k] = ptmc_seed000_manual_3dof_info()->defaults[k];
+    q[1] = 0.0; /* J2 = 0: the gearbox becomes massless */
+    status = ptmc_seed000_manual_3dof_simulate(q, 0.1, 0.0, PTMC_RK4, 0, 0, 1e-3, 0, 0, &s);
+    printf("%d %s\n", status, s->message);
+    ptmc_seed000_manual_3dof_free_result(s);
+    return status == PTMC_ERROR_SINGULAR_MASS ? 0 : 3;
+}
+"""
+
+
+@needs_cc
+def test_two_models_link_into_one_program(tmp_path):
+    """The ABI from C: prefixed public names, static internals, so models link together."""
+    first = load(str(STDLIB / "modelica_first.ptm"))
+    _emit(first, tmp_path)
+    _emit(load(str(STDLIB / "seed000_manual_3dof.ptm")), tmp_path)
+    (tmp_path / "user.c").write_text(USER_PROGRAM)
+    proc = _compile([*STRICT, "-DPTMC_NO_MAIN", "-o", "user", "user.c", "modelica_first.c",
+                     "seed000_manual_3dof.c", "-lm"], tmp_path)
+    output, _ = proc.communicate(timeout=300)
+    assert proc.returncode == 0 and not output, output
+    run = _run(tmp_path / "user")
+    assert run.returncode == 0, run.stdout + run.stderr
+    lines = run.stdout.splitlines()
+    want = first.simulate(0.2, backend="python", dt_out=0.1, rtol=1e-8, atol=1e-10)
+    name, steps, value = lines[0].split()
+    assert name == "modelica_first" and int(steps) == want.metadata["steps"]
+    assert float(value) == pytest.approx(want["inertia1.w"][2], rel=1e-10, abs=1e-12)
+    assert lines[2].startswith("4 in state 'default' the mass matrix of parameter set 0")
+
+
+@needs_cc
+def test_sanitizers_find_nothing(model_dir, tmp_path):
+    """ASan and UBSan on the standalone program: runs in both states, an error path."""
+    flags = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+             "-fno-omit-frame-pointer", "-g")
+    features = load(str(model_dir / "features.ptm"))
+    source = _emit(features, tmp_path)
+    proc = _compile([*STRICT, "-O1", *flags, "-o", "asan", source.name, "-lm"], tmp_path)
+    output, _ = proc.communicate(timeout=300)
+    if proc.returncode != 0:
+        pytest.skip(f"this compiler cannot build with -fsanitize=address,undefined: {output}")
+    env = {**os.environ, "ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0",
+           "UBSAN_OPTIONS": "print_stacktrace=1"}
+    program = tmp_path / "asan"
+    probe = _run(program, "--help", env=env)
+    if probe.returncode != 0 and "LeakSanitizer" in probe.stderr:
+        env["ASAN_OPTIONS"] = "detect_leaks=0"  # e.g. under ptrace, where LSan cannot run
+    for args in (["--t-end", "0.5", "--rtol", "1e-9"], ["--t-end", "0.5", "--state", "braked"],
+                 ["--t-end", "0.2", "--method", "rk4", "--dt", "1e-3", "--energies"]):
+        run = _run(program, *args, env=env)
+        assert run.returncode == 0 and not run.stderr, run.stderr[-3000:]
+    run = _run(program, "--t-end", "0.5", "-p", "J1=0", env=env)  # singular: error path
+    assert run.returncode == 1 and "Sanitizer" not in run.stderr, run.stderr[-3000:]
+
+
+@needs_cc
+def test_emit_is_deterministic_and_prefixed():
+    first = load(str(STDLIB / "modelica_first.ptm"))
+    a, b = first.emit("c"), ptmc.load(str(STDLIB / "modelica_first.ptm")).emit("c")
+    assert a == b and sorted(a) == ["modelica_first.c", "modelica_first.h"]
+    other = load(str(STDLIB / "seed000_manual_3dof.ptm")).emit("c")
+    assert "int ptmc_modelica_first_simulate(" in a["modelica_first.h"]
+    assert "int ptmc_seed000_manual_3dof_simulate(" in other["seed000_manual_3dof.h"]
+    for text in (*a.values(), *other.values()):
+        assert "ptmc_model_" not in text and "@MODEL_MACROS@" not in text
+    assert "ptmc_modelica_first_" not in other["seed000_manual_3dof.c"]
+    assert a["modelica_first.c"].splitlines()[5].strip() == (
+        "*     cc -O2 -std=c99 -o modelica_first modelica_first.c -lm")
+    assert emit_c(first.equations) == a
+
+
+@needs_cc
+def test_hostile_description_stays_a_string(model_dir):
+    model = load(str(model_dir / "features.ptm"))
+    library = model.compiled.c_library
+    assert library.info.description.decode() == model.description
+    assert library.info.model.decode() == "features"
+    text = model.emit("c")["features.c"]
+    comment = text[:text.index("*/")]  # the banner ends at its own first "*/"
+    assert "Generated by ptmc" in comment and "#include" not in comment
+    assert text.index("*/") == text.index(" */\n\n#include") + 1
+
+
+# --- errors ------------------------------------------------------------------------------
+
+
+def _both_raise(model: ptmc.Model, error: type, **options) -> str:
+    """Both backends raise ``error`` with the same message; returns it."""
+    messages = []
+    for backend in ("python", "c"):
+        with pytest.raises(error) as info:
+            model.simulate(0.1, backend=backend, **options)
+        messages.append(str(info.value))
+    assert messages[0] == messages[1]
+    return messages[0]
+
+
+@needs_cc
+def test_errors_match_the_python_backend(write_model):
+    text = ("inertia a J = 1 kg*m^2\ninertia b J = 1 kg*m^2\ngear g a -- b ratio = 2\n"
+            "initial a w = 10 rad/s\ninitial b w = 1 rad/s\n")
+    inconsistent = ptmc.load(str(write_model(text, "inconsistent.ptm")))
+    assert "initial speed of 'b'" in _both_raise(inconsistent, SimulationError)
+
+    seed000 = load(str(STDLIB / "seed000_manual_3dof.ptm"))
+    message = _both_raise(seed000, SimulationError, params={"J2": 0.0})
+    assert "(coordinates engine, gearbox, wheel): a massless node" in message
+
+    first = load(str(STDLIB / "modelica_first.ptm"))
+    for backend in ("python", "c"):  # where it underflows depends on rounding noise
+        with pytest.raises(IntegrationError, match=r"^step size underflow at t = \d"):
+            first.simulate(0.1, backend=backend, rtol=1e-40, atol=1e-40)
+    with pytest.raises(SimulationError, match="dt_out must be positive"):
+        first.simulate(0.1, backend="c", dt_out=-1.0)
+
+
+@needs_cc
+def test_batch_errors_name_the_parameter_set_like_python():
+    first = load(str(STDLIB / "modelica_first.ptm"))
+    messages = []
+    for backend in ("python", "c"):
+        with pytest.raises(SimulationError) as info:
+            first.simulate(0.1, backend=backend, params={"J1": np.array([0.1, 0.0, 0.1]),
+                                                         "J2": np.array([2.0, 0.0, 2.0])})
+        messages.append(str(info.value))
+    assert messages[0] == messages[1] and "parameter set 1" in messages[0]
+
+
+@needs_cc
+def test_too_many_steps_is_an_integration_error():
+    first = load(str(STDLIB / "modelica_first.ptm"))
+    compiled, options = first.compiled, Options(max_steps=20)
+    p = np.array([compiled.module.DEFAULTS], dtype=float)
+    messages = []
+    for run in (simulate_python, compiled.c_library.simulate):
+        with pytest.raises(IntegrationError) as info:
+            run(compiled.module, p, 1.0, dt_out=None, options=options)
+        messages.append(str(info.value))
+    assert messages == ["more than 20 steps"] * 2
+
+
+def test_missing_compiler_is_a_clear_usage_error(monkeypatch, tmp_path):
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    model = ptmc.load(str(STDLIB / "modelica_first.ptm"))
+    with pytest.raises(CompilerError) as info:
+        CLibrary.build(model.equations)
+    assert isinstance(info.value, UsageError)
+    message = str(info.value)
+    assert "C compiler" in message and "CC" in message and "python" in message
+    result = run_ptmc("simulate", STDLIB / "modelica_first.ptm", "--t-end", "0.01")
+    assert result.returncode == 2 and "needs a C compiler" in result.stderr
+    assert "Traceback" not in result.stderr
+
+
+@needs_cc
+def test_failed_compile_is_a_clear_usage_error(monkeypatch, tmp_path):
+    monkeypatch.setenv("CC", f"{compiler_command()[0]} -include {tmp_path / 'missing.h'}")
+    model = ptmc.load(str(STDLIB / "seed000_manual_3dof.ptm"))
+    with pytest.raises(CompilerError, match="the C compiler failed") as info:
+        CLibrary.build(model.equations)
+    assert "missing.h" in str(info.value) and "python" in str(info.value)
+
+
+@needs_cc
+def test_cli_uses_the_c_backend_by_default(tmp_path):
+    result = run_ptmc("simulate", STDLIB / "modelica_first.ptm", "--t-end", "0.05",
+                      "--dt-out", "0.01", "-o", tmp_path / "c.csv")
+    assert result.returncode == 0, result.stderr
+    got = read_csv(tmp_path / "c.csv")
+    want = load(str(STDLIB / "modelica_first.ptm")).simulate(0.05, backend="python",
+                                                             dt_out=0.01)
+    _assert_same_table(got, {"time": want.time, **want.columns})
