@@ -88,8 +88,8 @@ def compiler_version(command: tuple[str, ...]) -> str:
         proc = subprocess.run([*command, "--version"], capture_output=True, text=True,
                               timeout=60)
     except (OSError, subprocess.SubprocessError) as err:
-        raise _missing_compiler(list(command), f"cannot be run ({err.__class__.__name__}: "
-                                f"{err})") from None
+        why = getattr(err, "strerror", None) or str(err)
+        raise _missing_compiler(list(command), f"cannot be run ({why})") from None
     if proc.returncode != 0:
         raise _missing_compiler(list(command), f"fails on --version ({proc.stderr.strip()})")
     return proc.stdout
