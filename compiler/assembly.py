@@ -13,6 +13,7 @@ import sympy as sp
 
 from .elements import ConstraintRow, Contribution, element_kind
 from .elements.base import LocalMatrix
+from .functions import speed_of
 from .ir import System, evaluate
 
 SparseMatrix = dict[tuple[int, int], sp.Expr]
@@ -36,6 +37,8 @@ class Assembly:
     forces: dict[int, sp.Expr] = field(default_factory=dict)  # explicit generalized forces
     power_in: sp.Expr = sp.Integer(0)  # power of the torque sources [W]
     torques: dict[str, sp.Expr] = field(default_factory=dict)  # element → its .tau
+    potential: sp.Expr = sp.Integer(0)    # stored energy [J]
+    dissipation: sp.Expr = sp.Integer(0)  # dissipated power [W]
 
     def index(self, name: str) -> int:
         return self.coordinates.index(name)
@@ -57,7 +60,11 @@ def assemble(system: System) -> Assembly:
         acc["C"][(i, i)] += node.damping
     rows: list[ConstraintRow] = []
     forces: defaultdict[int, sp.Expr] = defaultdict(lambda: sp.S.Zero)
-    power_in: sp.Expr = sp.S.Zero
+    power_terms: list[sp.Expr] = []
+    potential_terms: list[sp.Expr] = []
+    # viscous losses of the nodes themselves, c·ω²
+    dissipation_terms = [n.damping * speed_of(n.name) ** 2 for n in system.nodes
+                         if n.damping != 0]
     torques: dict[str, sp.Expr] = {}
     for element, contribution in zip(system.elements, contributions(system), strict=True):
         slots = [index.get(p) if p is not None else None for p in contribution.ports]
@@ -68,15 +75,19 @@ def assemble(system: System) -> Assembly:
         rows.extend(contribution.constraints)
         for node, force in contribution.forces:
             forces[index[node]] += force
-        power_in += contribution.power_in
+        power_terms.append(contribution.power_in)
+        potential_terms.append(contribution.potential)
+        dissipation_terms.append(contribution.dissipation)
         torques[element.name] = contribution.torque
     matrices = {key: {ij: v for ij, v in m.items() if v != 0} for key, m in acc.items()}
     values = system.values()
     massless = frozenset(name for i, name in enumerate(coords)
                          if evaluate(matrices["M"].get((i, i), sp.Integer(0)), values) == 0.0)
     order = elimination_order(coords, massless, frozenset(system.keep))
+    # one Add of all terms: summing one by one is quadratic in the number of elements
     return Assembly(coords, matrices["M"], matrices["C"], matrices["K"], tuple(rows), order,
-                    massless, dict(forces), power_in, torques)
+                    massless, dict(forces), sp.Add(*power_terms), torques,
+                    sp.Add(*potential_terms), sp.Add(*dissipation_terms))
 
 
 def _scatter(target: defaultdict, local: LocalMatrix, slots: list[int | None]) -> None:

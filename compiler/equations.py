@@ -71,13 +71,12 @@ def build_equations(system: System, assembly: Assembly) -> Equations:
     index = {q: i for i, q in enumerate(coords)}
     q = [angle_of(c) for c in coords]
     w = [speed_of(c) for c in coords]
-    forces = [assembly.forces.get(i, sp.S.Zero) for i in range(len(coords))]
+    terms: list[list[sp.Expr]] = [[assembly.forces.get(i, sp.S.Zero)] for i in range(len(coords))]
     for (i, j), k in assembly.K.items():
-        forces[i] -= k * q[j]
+        terms[i].append(-k * q[j])
     for (i, j), c in assembly.C.items():
-        forces[i] -= c * w[j]
-    dissipated = sum((c * w[i] * w[j] for (i, j), c in assembly.C.items()), sp.S.Zero)
-    potential = sum((k * q[i] * q[j] for (i, j), k in assembly.K.items()), sp.S.Zero) / 2
+        terms[i].append(-c * w[j])
+    forces = [sp.Add(*t) for t in terms]
 
     rows = tuple(
         Row(r.element, tuple((index[n], c) for n, c in r.terms),
@@ -101,5 +100,5 @@ def build_equations(system: System, assembly: Assembly) -> Equations:
         system.name, system.description, coords, system.parameters, system.tables,
         tuple(sorted(assembly.M.items())), tuple(forces), rows,
         tuple(index[c] for c in assembly.elimination_order), states, tuple(outputs),
-        assembly.power_in, dissipated, potential, initial_phi, initial_w,
+        assembly.power_in, assembly.dissipation, assembly.potential, initial_phi, initial_w,
         system.breakpoints)

@@ -249,6 +249,10 @@ class ExpressionBuilder:
                 raise ModelError.at(arg.span, f"{kind} '{table.name}' is indexed by "
                                               f"{describe_dim(dim)}, not "
                                               f"{describe_dim(q.dim)}")
+        # a table of time has kinks at its points: the integrator should stop there
+        for q, axis in zip(args, (table.x, table.y), strict=False):
+            if q.expr == TIME:
+                self.breakpoints.extend(sp.Float(v) for v in axis)
         func = Interp2 if table.is_map else Interp1
         return Quantity(func(sp.Integer(index), *[q.expr for q in args]), table.value_dim)
 

@@ -63,11 +63,13 @@ class ConstraintRow:
 class Contribution:
     """What one element adds to the equations and outputs.
 
-    Local M, C, K over its ports (the linear part, whose energy and dissipation follow from
-    the matrices); explicit generalized ``forces`` on nodes (sources, later nonlinear laws)
-    with their ``power_in`` [W]; constraint rows; and ``torque``, the element's ``.tau``
-    output: the torque it applies to its b end [N·m], in the symbols of
-    :mod:`ptmc.compiler.functions` (node angles and speeds, its constraint forces λ).
+    Local M, C, K over its ports (the linear part); explicit generalized ``forces`` on nodes
+    (sources, later nonlinear laws) with their ``power_in`` [W]; constraint rows; the
+    element's stored ``potential`` energy and ``dissipation`` power, written per element
+    (½k·δ², c·δ̇²) so they keep their precision when the whole drive turns far; and
+    ``torque``, the element's ``.tau`` output: the torque it applies to its b end [N·m], in
+    the symbols of :mod:`ptmc.compiler.functions` (node angles and speeds, its constraint
+    forces λ).
     """
 
     ports: tuple[str | None, ...]
@@ -78,6 +80,8 @@ class Contribution:
     forces: tuple[tuple[str, sp.Expr], ...] = ()
     power_in: sp.Expr = sp.Integer(0)
     torque: sp.Expr = sp.Integer(0)
+    potential: sp.Expr = sp.Integer(0)    # energy stored in the element [J]
+    dissipation: sp.Expr = sp.Integer(0)  # power it dissipates [W]
 
 
 class ElementKind(ABC):

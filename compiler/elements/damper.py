@@ -20,5 +20,6 @@ class Damper(ElementKind):
 
     def contribute(self, element: Element) -> Contribution:
         a, b = element.ports
-        return Contribution(element.ports, damping=two_port(element.attr("c")),
-                            torque=element.attr("c") * (speed(a) - speed(b)))
+        c, rate = element.attr("c"), speed(a) - speed(b)
+        return Contribution(element.ports, damping=two_port(c), torque=c * rate,
+                            dissipation=c * rate**2)

@@ -69,6 +69,8 @@ class Mesh(ElementKind):
         return Contribution(
             element.ports,
             torque=rb * force,
+            potential=projection * element.attr("k") * deflection**2 / 2,
+            dissipation=projection * c * rate**2,
             mass=lumped(ja, jb) if (ja, jb) != (0, 0) else None,
             damping=line_of_action(c * projection, ra, rb) if c != 0 else None,
             stiffness=line_of_action(element.attr("k") * projection, ra, rb),

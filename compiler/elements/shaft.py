@@ -40,9 +40,12 @@ class Shaft(ElementKind):
         half = element.attr("J") / 2
         a, b = element.ports
         k, c = element.attr("k"), element.attr("c")
+        twist, rate = angle(a) - angle(b), speed(a) - speed(b)
         return Contribution(
             element.ports,
-            torque=k * (angle(a) - angle(b)) + c * (speed(a) - speed(b)),
+            torque=k * twist + c * rate,
+            potential=k * twist**2 / 2,
+            dissipation=c * rate**2,
             mass=lumped(half, half) if element.attr("J") != 0 else None,
             damping=two_port(element.attr("c")) if element.attr("c") != 0 else None,
             stiffness=two_port(element.attr("k")),

@@ -21,5 +21,6 @@ class Spring(ElementKind):
 
     def contribute(self, element: Element) -> Contribution:
         a, b = element.ports
-        return Contribution(element.ports, stiffness=two_port(element.attr("k")),
-                            torque=element.attr("k") * (angle(a) - angle(b)))
+        k, twist = element.attr("k"), angle(a) - angle(b)
+        return Contribution(element.ports, stiffness=two_port(k), torque=k * twist,
+                            potential=k * twist**2 / 2)
