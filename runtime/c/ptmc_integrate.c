@@ -99,18 +99,38 @@ static double ptmc_norm(const double *x, const double *scale, double *squares)
     return sqrt(ptmc_pairwise_sum(squares, PTMC_NY) / PTMC_NY);
 }
 
-/* out = y + h * sum_j coef[j] k[j] over the nonzero coefficients, in order. */
+/* acc = sum_j coef[j] k[j] over the nonzero coefficients, in order (j outermost, so the
+ * inner loops run over contiguous state components and vectorise). */
+static void ptmc_weighted_sum(const double *coef, int count,
+                              const double (*restrict k)[PTMC_NY], double *restrict acc)
+{
+    int i, j, first = 1;
+    for (j = 0; j < count; ++j) {
+        const double c = coef[j];
+        if (c == 0.0)
+            continue;
+        if (first) {
+            for (i = 0; i < PTMC_NY; ++i)
+                acc[i] = c * k[j][i];
+            first = 0;
+        } else {
+            for (i = 0; i < PTMC_NY; ++i)
+                acc[i] += c * k[j][i];
+        }
+    }
+    if (first)
+        for (i = 0; i < PTMC_NY; ++i)
+            acc[i] = 0.0;
+}
+
+/* out = y + h * sum_j coef[j] k[j]; out must not alias y or k. */
 static void ptmc_combine(const double *y, double h, const double *coef, int count,
                          double (*k)[PTMC_NY], double *out)
 {
-    int i, j;
-    for (i = 0; i < PTMC_NY; ++i) {
-        double acc = 0.0;
-        for (j = 0; j < count; ++j)
-            if (coef[j] != 0.0)
-                acc += coef[j] * k[j][i];
-        out[i] = y[i] + h * acc;
-    }
+    int i;
+    ptmc_weighted_sum(coef, count, (const double (*)[PTMC_NY])k, out);
+    for (i = 0; i < PTMC_NY; ++i)
+        out[i] = y[i] + h * out[i];
 }
 
 /* Hairer's starting step size (Solving ODE I, II.4). */
@@ -152,26 +172,19 @@ static double ptmc_dopri_step(ptmc_model_system *s, ptmc_work *w, double t, doub
                        w->k[stage]);
     }
     ptmc_combine(w->y, h, ptmc_dp_a[6], 6, w->k, w->y_new);
+    ptmc_weighted_sum(ptmc_dp_e, 7, (const double (*)[PTMC_NY])w->k, err);
     for (i = 0; i < PTMC_NY; ++i) {
-        double acc = 0.0;
-        int j;
-        for (j = 0; j < 7; ++j)
-            if (ptmc_dp_e[j] != 0.0)
-                acc += ptmc_dp_e[j] * w->k[j][i];
-        err[i] = h * acc;
+        err[i] = h * err[i];
         w->scale[i] = o->atol + o->rtol * ptmc_maximum(fabs(w->y[i]), fabs(w->y_new[i]));
     }
+    ptmc_weighted_sum(ptmc_dp_d, 7, (const double (*)[PTMC_NY])w->k, w->dense[4]);
     for (i = 0; i < PTMC_NY; ++i) {
-        double ydiff = w->y_new[i] - w->y[i], bspl = h * w->k[0][i] - ydiff, acc = 0.0;
-        int j;
-        for (j = 0; j < 7; ++j)
-            if (ptmc_dp_d[j] != 0.0)
-                acc += ptmc_dp_d[j] * w->k[j][i];
+        double ydiff = w->y_new[i] - w->y[i], bspl = h * w->k[0][i] - ydiff;
         w->dense[0][i] = w->y[i];
         w->dense[1][i] = ydiff;
         w->dense[2][i] = bspl;
         w->dense[3][i] = ydiff - h * w->k[6][i] - bspl;
-        w->dense[4][i] = h * acc;
+        w->dense[4][i] = h * w->dense[4][i];
     }
     return ptmc_norm(err, w->scale, w->row_state);
 }
