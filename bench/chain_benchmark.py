@@ -66,9 +66,9 @@ class ScipyChain:
         dy[self.n] += AMP * np.sin(2 * np.pi * FREQ * t) / J
         return dy
 
-    def solve(self, grid):
+    def solve(self, grid, rtol=RTOL, atol=ATOL):
         return solve_ivp(self.rhs, (0, T_END), np.zeros(2 * self.n), method="DOP853",
-                         t_eval=grid, rtol=RTOL, atol=ATOL)
+                         t_eval=grid, rtol=rtol, atol=atol)
 
 
 def timed(fn, repeat: int):
@@ -110,6 +110,16 @@ def run_size(n: int, batch: int, repeat: int, folder: Path) -> dict:
     scale = np.max(np.abs(reference))
     speeds = lambda r, k=None: np.stack(  # noqa: E731
         [r[f"n{i}.w"] if k is None else r[f"n{i}.w"][k] for i in range(n)], axis=1)
+    # accuracy against a tight solution, and scipy at the tolerance that matches ptmc's
+    exact = ScipyChain(n).solve(grid, 1e-13, 1e-15).y[n:2 * n].T
+    row["err_scipy"] = np.max(np.abs(reference - exact)) / scale
+    row["err_c"] = np.max(np.abs(speeds(rc) - exact)) / scale
+    for tol in (1e-9, 1e-10, 1e-11, 1e-12):
+        matched = ScipyChain(n)
+        seconds, sol = timed(lambda m=matched, tol=tol: m.solve(grid, tol, tol * 1e-2), repeat)
+        if np.max(np.abs(sol.y[n:2 * n].T - exact)) / scale <= row["err_c"]:
+            break
+    row["matched_rtol"], row["matched_s"] = tol, seconds
     row["agree_c"] = np.max(np.abs(speeds(rc) - reference)) / scale
     row["agree_py"] = np.max(np.abs(speeds(rp) - reference)) / scale
     last = ScipyChain(n, ks[-1]).solve(grid).y[n:2 * n].T
@@ -123,8 +133,8 @@ def compile_cost(n: int, folder: Path) -> float:
     path = folder / f"chain{n}.ptm"
     path.write_text(chain_model(n))
     cache = tempfile.mkdtemp(prefix="ptmc-bench-cache-")
-    code = ("import time, ptmc; s = time.perf_counter(); m = ptmc.load(%r); "
-            "m.compiled.c_library; print(time.perf_counter() - s)") % str(path)
+    code = (f"import time, ptmc; s = time.perf_counter(); m = ptmc.load({str(path)!r}); "
+            "m.compiled.c_library; print(time.perf_counter() - s)")
     env = dict(os.environ, PTMC_CACHE_DIR=cache)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          env=env, check=True)
@@ -146,10 +156,14 @@ def main() -> None:
             f"{'batch [s]':>10} {'batch×/inst':>11} {'ns/DOF/rhs C':>12} {'py':>9} "
             f"{'batch':>7} {'scipy':>7}  agreement (C, py, batch)")
     print(head)
+    rows = []
     for n in args.sizes:
         r = run_size(n, args.batch, args.repeat, folder)
+        rows.append(r)
         per_instance = r["batch_s"] / r["batch"]
-        ns = lambda s, e: 1e9 * s / (e * n)  # noqa: E731
+        def ns(seconds: float, evaluations: int, n: int = n) -> float:
+            return 1e9 * seconds / (evaluations * n)
+
         print(f"{n:>4} {r['scipy_s']:>10.4f} {r['c_s']:>9.5f} {r['scipy_s'] / r['c_s']:>7.0f} "
               f"{r['py_s']:>8.3f} {r['scipy_s'] / r['py_s']:>6.2f} {r['batch_s']:>10.2f} "
               f"{r['scipy_s'] / per_instance:>11.1f} {ns(r['c_s'], r['c_evals']):>12.1f} "
@@ -157,6 +171,13 @@ def main() -> None:
               f"{ns(r['batch_s'], r['batch_evals']):>7.0f} "
               f"{ns(r['scipy_s'], r['scipy_evals']):>7.0f}  "
               f"{r['agree_c']:.1e}, {r['agree_py']:.1e}, {r['agree_batch']:.1e}")
+    print("\naccuracy against a tight solution (rtol 1e-13) at the same requested rtol 1e-8, and "
+          "scipy at the tolerance where it is as accurate as ptmc:")
+    for r in rows:
+        print(f"  N = {r['n']:>4}: error scipy {r['err_scipy']:.1e}, ptmc {r['err_c']:.1e}; "
+              f"scipy needs rtol {r['matched_rtol']:.0e}: {r['matched_s']:.4f} s, "
+              f"C× = {r['matched_s'] / r['c_s']:.0f}, "
+              f"batch×/inst = {r['matched_s'] / (r['batch_s'] / r['batch']):.1f}")
     print("\ncompile time, model file → loaded C (fresh process, empty cache):")
     costs = {n: compile_cost(n, folder) for n in args.compile_sizes}
     for n, s in costs.items():

@@ -41,9 +41,9 @@ def first_exact(times: np.ndarray) -> dict[str, np.ndarray]:
             "inertia3.w": ys[:, 3], "inertia1.w": ratio * ys[:, 2]}
 
 
-@pytest.fixture(scope="module")
-def first_tight():
-    return ptmc.load(FIRST).simulate(1.0, backend="python", dt_out=0.0005, rtol=1e-11,
+@pytest.fixture(scope="module", params=["python", "c"])
+def first_tight(request):
+    return ptmc.load(FIRST).simulate(1.0, backend=request.param, dt_out=0.0005, rtol=1e-11,
                                      atol=1e-13)
 
 
