@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import sympy as sp
 
 from .elements import ConstraintRow, Contribution, element_kind
-from .elements.base import LocalMatrix
+from .elements.base import Hybrid, LocalMatrix
 from .functions import speed_of
 from .ir import System, evaluate
 
@@ -39,6 +39,11 @@ class Assembly:
     torques: dict[str, sp.Expr] = field(default_factory=dict)  # element → its .tau
     potential: sp.Expr = sp.Integer(0)    # stored energy [J]
     dissipation: sp.Expr = sp.Integer(0)  # dissipated power [W]
+    # the linear part for simulation: without elements whose matrices only linearise a
+    # nonlinear law (backlash), which enters through ``forces`` instead
+    C_sim: SparseMatrix | None = None
+    K_sim: SparseMatrix | None = None
+    hybrids: tuple[tuple[str, Hybrid], ...] = ()  # (element, its discrete part)
 
     def index(self, name: str) -> int:
         return self.coordinates.index(name)
@@ -54,10 +59,11 @@ def assemble(system: System) -> Assembly:
     coords = tuple(n.name for n in system.nodes)
     index = {name: i for i, name in enumerate(coords)}
     acc: dict[str, defaultdict[tuple[int, int], sp.Expr]] = {
-        key: defaultdict(lambda: sp.S.Zero) for key in "MCK"}
+        key: defaultdict(lambda: sp.S.Zero) for key in ("M", "C", "K", "C_sim", "K_sim")}
     for i, node in enumerate(system.nodes):
         acc["M"][(i, i)] += node.inertia
         acc["C"][(i, i)] += node.damping
+        acc["C_sim"][(i, i)] += node.damping
     rows: list[ConstraintRow] = []
     forces: defaultdict[int, sp.Expr] = defaultdict(lambda: sp.S.Zero)
     power_terms: list[sp.Expr] = []
@@ -66,12 +72,17 @@ def assemble(system: System) -> Assembly:
     dissipation_terms = [n.damping * speed_of(n.name) ** 2 for n in system.nodes
                          if n.damping != 0]
     torques: dict[str, sp.Expr] = {}
+    hybrids: list[tuple[str, Hybrid]] = []
     for element, contribution in zip(system.elements, contributions(system), strict=True):
         slots = [index.get(p) if p is not None else None for p in contribution.ports]
         for key, local in (("M", contribution.mass), ("C", contribution.damping),
                            ("K", contribution.stiffness)):
             if local is not None:
                 _scatter(acc[key], local, slots)
+                if contribution.linear and key != "M":
+                    _scatter(acc[f"{key}_sim"], local, slots)
+        if contribution.hybrid is not None:
+            hybrids.append((element.name, contribution.hybrid))
         rows.extend(contribution.constraints)
         for node, force in contribution.forces:
             forces[index[node]] += force
@@ -87,7 +98,8 @@ def assemble(system: System) -> Assembly:
     # one Add of all terms: summing one by one is quadratic in the number of elements
     return Assembly(coords, matrices["M"], matrices["C"], matrices["K"], tuple(rows), order,
                     massless, dict(forces), sp.Add(*power_terms), torques,
-                    sp.Add(*potential_terms), sp.Add(*dissipation_terms))
+                    sp.Add(*potential_terms), sp.Add(*dissipation_terms),
+                    matrices["C_sim"], matrices["K_sim"], tuple(hybrids))
 
 
 def _scatter(target: defaultdict, local: LocalMatrix, slots: list[int | None]) -> None:

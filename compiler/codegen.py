@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from .equations import Equations
-from .functions import TIME, angle_of, constraint_force, speed_of
+from .functions import TIME, angle_of, constraint_force, mode_of, speed_of
 
 GENERATOR_VERSION = "1"  # bump when generated code changes for the same model
 
@@ -46,6 +46,8 @@ def argument_symbols(eqs: Equations) -> dict[sp.Symbol, tuple[str, int]]:
         table[speed_of(c)] = ("w", i)
     for k, prm in enumerate(eqs.parameters):
         table[prm.symbol] = ("p", k)
+    for k, hybrid in enumerate(eqs.hybrids):
+        table[mode_of(hybrid.element)] = ("mode", k)
     counts: dict[str, int] = {}
     for r, row in enumerate(eqs.rows):
         k = counts.get(row.element, 0)
@@ -70,7 +72,7 @@ def functions(eqs: Equations) -> tuple[Function, ...]:
         Function("mass_entries", ("p",), (len(eqs.mass),),
                  tuple(((k,), e) for k, (_, e) in enumerate(eqs.mass)),
                  "the nonzero entries of M, at MASS_POSITIONS [kg*m^2]"),
-        Function("forces", ("t", "q", "w", "p"), (n,),
+        Function("forces", ("t", "q", "w", "p", "mode"), (n,),
                  tuple(((i,), e) for i, e in enumerate(eqs.forces)),
                  "generalized forces f = -K q - C w + sources [N*m]"),
         Function("constraint_matrix", ("p",), (m, n),
@@ -79,12 +81,12 @@ def functions(eqs: Equations) -> tuple[Function, ...]:
                  "constraint rows G (one per row, full coordinates)"),
         Function("constraint_motion", ("t", "p"), (3, m), tuple(motion),
                  "prescribed motion of each row: r (angle rows only), r', r''"),
-        Function("powers", ("t", "q", "w", "p"), (2,),
+        Function("powers", ("t", "q", "w", "p", "mode"), (2,),
                  (((0,), eqs.power_in), ((1,), eqs.power_dissipated)),
                  "power of the torque sources, power dissipated [W]"),
-        Function("potential", ("q", "p"), (1,), (((0,), eqs.potential),),
+        Function("potential", ("q", "p", "mode"), (1,), (((0,), eqs.potential),),
                  "potential energy [J]"),
-        Function("outputs", ("t", "q", "w", "lam", "p"), (len(eqs.outputs),),
+        Function("outputs", ("t", "q", "w", "lam", "p", "mode"), (len(eqs.outputs),),
                  tuple(((k,), o.expr) for k, o in enumerate(eqs.outputs)),
                  "element torques [N*m], then probes"),
         Function("initial", ("p",), (2, n), tuple(initial),
@@ -92,6 +94,15 @@ def functions(eqs: Equations) -> tuple[Function, ...]:
         Function("breakpoints", ("p",), (len(eqs.breakpoints),),
                  tuple(((k,), b) for k, b in enumerate(eqs.breakpoints)),
                  "times at which the sources are not smooth [s]"),
+        Function("hybrid_values", ("t", "q", "w", "p", "mode"), (len(eqs.hybrids), 6),
+                 tuple(((k, j), e) for k, h in enumerate(eqs.hybrids)
+                       for j, e in enumerate((h.x, h.x_rate, h.capacity, h.peak, h.half_lash,
+                                              h.dissipation))),
+                 "per hybrid element: x (w_rel or lash deflection), dx/dt, capacity [N*m], "
+                 "peak, half backlash, dissipated power [W]"),
+        Function("schedule_times", ("p",), (len(eqs.schedules),),
+                 tuple(((k,), s.time) for k, s in enumerate(eqs.schedules)),
+                 "times of the scheduled actions [s]"),
     )
 
 

@@ -261,6 +261,7 @@ def _sizes(eqs: Equations) -> str:
         f"#define PTMC_N {eqs.n}    /* nodes: full coordinates */",
         f"#define PTMC_NP {len(eqs.parameters)}    /* parameters */",
         f"#define PTMC_NR {len(eqs.rows)}    /* constraint rows */",
+        f"#define PTMC_NH {len(eqs.hybrids)}    /* hybrid elements (modes) */",
         f"#define PTMC_NO {len(eqs.outputs)}    /* outputs */",
         f"#define PTMC_NB {len(eqs.breakpoints)}    /* breakpoints */",
         f"#define PTMC_NS {len(eqs.states)}    /* states */",
@@ -328,7 +329,8 @@ def _tables(eqs: Equations, used: set[int]) -> str:
 
 
 _ARGUMENT_TYPES = {"t": "double t", "q": "const double *q", "w": "const double *w",
-                   "lam": "const double *lam", "p": "const double *p"}
+                   "lam": "const double *lam", "p": "const double *p",
+                   "mode": "const double *mode"}
 
 
 def _function(fn: Function, printer: ModelPrinter) -> str:

@@ -129,6 +129,10 @@ def _metadata(eqs: Equations) -> str:
         f"N_ROWS = {len(eqs.rows)}",
         f"N_OUTPUTS = {len(eqs.outputs)}",
         f"N_BREAKPOINTS = {len(eqs.breakpoints)}",
+        f"HYBRIDS = {tuple((h.element, h.logic, h.row) for h in eqs.hybrids)!r}",
+        f"SYNC = {tuple(h.sync for h in eqs.hybrids)!r}",
+        f"SCHEDULE = {tuple((s.action, s.target) for s in eqs.schedules)!r}",
+        f"N_HYBRID = {len(eqs.hybrids)}",
         f"_TABLES = ({tables}{',' if len(eqs.tables) == 1 else ''})",
     ]
     return "\n".join(lines) + "\n"

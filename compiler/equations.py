@@ -19,7 +19,7 @@ import sympy as sp
 
 from .assembly import Assembly
 from .functions import Table, angle_of, speed_of, torque_of
-from .ir import Parameter, System
+from .ir import Parameter, System, evaluate
 
 
 @dataclass(frozen=True)
@@ -32,6 +32,32 @@ class Row:
     speed: sp.Expr
     accel: sp.Expr
     angle: sp.Expr | None
+
+
+@dataclass(frozen=True)
+class HybridSpec:
+    """A hybrid element: its mode logic, its lockable row (-1: none) and the quantities of
+    :class:`~ptmc.compiler.elements.base.Hybrid`."""
+
+    element: str
+    logic: str
+    row: int
+    x: sp.Expr
+    x_rate: sp.Expr
+    capacity: sp.Expr
+    peak: sp.Expr
+    half_lash: sp.Expr
+    dissipation: sp.Expr
+    sync: bool
+
+
+@dataclass(frozen=True)
+class ScheduleSpec:
+    """At ``time``: ``action`` on ``target`` (a state index, or a hybrid index)."""
+
+    time: sp.Expr
+    action: str
+    target: int
 
 
 @dataclass(frozen=True)
@@ -60,6 +86,8 @@ class Equations:
     initial_phi: tuple[sp.Expr | None, ...]
     initial_w: tuple[sp.Expr | None, ...]
     breakpoints: tuple[sp.Expr, ...]
+    hybrids: tuple[HybridSpec, ...] = ()
+    schedules: tuple[ScheduleSpec, ...] = ()
 
     @property
     def n(self) -> int:
@@ -72,9 +100,9 @@ def build_equations(system: System, assembly: Assembly) -> Equations:
     q = [angle_of(c) for c in coords]
     w = [speed_of(c) for c in coords]
     terms: list[list[sp.Expr]] = [[assembly.forces.get(i, sp.S.Zero)] for i in range(len(coords))]
-    for (i, j), k in assembly.K.items():
+    for (i, j), k in assembly.K_sim.items():
         terms[i].append(-k * q[j])
-    for (i, j), c in assembly.C.items():
+    for (i, j), c in assembly.C_sim.items():
         terms[i].append(-c * w[j])
     forces = [sp.Add(*t) for t in terms]
 
@@ -93,6 +121,19 @@ def build_equations(system: System, assembly: Assembly) -> Equations:
                for e in system.elements]
     outputs += [Output(p.name, p.expr.xreplace(torques), p.unit) for p in system.probes]
 
+    row_of = {r.element: k for k, r in enumerate(assembly.constraints) if r.lockable}
+    values = system.values()
+    hybrids = tuple(HybridSpec(name, h.logic, row_of.get(name, -1), h.x, h.x_rate, h.capacity,
+                               h.peak, h.half_lash, h.dissipation,
+                               evaluate(h.sync, values) == 1.0)
+                    for name, h in assembly.hybrids)
+    hybrid_index = {h.element: k for k, h in enumerate(hybrids)}
+    state_index = {s.name: k for k, s in enumerate(system.states)}
+    schedules = tuple(
+        ScheduleSpec(s.time, s.action,
+                     state_index[s.target] if s.action == "state" else hybrid_index[s.target])
+        for s in system.schedules)
+
     given = {ic.node: ic for ic in system.initial}
     initial_phi = tuple(given[c].phi if c in given else None for c in coords)
     initial_w = tuple(given[c].w if c in given else None for c in coords)
@@ -101,4 +142,4 @@ def build_equations(system: System, assembly: Assembly) -> Equations:
         tuple(sorted(assembly.M.items())), tuple(forces), rows,
         tuple(index[c] for c in assembly.elimination_order), states, tuple(outputs),
         assembly.power_in, assembly.dissipation, assembly.potential, initial_phi, initial_w,
-        system.breakpoints)
+        system.breakpoints, hybrids, schedules)

@@ -35,6 +35,11 @@ def torque_of(element: str) -> sp.Symbol:
     return sp.Symbol(f"{element}.tau")
 
 
+def mode_of(element: str) -> sp.Symbol:
+    """The discrete mode of a hybrid element (an integer code, see runtime.modes)."""
+    return sp.Symbol(f"{element}.mode")
+
+
 def constraint_force(element: str, row: int = 0) -> sp.Symbol:
     """λ of the ``row``-th constraint row of ``element`` [N·m for rotational rows]."""
     return sp.Symbol(f"{element}.lambda{row}")

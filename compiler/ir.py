@@ -106,6 +106,16 @@ class Probe:
 
 
 @dataclass(frozen=True)
+class Schedule:
+    """At ``time`` [s]: ``action`` (state, engage or disengage) on ``target``."""
+
+    time: sp.Expr
+    action: str
+    target: str
+    span: Span
+
+
+@dataclass(frozen=True)
 class System:
     """A whole elaborated model."""
 
@@ -121,6 +131,7 @@ class System:
     initial: tuple[InitialCondition, ...] = ()
     probes: tuple[Probe, ...] = ()
     breakpoints: tuple[sp.Expr, ...] = ()  # constant times where sources are not smooth
+    schedules: tuple[Schedule, ...] = ()
 
     def parameter(self, name: str) -> Parameter:
         return next(p for p in self.parameters if p.name == name)

@@ -217,8 +217,19 @@ class TableDecl:
     span: Span
 
 
+@dataclass(frozen=True)
+class ScheduleDecl:
+    """``at TIME: state NAME`` / ``at TIME: engage NAME`` / ``at TIME: disengage NAME``."""
+
+    time: Expr
+    action: Ident
+    target: Ident
+    doc: str | None
+    span: Span
+
+
 Statement = (ModelDecl | IncludeDecl | ParamDecl | NodeDecl | ElementDecl | StateDecl | KeepDecl
-             | SourceDecl | InitialDecl | ProbeDecl | TableDecl)
+             | SourceDecl | InitialDecl | ProbeDecl | TableDecl | ScheduleDecl)
 
 
 @dataclass(frozen=True)

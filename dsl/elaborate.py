@@ -15,7 +15,7 @@ from pathlib import Path
 import sympy as sp
 
 from ..compiler.elements import AttributeSpec, element_kind, element_kinds
-from ..compiler.functions import Table
+from ..compiler.functions import Interp1, Table
 from ..compiler.ir import (
     GROUND,
     Element,
@@ -24,6 +24,7 @@ from ..compiler.ir import (
     Node,
     Parameter,
     Probe,
+    Schedule,
     System,
     evaluate,
 )
@@ -32,6 +33,7 @@ from .diagnostics import DiagnosticSink, ModelError, Span, UsageError, did_you_m
 from .expressions import (
     CONSTANTS,
     FUNCTIONS,
+    PARAMETERS_ONLY,
     ExpressionBuilder,
     Quantity,
     Scope,
@@ -41,11 +43,12 @@ from .includes import Program
 from .parser import parse_expression
 from .syntax_errors import KEYWORDS
 from .tables import build_table
-from .units import ANGLE, ANGULAR_SPEED, INERTIA, TORSIONAL_DAMPING, Dim
+from .units import ANGLE, ANGULAR_SPEED, INERTIA, TIME, TORSIONAL_DAMPING, Dim
 
 RESERVED = (
     {GROUND, "t", "lock", "open"} | set(CONSTANTS) | set(FUNCTIONS) | set(KEYWORDS)
-    | set(keyword.kwlist) | {"step", "ramp", "sine", "pulse", "table", "map", "at"}
+    | set(keyword.kwlist)
+    | {"step", "ramp", "sine", "pulse", "table", "map", "at", "engage", "disengage"}
 )
 
 INITIAL_ATTRIBUTES = (
@@ -100,6 +103,8 @@ class _Elaborator:
         initial = self._initial([s for s in stmts if isinstance(s, ast.InitialDecl)], elements)
         probes = [self._probe(s) for s in stmts if isinstance(s, ast.ProbeDecl)]
         states = [self._state(s) for s in stmts if isinstance(s, ast.StateDecl)]
+        schedules = [self._schedule(s, elements) for s in stmts
+                     if isinstance(s, ast.ScheduleDecl)]
         keep = self._keep([s for s in stmts if isinstance(s, ast.KeepDecl)])
         name, description = self._header()
         self.sink.raise_if_any()
@@ -109,7 +114,7 @@ class _Elaborator:
                       tuple(elements), tuple(s for s in states if s),
                       keep, self.program.files, tuple(t for _, t in self.tables.values()),
                       tuple(initial), tuple(p for p in probes if p),
-                      tuple(_unique(self.breakpoints)))
+                      tuple(_unique(self.breakpoints)), tuple(s for s in schedules if s))
 
     # --- names -----------------------------------------------------------------------------
 
@@ -213,11 +218,11 @@ class _Elaborator:
     # --- nodes and elements ----------------------------------------------------------------
 
     def _attributes(self, decl_attrs: tuple[ast.Attr, ...], specs: tuple[AttributeSpec, ...],
-                    owner: str, owner_span: Span) -> tuple[dict[str, sp.Expr], dict[str, Span]]:
+                    owner: str, owner_span: Span, ports: tuple = ()
+                    ) -> tuple[dict[str, sp.Expr], dict[str, Span]]:
         values: dict[str, sp.Expr] = {}
         spans: dict[str, Span] = {}
         by_name = {s.name: s for s in specs}
-        builder = self._builder()
         for attr in decl_attrs:
             name = attr.name.name
             spec = by_name.get(name)
@@ -231,11 +236,17 @@ class _Elaborator:
                                 (spans[name], "first given here"))
                 continue
             spans[name] = attr.span
-            try:
-                q = builder.build(attr.value)
-            except ModelError as err:
-                self.sink.add(err)
-                continue
+            if (spec.table_argument is not None and isinstance(attr.value, ast.Name)
+                    and attr.value.name in self.tables):
+                q = self._table_attribute(attr, spec, ports, owner)
+                if q is None:
+                    continue
+            else:
+                scope = (Scope(f"'{name}' of {owner}", time=True, tables=self.tables)
+                         if spec.time else PARAMETERS_ONLY)
+                q = self._build(attr.value, scope)
+                if q is None:
+                    continue
             if not q.dim.compatible(spec.dim):
                 hint = (f"; add a unit, e.g. '{attr.value.span.text} {spec.dim.si_unit()}'"
                         if q.dim.dimensionless else "")
@@ -249,9 +260,19 @@ class _Elaborator:
                 continue
             if spec.required:
                 self.sink.error(owner_span, f"{owner} needs '{spec.name}' ({spec.doc})")
-            else:
+            elif spec.default is not None:
                 values[spec.name] = spec.default
         return values, spans
+
+    def _table_attribute(self, attr: ast.Attr, spec: AttributeSpec, ports: tuple, owner: str
+                         ) -> Quantity | None:
+        """A bare table name as an attribute: the table at the kind's argument."""
+        index, table = self.tables[attr.value.name]
+        if table.is_map or not table.value_dim.compatible(spec.dim):
+            self.sink.error(attr.value.span, f"'{attr.name.name}' of {owner} takes a 1-D table "
+                            f"of {describe_dim(spec.dim)}")
+            return None
+        return Quantity(Interp1(sp.Integer(index), spec.table_argument(ports)), spec.dim)
 
     def _node(self, decl: ast.NodeDecl) -> Node | None:
         owner = f"inertia '{decl.name.name}'"
@@ -281,8 +302,12 @@ class _Elaborator:
                             f"not {len(decl.ports)}")
             return None
         ports = tuple(self._port(p, owner) for p in decl.ports)
-        values, spans = self._attributes(decl.attrs, kind.attributes, owner, decl.name.span)
-        if any(p is False for p in ports) or len(values) != len(kind.attributes):
+        # attributes are checked even when a port is wrong, to report all errors at once
+        values, spans = self._attributes(decl.attrs, kind.attributes, owner, decl.name.span,
+                                         tuple(None if p is False else p for p in ports))
+        if any(p is False for p in ports) or any(
+                a.required and a.name not in values for a in kind.attributes) or (
+                set(spans) - set(values)):
             return None
         seen: dict[str, ast.Ident] = {}
         for ident in decl.ports:
@@ -295,14 +320,20 @@ class _Elaborator:
             bad = decl.ports[ports.index(None)]
             self.sink.error(bad.span, f"a {decl.kind.name} cannot connect to ground")
             return None
-        try:
-            numeric = {k: evaluate(v, self.values) for k, v in values.items()}
-        except ValueError:
-            bad = next(k for k, v in values.items() if not _evaluates(v, self.values))
+        if kind.requires_ground and ports[-1] is not None:
+            self.sink.error(decl.ports[-1].span, f"a {decl.kind.name} holds a node against "
+                            f"ground: '{decl.kind.name} NAME node -- ground …'")
+            return None
+        constant = {k: v for k, v in values.items()
+                    if not (v.free_symbols - set(self.values)) and not v.has(Interp1)}
+        bad = next((k for k, v in constant.items() if not _evaluates(v, self.values)), None)
+        if bad is not None:
             self.sink.error(spans.get(bad, decl.name.span),
                             f"'{bad}' of {owner} is not a finite number")
             return None
-        problems = kind.check(numeric)
+        numeric = {k: evaluate(v, self.values) for k, v in constant.items()}
+        problems = [(a, m) for a, m in kind.check_given(set(spans))]
+        problems += kind.check(numeric) if not problems else []
         for attr, message in problems:
             self.sink.error(spans.get(attr, decl.name.span), f"{owner}: {message}")
         if problems:
@@ -451,6 +482,31 @@ class _Elaborator:
                     if clause.action.name == "lock":
                         locked.add(name)
         return GearState(decl.name.name, frozenset(locked), decl.span, decl.doc) if ok else None
+
+    def _schedule(self, decl: ast.ScheduleDecl, elements: list[Element]) -> Schedule | None:
+        q = self._build(decl.time, PARAMETERS_ONLY)
+        if q is None:
+            return None
+        if not q.dim.compatible(TIME):
+            self.sink.error(decl.time.span, f"a schedule time must be a time, not "
+                            f"{describe_dim(q.dim)}")
+            return None
+        action, target = decl.action.name, decl.target.name
+        if action == "state":
+            if self._what(target) != "state":
+                states = [n for n, d in self.declared.items() if d.what == "state"]
+                self.sink.error(decl.target.span, f"unknown state '{target}'"
+                                + did_you_mean(target, states))
+                return None
+        else:
+            element = next((e for e in elements if e.name == target), None)
+            if element is None or element.kind not in ("dog", "coupling"):
+                what = element.kind if element else self._what(target)
+                self.sink.error(decl.target.span, f"'{action}' takes a dog clutch or a "
+                                f"coupling; '{target}' is "
+                                + (_a(what) if what else "not declared"))
+                return None
+        return Schedule(q.expr, action, target, decl.span)
 
     def _keep(self, decls: list[ast.KeepDecl]) -> tuple[str, ...]:
         keep: list[str] = []

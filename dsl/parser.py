@@ -169,6 +169,14 @@ class _Builder(Transformer):
         return ast.TableDecl(self._ident(rest[0]), self._ident(rest[1]), rows, file, doc,
                              self._span(meta))
 
+    @v_args(meta=True)
+    def schedule_decl(self, meta, children):
+        rest, _, doc = self._split(children)
+        time = next(c for c in rest if not isinstance(c, Token))
+        action, target = [c for c in rest if isinstance(c, Token)][-2:]
+        return ast.ScheduleDecl(time, self._ident(action), self._ident(target), doc,
+                                self._span(meta))
+
     def inline_table(self, children):
         return tuple(c for c in children if isinstance(c, tuple))
 

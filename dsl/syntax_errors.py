@@ -15,11 +15,11 @@ from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput
 from .diagnostics import ModelError, SourceFile, Span, did_you_mean
 
 KEYWORDS = ("model", "include", "param", "inertia", "state", "keep", "torque", "speed", "angle",
-            "initial", "probe", "table", "map")
+            "initial", "probe", "table", "map", "at")
 
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 _VALUE_START = {"NUMBER", "LPAR", "MINUS", "PLUS"}  # tokens that can only start a value
-_KEYWORD_TERMINALS = {k.upper() for k in KEYWORDS} | {"LOCK", "OPEN", "AT"}
+_KEYWORD_TERMINALS = {k.upper() for k in KEYWORDS} | {"LOCK", "OPEN", "ENGAGE", "DISENGAGE"}
 _TERMINAL_WORDS = {
     "NAME": "a name",
     "NUMBER": "a number",

@@ -154,6 +154,11 @@ class CLibrary:
     @classmethod
     def build(cls, eqs: Equations) -> CLibrary:
         """Emit, compile (unless cached) and load the model's C code."""
+        unsupported = [h.element for h in eqs.hybrids if h.logic != "dog"]
+        if unsupported or eqs.schedules:
+            what = (f"hybrid element '{unsupported[0]}'" if unsupported else "schedules")
+            raise UsageError(f"the C backend does not simulate {what} yet; "
+                             "use --backend python")
         files = emit_c(eqs)
         command = compiler_command()
         version = compiler_version(tuple(command))

@@ -258,7 +258,7 @@ def test_right_hand_sides_agree_at_random_states(model_dir):
         p = np.array([module.DEFAULTS], dtype=float)
         for index, state in enumerate(model.states):
             system = PythonSystem(module, p, state)
-            ys = rng.normal(scale=3.0, size=(40, 2 * module.N + 2))
+            ys = rng.normal(scale=3.0, size=(40, system.size))
             ts = rng.uniform(0, 0.5, size=40)
             want = np.array([system.rhs(np.array([0]), np.array([t]), y[None])[0]
                              for t, y in zip(ts, ys, strict=True)])

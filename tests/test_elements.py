@@ -126,6 +126,10 @@ def test_every_kind_assembles_in_a_model(write_model):
         "speed": "speed e at a = 3 rad/s",
         "angle": "angle e at a = 0.1 rad",
         "planetary": "inertia z J = 1 kg*m^2\nplanetary e a -- b -- z zs = 20, zr = 60",
+        "clutch": "clutch e a -- b capacity = 5 N*m",
+        "brake": "brake e a -- ground mu = 0.3, cgeo = 0.1 m, fn = 100 N",
+        "one_way": "one_way e a -- b",
+        "dog": "dog e a -- b",
     }
     assert set(uses) == set(element_kinds()), "a registered kind has no use in this test"
     for kind, line in uses.items():

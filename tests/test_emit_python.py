@@ -35,7 +35,7 @@ def test_module_imports_with_numpy_only(tmp_path):
         import gen, numpy
         p = numpy.array([gen.DEFAULTS] * 4)
         q = numpy.zeros((4, gen.N)); w = numpy.ones((4, gen.N))
-        f = gen.forces(numpy.full(4, 0.05), q, w, p)
+        f = gen.forces(numpy.full(4, 0.05), q, w, p, numpy.zeros((4, gen.N_HYBRID)))
         assert f.shape == (4, gen.N), f.shape
         assert gen.mass(p).shape == (4, gen.N, gen.N)
         print("ok", gen.COORDINATES)
@@ -78,7 +78,9 @@ def test_forces_match_the_symbolic_matrices():
         K[i, j] = evaluate(e, values)
     for (i, j), e in full.C.items():
         C[i, j] = evaluate(e, values)
-    np.testing.assert_allclose(gen.forces(0.0, q, w, p)[0], -(K @ q[0] + C @ w[0]), rtol=1e-13)
+    modes = np.zeros((1, gen.N_HYBRID))
+    np.testing.assert_allclose(gen.forces(0.0, q, w, p, modes)[0], -(K @ q[0] + C @ w[0]),
+                               rtol=1e-13)
 
 
 def test_cli_emit_and_simulate(tmp_path):

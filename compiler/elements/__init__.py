@@ -6,10 +6,13 @@ its import in this file, and a test.
 """
 
 from . import (  # noqa: F401  (registration)
+    clutch,
     coupling,
     damper,
+    dog,
     gear,
     mesh,
+    one_way,
     planetary,
     shaft,
     sources,

@@ -11,6 +11,7 @@ dropped when scattered, which turns a two-node element into its grounded form.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -25,17 +26,27 @@ LocalMatrix = tuple[tuple[sp.Expr, ...], ...]
 
 @dataclass(frozen=True)
 class AttributeSpec:
-    """One attribute of an element kind: its dimension, in words and as an SI unit."""
+    """One attribute of an element kind: its dimension, in words and as an SI unit.
+
+    ``default`` None makes it required unless ``optional`` (then it may be absent, and the
+    kind's ``check`` decides which combinations are complete). ``time``: the value may
+    depend on time (``t``, the time helpers, tables of time), e.g. a clutch's normal force.
+    ``table_argument``: the value may be a bare table name, meaning that table evaluated at
+    ``table_argument(ports)`` (a clutch's μ at |ω_rel|).
+    """
 
     name: str
     dim: Dim
     quantity: str
     doc: str
-    default: sp.Expr | None = None  # None: required
+    default: sp.Expr | None = None
+    optional: bool = False
+    time: bool = False
+    table_argument: Callable[[tuple[str | None, ...]], sp.Expr] | None = None
 
     @property
     def required(self) -> bool:
-        return self.default is None
+        return self.default is None and not self.optional
 
 
 @dataclass(frozen=True)
@@ -57,6 +68,29 @@ class ConstraintRow:
     speed: sp.Expr = sp.Integer(0)
     accel: sp.Expr = sp.Integer(0)
     angle: sp.Expr | None = None
+
+
+@dataclass(frozen=True)
+class Hybrid:
+    """The discrete part of an element: which mode rules the runtime applies to it and the
+    quantities those rules and their event functions need (expressions of t, q, ω, the
+    parameters and the element's mode symbol).
+
+    ``logic``: ``friction`` (clutch, brake), ``one_way``, ``dog`` (dog clutch, coupling) or
+    ``lash``. ``x``: ω_rel = ω_b − ω_a [rad/s], or for lash the deflection δ; ``x_rate``:
+    dδ/dt for lash; ``capacity`` [N·m] and the static factor ``peak`` for friction;
+    ``half_lash``: b/2; ``dissipation``: the power the element dissipates [W];
+    ``sync``: a dog that waits for ω_rel = 0 before it locks.
+    """
+
+    logic: str
+    x: sp.Expr
+    x_rate: sp.Expr = sp.Integer(0)
+    capacity: sp.Expr = sp.Integer(0)
+    peak: sp.Expr = sp.Integer(1)
+    half_lash: sp.Expr = sp.Integer(0)
+    dissipation: sp.Expr = sp.Integer(0)
+    sync: sp.Expr = sp.Integer(0)
 
 
 @dataclass(frozen=True)
@@ -82,6 +116,8 @@ class Contribution:
     torque: sp.Expr = sp.Integer(0)
     potential: sp.Expr = sp.Integer(0)    # energy stored in the element [J]
     dissipation: sp.Expr = sp.Integer(0)  # power it dissipates [W]
+    hybrid: Hybrid | None = None
+    linear: bool = True  # False: M, C, K serve free vibration only; simulation uses forces
 
 
 class ElementKind(ABC):
@@ -94,17 +130,23 @@ class ElementKind(ABC):
     allow_ground: ClassVar[bool] = True
     is_source: ClassVar[bool] = False  # declared with a source statement: KIND NAME at N = v
     port_names: ClassVar[tuple[str, ...]] = ("a", "b")  # what the ports are, in order
+    requires_ground: ClassVar[bool] = False  # the b port must be ground (a brake)
 
     @abstractmethod
     def contribute(self, element: Element) -> Contribution:
         """Local matrices and constraints of ``element`` (already checked by elaboration)."""
 
     def check(self, values: dict[str, float]) -> list[tuple[str, str]]:
-        """Problems with the attribute values (SI floats), as (attribute, message) pairs.
+        """Problems with the attribute values, as (attribute, message) pairs.
 
-        Called by elaboration at the parameter values, so an impossible value is a located
-        error rather than a singular system later. None by default.
+        Called by elaboration with the given attributes that are constants, as SI floats at
+        the parameter values (time-dependent ones are absent), so an impossible value is a
+        located error rather than a singular system later. None by default.
         """
+        return []
+
+    def check_given(self, given: set[str]) -> list[tuple[str | None, str]]:
+        """Problems with which optional attributes were given (None: the declaration)."""
         return []
 
     @classmethod

@@ -12,7 +12,7 @@ import sympy as sp
 
 from ..functions import constraint_force
 from ..ir import Element
-from .base import ConstraintRow, Contribution, ElementKind, port_terms, register
+from .base import ConstraintRow, Contribution, ElementKind, Hybrid, port_terms, register, speed
 
 
 @register
@@ -24,5 +24,8 @@ class Coupling(ElementKind):
     def contribute(self, element: Element) -> Contribution:
         terms = port_terms(element.ports, (sp.Integer(1), sp.Integer(-1)))
         row = ConstraintRow(element.name, terms, grounded=None in element.ports, lockable=True)
-        return Contribution(element.ports, constraints=(row,),
+        # in a simulation it behaves as a dog clutch: locked as the gear state says, and
+        # engaged or disengaged by schedules (impulsively)
+        hybrid = Hybrid("dog", speed(element.ports[1]) - speed(element.ports[0]))
+        return Contribution(element.ports, constraints=(row,), hybrid=hybrid,
                             torque=-constraint_force(element.name))

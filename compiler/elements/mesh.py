@@ -7,7 +7,9 @@ base helix angle β (seed 002). F acts −ra·F on a and +rb·F on b, so
     K_e = k_eff·[[ra², −ra·rb], [−ra·rb, rb²]],  C_e likewise with c_eff.
 
 At rest (δ = 0) the kinematic ratio is ω_a/ω_b = rb/ra. Optional gear inertias Ja, Jb.
-Its ``.tau`` is the torque on gear b, rb·F [N·m].
+Its ``.tau`` is the torque on gear b, rb·F [N·m]. With ``lash = b`` (total backlash on the
+line of action [m]) F follows the backlash law of :mod:`.lash` in simulation; free-vibration
+analysis takes the mesh in contact.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from .base import (
     register,
     speed,
 )
+from .lash import backlash
 
 ZERO = sp.Integer(0)
 
@@ -51,11 +54,16 @@ class Mesh(ElementKind):
                       default=ZERO),
         AttributeSpec("Jb", INERTIA, "inertia", "inertia of the gear on b [kg*m^2]",
                       default=ZERO),
+        AttributeSpec("lash", LENGTH, "length", "total backlash on the line of action [m] "
+                      "(0: none)", default=ZERO),
     )
 
     def check(self, values: dict[str, float]) -> list[tuple[str, str]]:
-        return [(r, f"the base radius '{r}' must be positive") for r in ("ra", "rb")
-                if values[r] <= 0]
+        problems = [(r, f"the base radius '{r}' must be positive") for r in ("ra", "rb")
+                    if values[r] <= 0]
+        if values["lash"] < 0:
+            problems.append(("lash", "the backlash must not be negative"))
+        return problems
 
     def contribute(self, element: Element) -> Contribution:
         ra, rb = element.attr("ra"), element.attr("rb")
@@ -66,6 +74,17 @@ class Mesh(ElementKind):
         deflection = ra * angle(a) - rb * angle(b)
         rate = ra * speed(a) - rb * speed(b)
         force = projection * (element.attr("k") * deflection + c * rate)
+        if element.attr("lash") != 0:
+            law = backlash(element.name, projection * element.attr("k"), projection * c,
+                           deflection, rate, element.attr("lash"))
+            return Contribution(
+                element.ports,
+                mass=lumped(ja, jb) if (ja, jb) != (0, 0) else None,
+                damping=line_of_action(c * projection, ra, rb) if c != 0 else None,
+                stiffness=line_of_action(element.attr("k") * projection, ra, rb), linear=False,
+                forces=((a, -ra * law.force), (b, rb * law.force)),
+                torque=rb * law.force, potential=law.potential, dissipation=law.dissipation,
+                hybrid=law.hybrid)
         return Contribution(
             element.ports,
             torque=rb * force,

@@ -2,13 +2,15 @@
 
 Its torque on b is τ = k·(θ_a − θ_b) + c·(ω_a − ω_b) [N·m] (and −τ acts on a). An optional
 shaft inertia J [kg·m²] is lumped half on each end (the half on a ground end is dropped).
+With ``lash = b`` the shaft has a total backlash b and follows the backlash law of
+:mod:`.lash` in simulation; free-vibration analysis takes it in contact (k, c).
 """
 
 from __future__ import annotations
 
 import sympy as sp
 
-from ...dsl.units import INERTIA, TORSIONAL_DAMPING, TORSIONAL_STIFFNESS
+from ...dsl.units import ANGLE, INERTIA, TORSIONAL_DAMPING, TORSIONAL_STIFFNESS
 from ..ir import Element
 from .base import (
     AttributeSpec,
@@ -20,6 +22,7 @@ from .base import (
     speed,
     two_port,
 )
+from .lash import backlash
 
 ZERO = sp.Integer(0)
 
@@ -34,13 +37,28 @@ class Shaft(ElementKind):
                       default=ZERO),
         AttributeSpec("J", INERTIA, "inertia", "shaft inertia, half lumped on each end "
                       "[kg*m^2]", default=ZERO),
+        AttributeSpec("lash", ANGLE, "angle", "total backlash [rad] (0: none)", default=ZERO),
     )
+
+    def check(self, values):
+        return [("lash", "the backlash must not be negative")] if values["lash"] < 0 else []
 
     def contribute(self, element: Element) -> Contribution:
         half = element.attr("J") / 2
         a, b = element.ports
         k, c = element.attr("k"), element.attr("c")
         twist, rate = angle(a) - angle(b), speed(a) - speed(b)
+        if element.attr("lash") != 0:
+            law = backlash(element.name, k, c, twist, rate, element.attr("lash"))
+            return Contribution(
+                element.ports,
+                mass=lumped(half, half) if element.attr("J") != 0 else None,
+                # free vibration: linearised in contact
+                damping=two_port(c) if c != 0 else None, stiffness=two_port(k), linear=False,
+                forces=tuple((p, f) for p, f in ((a, -law.force), (b, law.force))
+                             if p is not None),
+                torque=law.force, potential=law.potential, dissipation=law.dissipation,
+                hybrid=law.hybrid)
         return Contribution(
             element.ports,
             torque=k * twist + c * rate,

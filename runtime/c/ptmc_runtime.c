@@ -15,7 +15,7 @@
  * PTMC_NS, PTMC_GENERATOR, the static metadata model_* and the functions model_*().
  */
 
-#define PTMC_NY (2 * PTMC_N + 2)                 /* state size: q, w, W_in, E_diss */
+#define PTMC_NY (2 * PTMC_N + 2 + PTMC_NH)       /* state: q, w, W_in, E_diss, E per hybrid */
 #define PTMC_NC (1 + 2 * PTMC_N + PTMC_NO + 4)   /* columns of a result row */
 #define PTMC_DIM(x) ((x) > 0 ? (x) : 1)         /* array length for a count that may be 0 */
 #define PTMC_ROW_RIGID 0
@@ -76,6 +76,7 @@ struct ptmc_model_system {
     /* workspace of one evaluation */
     double f[PTMC_N], g[PTMC_N], qdd[PTMC_N], res[PTMC_N], base[PTMC_N];
     double lam_all[PTMC_DIM(PTMC_NR)];
+    double mode[PTMC_DIM(PTMC_NH)];    /* modes of the hybrid elements (codes) */
     double motion[3 * PTMC_DIM(PTMC_NR)];
     double *x;                         /* nr */
 };
@@ -542,7 +543,7 @@ ptmc_model_system *ptmc_model_system_new(const double *p, int state, int *status
 static int ptmc_accelerations(ptmc_model_system *s, double t, const double *q, const double *w)
 {
     int i, j, m = s->m;
-    model_forces(t, q, w, s->p, s->f);
+    model_forces(t, q, w, s->p, s->mode, s->f);
     if (s->diagonal) {
         for (i = 0; i < PTMC_N; ++i)
             s->qdd[i] = s->f[i] * s->inv_mass[i];
@@ -596,7 +597,7 @@ void ptmc_model_rhs(ptmc_model_system *s, double t, const double *y, double *dyd
     const double *q = y, *w = y + PTMC_N;
     double powers[2], prescribed_power = 0.0;
     int i, k, moving = ptmc_accelerations(s, t, q, w);
-    model_powers(t, q, w, s->p, powers);
+    model_powers(t, q, w, s->p, s->mode, powers);
     if (moving && s->n_prescribed > 0) {   /* the power of the prescribed motions */
         ptmc_residual(s);
         for (k = 0; k < s->m; ++k)
@@ -611,6 +612,8 @@ void ptmc_model_rhs(ptmc_model_system *s, double t, const double *y, double *dyd
     }
     dydt[2 * PTMC_N] = powers[0];
     dydt[2 * PTMC_N + 1] = powers[1];
+    for (i = 0; i < PTMC_NH; ++i)   /* dogs and couplings dissipate only at impulses */
+        dydt[2 * PTMC_N + 2 + i] = 0.0;
 }
 
 /* v <- T (T'MT)^-1 T'M (v - U target) + U target: the momentum-consistent projection. */
@@ -670,11 +673,11 @@ void ptmc_model_outputs(ptmc_model_system *s, double t, const double *y, double 
         for (k = 0; k < s->m; ++k)
             s->lam_all[s->active[k]] = ptmc_constraint_force(s, k);
     }
-    model_outputs(t, q, w, s->lam_all, s->p, row + 1 + 2 * PTMC_N);
+    model_outputs(t, q, w, s->lam_all, s->p, s->mode, row + 1 + 2 * PTMC_N);
     for (i = 0; i < PTMC_N; ++i)
         for (k = s->m_start[i]; k < s->m_start[i + 1]; ++k)
             kinetic += w[i] * s->m_val[k] * w[s->m_col[k]];
-    model_potential(q, s->p, potential);
+    model_potential(q, s->p, s->mode, potential);
     row[1 + 2 * PTMC_N + PTMC_NO] = 0.5 * kinetic;
     row[2 + 2 * PTMC_N + PTMC_NO] = potential[0];
     row[3 + 2 * PTMC_N + PTMC_NO] = y[2 * PTMC_N + 1];
@@ -739,7 +742,7 @@ int ptmc_model_initial_state(ptmc_model_system *s, double *y, char *message, siz
     if ((status = ptmc_check_given(given + PTMC_N, y + PTMC_N, model_given_w, "speed",
                                    message, size)))
         return status;
-    y[2 * PTMC_N] = 0.0;
-    y[2 * PTMC_N + 1] = 0.0;
+    for (k = 2 * PTMC_N; k < PTMC_NY; ++k)   /* energy accumulators start at 0 */
+        y[k] = 0.0;
     return PTMC_OK;
 }

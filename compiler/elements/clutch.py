@@ -1,0 +1,58 @@
+"""``clutch NAME a -- b …`` and ``brake NAME a -- ground …``: friction with stick-slip.
+
+    clutch C1 a -- b  mu = 0.5, cgeo = 1 m, fn = 20 N * f(t), peak = 1.1
+    brake  B1 ring -- ground  capacity = 300 N*m * ramp(1 s, 1.2 s)
+
+Modes free / forward / backward / stuck follow the event-driven stick-slip model (Otter,
+Elmqvist & Mattsson 1999; DESIGN §5): while sliding the torque opposes ω_rel = ω_b − ω_a
+with the capacity; the element sticks when ω_rel crosses 0 and the torque needed to stay
+stuck is within peak·capacity, and slips again when that torque exceeds peak·capacity; it
+is free while the capacity is not positive. Stuck, it is the rigid constraint θ_a = θ_b
+(a brake: θ_a = 0) and its ``.tau`` is the constraint torque it passes to b. In a gear
+state that locks it, free-vibration analysis treats it as stuck.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from ..functions import constraint_force
+from ..ir import Element
+from . import friction
+from .base import ConstraintRow, Contribution, ElementKind, Hybrid, port_terms, register
+
+
+@register
+class Clutch(ElementKind):
+    keyword = "clutch"
+    summary = "friction clutch with stick-slip: capacity or mu*cgeo*fn, static factor peak"
+    lockable = True
+    attributes = friction.CAPACITY_ATTRIBUTES
+
+    def check_given(self, given):
+        return friction.capacity_problems(given)
+
+    def check(self, values):
+        return friction.peak_problems(values)
+
+    def contribute(self, element: Element) -> Contribution:
+        ports = element.ports
+        cap = friction.capacity(element.attrs)
+        w_rel = friction.relative_speed(ports)
+        slide = friction.sliding_torque(element.name, cap)
+        a, b = ports
+        row = ConstraintRow(element.name, port_terms(ports, (sp.Integer(1), sp.Integer(-1))),
+                            grounded=None in ports, lockable=True)
+        forces = tuple((p, f) for p, f in ((a, -slide), (b, slide)) if p is not None)
+        hybrid = Hybrid("friction", w_rel, capacity=cap, peak=element.attr("peak"),
+                        dissipation=friction.slip_power(element.name, cap, w_rel))
+        return Contribution(ports, constraints=(row,), forces=forces, hybrid=hybrid,
+                            torque=slide - constraint_force(element.name),
+                            dissipation=hybrid.dissipation)
+
+
+@register
+class Brake(Clutch):
+    keyword = "brake"
+    summary = "friction brake to ground with stick-slip (a clutch whose b end is ground)"
+    requires_ground = True

@@ -1,0 +1,84 @@
+"""What friction elements share: capacity, the sliding torque by mode, slip power.
+
+Capacity [N·m] is either a torque expression (``capacity = …``) or μ·cgeo·F_n with
+``mu`` a constant or a 1-D table of |ω_rel| [rad/s], ``cgeo`` [m] and the normal force
+``fn`` [N]; ``capacity`` and ``fn`` may depend on time. ``peak`` ≥ 1 scales the capacity
+that holds a stuck element. Relative speed ω_rel = ω_b − ω_a; sliding opposes it: the
+torque on b is −capacity while forward (ω_rel > 0) and +capacity while backward. The
+modes (codes of :mod:`ptmc.runtime.modes`) are free, forward, backward and stuck; stuck is
+the element's lockable constraint row θ_a = θ_b, whose force λ is then its torque.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from ...dsl.units import DIMENSIONLESS, FORCE, LENGTH, TORQUE
+from ..functions import mode_of
+from .base import AttributeSpec, speed
+
+FORWARD, BACKWARD = 1, 2  # mode codes (runtime.modes)
+
+
+def relative_speed(ports) -> sp.Expr:
+    a, b = ports
+    return speed(b) - speed(a)
+
+
+def _abs_relative_speed(ports) -> sp.Expr:
+    return sp.Abs(relative_speed(ports))
+
+
+CAPACITY_ATTRIBUTES = (
+    AttributeSpec("capacity", TORQUE, "torque", "friction capacity [N*m]", optional=True,
+                  time=True),
+    AttributeSpec("mu", DIMENSIONLESS, "friction coefficient", "friction coefficient, or a "
+                  "1-D table of |w_rel| [rad/s]", optional=True,
+                  table_argument=_abs_relative_speed),
+    AttributeSpec("cgeo", LENGTH, "length", "geometry constant: capacity = mu*cgeo*fn [m]",
+                  optional=True),
+    AttributeSpec("fn", FORCE, "force", "normal force [N]", optional=True, time=True),
+    AttributeSpec("peak", DIMENSIONLESS, "factor", "static friction factor (>= 1)",
+                  default=sp.Integer(1)),
+)
+
+
+def capacity_problems(given: set[str], required: bool = True) -> list[tuple[str | None, str]]:
+    """Either ``capacity``, or ``mu``, ``cgeo`` and ``fn`` (all three)."""
+    law = {"mu", "cgeo", "fn"}
+    if "capacity" in given and given & law:
+        return [("capacity", "give either 'capacity' or 'mu', 'cgeo' and 'fn', not both")]
+    if given & law and not law <= given:
+        missing = ", ".join(f"'{a}'" for a in sorted(law - given))
+        return [(None, f"a friction law mu*cgeo*fn also needs {missing}")]
+    if required and "capacity" not in given and not given & law:
+        return [(None, "needs its friction capacity: 'capacity = …' or 'mu', 'cgeo' and "
+                       "'fn'")]
+    return []
+
+
+def peak_problems(values: dict[str, float]) -> list[tuple[str, str]]:
+    return [("peak", "the static factor 'peak' must be at least 1")] \
+        if values.get("peak", 1.0) < 1.0 else []
+
+
+def capacity(attrs) -> sp.Expr:
+    """The capacity expression (0 when none is given)."""
+    if "capacity" in attrs:
+        return attrs["capacity"]
+    if "mu" in attrs:
+        return attrs["mu"] * attrs["cgeo"] * attrs["fn"]
+    return sp.Integer(0)
+
+
+def sliding_torque(name: str, cap: sp.Expr) -> sp.Expr:
+    """Torque on b while sliding: −capacity forward, +capacity backward, 0 otherwise."""
+    mode = mode_of(name)
+    return sp.Piecewise((-cap, sp.Eq(mode, FORWARD)), (cap, sp.Eq(mode, BACKWARD)), (0, True))
+
+
+def slip_power(name: str, cap: sp.Expr, w_rel: sp.Expr) -> sp.Expr:
+    """capacity·|ω_rel| while sliding [W]."""
+    mode = mode_of(name)
+    return sp.Piecewise((cap * w_rel, sp.Eq(mode, FORWARD)), (-cap * w_rel, sp.Eq(mode, BACKWARD)),
+                        (0, True))

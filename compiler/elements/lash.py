@@ -1,0 +1,54 @@
+"""The backlash law of shafts and meshes with ``lash = b`` (total backlash), DESIGN §5.
+
+With deflection δ (shaft: θ_a − θ_b [rad]; mesh: ra·θ_a − rb·θ_b [m]) and its rate δ̇, the
+element is in contact beyond ±b/2 and exerts nothing inside (the gap). In contact the
+spring part is τc = k·(δ ∓ b/2), the damper part τd = d·δ̇, and the total never pulls and
+is continuous at contact (the rule of Modelica's ElastoBacklash):
+
+    δ >  b/2:  τ = 0 if τc + τd ≤ 0, else τc + min(τc, τd)
+    δ < −b/2:  τ = 0 if τc + τd ≥ 0, else τc + max(τc, τd)
+
+Which side is in contact is the element's mode (gap, contact+, contact−), switched by the
+runtime at the events δ = ±b/2, so the integrator never steps across a contact. The
+returned law is the torque (or line force) on the b side.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from ..functions import mode_of
+from .base import Hybrid
+
+CONTACT_POS, CONTACT_NEG = 1, 2  # mode codes (runtime.modes)
+
+
+@dataclass(frozen=True)
+class BacklashLaw:
+    force: sp.Expr        # on the b side, positive when a pushes b
+    potential: sp.Expr    # stored energy [J]
+    dissipation: sp.Expr  # dissipated power [W]
+    hybrid: Hybrid
+
+
+def backlash(name: str, k: sp.Expr, d: sp.Expr, delta: sp.Expr, rate: sp.Expr,
+             lash: sp.Expr) -> BacklashLaw:
+    half = lash / 2
+    mode = mode_of(name)
+    pos, neg = sp.Eq(mode, CONTACT_POS), sp.Eq(mode, CONTACT_NEG)
+    spring_pos, spring_neg = k * (delta - half), k * (delta + half)
+    damper = d * rate
+    push = sp.Piecewise((0, spring_pos + damper <= 0),
+                        (spring_pos + sp.Min(spring_pos, damper), True))
+    pull = sp.Piecewise((0, spring_neg + damper >= 0),
+                        (spring_neg + sp.Max(spring_neg, damper), True))
+    force = sp.Piecewise((push, pos), (pull, neg), (0, True))
+    potential = sp.Piecewise((k * (delta - half) ** 2 / 2, pos),
+                             (k * (delta + half) ** 2 / 2, neg), (0, True))
+    # what the law takes from the motion beyond what the spring stores
+    dissipation = sp.Piecewise(((push - spring_pos) * rate, pos),
+                               ((pull - spring_neg) * rate, neg), (0, True))
+    hybrid = Hybrid("lash", delta, x_rate=rate, half_lash=half, dissipation=dissipation)
+    return BacklashLaw(force, potential, dissipation, hybrid)

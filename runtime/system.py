@@ -1,0 +1,285 @@
+"""The equations of a generated module, reduced for one configuration, for a batch.
+
+The integrator state of every batch member is y = [q (n), ω (n), W_in, E_diss, E_k…]:
+every node's angle and speed, the work of the sources, the dissipated energy and the
+energy dissipated by each hybrid element. In a configuration with active constraint rows
+G q = r(t),
+
+    q = T q_r + U r,   (Tᵀ M T) q̈_r = Tᵀ (f − M U r̈),   q̈ = T q̈_r + U r̈,
+
+so constraints hold exactly along the solution (Runge–Kutta methods preserve linear
+invariants) and are re-imposed, momentum-consistently, at every stop and event. The
+constraint forces λ solve Gᵀ λ = M q̈ − f (least squares); they give the torques of gears,
+couplings, stuck clutches and prescribed motions, and the power of prescribed motions.
+A configuration is the set of active rows: rigid and prescribed rows always, lockable rows
+while their element is stuck or engaged. Mirrors ``runtime/c/ptmc_runtime.c``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from types import ModuleType
+
+import numpy as np
+
+from .constraints import eliminate
+from .modes import ENGAGED, locks_row
+
+
+class SimulationError(RuntimeError):
+    """A simulation could not be set up or run (message names the node or element)."""
+
+
+def shared(a: np.ndarray) -> np.ndarray:
+    """``a[:1]`` when every batch member has the same values (stored once), else ``a``."""
+    return a[:1] if a.shape[0] > 1 and np.array_equal(a, np.broadcast_to(a[:1], a.shape)) else a
+
+
+def take(a: np.ndarray, members) -> np.ndarray:
+    """The rows of ``a`` for ``members`` (``a`` itself when stored once for all)."""
+    return a if a.shape[0] == 1 or members is None else a[members]
+
+
+def matvec(A: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Batched A·x with broadcasting over a shared A of leading size 1."""
+    return np.matmul(A, x[..., None])[..., 0]
+
+
+@dataclass(frozen=True)
+class Configuration:
+    """Numeric reduction of one set of active rows, for every batch member.
+
+    Arrays have a leading batch axis of the batch size, or of 1 when all members share them
+    (the constraint rows and masses rarely depend on swept parameters). With no active row
+    and a diagonal M the reduction is the identity and only ``inverse_mass`` is kept.
+    """
+
+    active: np.ndarray     # indices of the active rows
+    survivors: np.ndarray  # indices of the reduced coordinates
+    kinds: tuple[str, ...]  # kind of each active row
+    M: np.ndarray          # (·, n, n)
+    inverse_mass: np.ndarray | None  # (·, n), when the reduction is the identity
+    T: np.ndarray | None   # (·, n, n_r)
+    U: np.ndarray | None   # (·, n, m)
+    MU: np.ndarray | None  # (·, n, m)
+    reduce: np.ndarray | None  # (·, n_r, n): (TᵀMT)⁻¹ Tᵀ
+    lam: np.ndarray | None     # (·, m, n): pinv(Gᵀ), λ = lam (M q̈ − f)
+    prescribed: np.ndarray  # positions (within active) of prescribed rows
+    has_angle: np.ndarray   # per active row: r is a known angle
+
+
+def mass_matrix(module: ModuleType, p: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """(M, its diagonal when M is diagonal) with the shared-batch convention."""
+    entries = shared(module.mass_entries(p))
+    n = module.N
+    positions = module.MASS_POSITIONS
+    M = np.zeros((entries.shape[0], n, n))
+    for k, (i, j) in enumerate(positions):
+        M[:, i, j] = entries[:, k]
+    if all(i == j for i, j in positions):
+        diagonal = np.zeros((entries.shape[0], n))
+        for k, (i, _) in enumerate(positions):
+            diagonal[:, i] = entries[:, k]
+        return M, diagonal
+    return M, None
+
+
+def state_modes(module: ModuleType, state: str) -> np.ndarray:
+    """Initial modes from a gear state: dogs and couplings engaged as it locks them; the
+    other hybrid elements start free (their physics settles them at t = 0)."""
+    states = dict(module.STATES)
+    if state not in states:
+        raise SimulationError(f"no state '{state}' (states: {', '.join(states)})")
+    locked = set(states[state])
+    modes = np.zeros(module.N_HYBRID)
+    for k, (_, logic, row) in enumerate(module.HYBRIDS):
+        if logic == "dog" and row in locked:
+            modes[k] = ENGAGED
+    return modes
+
+
+def active_rows(module: ModuleType, modes: np.ndarray) -> tuple[int, ...]:
+    """Rigid and prescribed rows, and the lockable rows of stuck or engaged elements."""
+    locked = {row for (_, logic, row), mode in zip(module.HYBRIDS, modes, strict=True)
+              if locks_row(logic, int(mode))}
+    return tuple(k for k, kind in enumerate(module.ROW_KINDS)
+                 if kind != "lockable" or k in locked)
+
+
+def configure(module: ModuleType, p: np.ndarray, rows: tuple[int, ...],
+              state: str = "") -> Configuration:
+    """Reduce the given active rows for every member of ``p``; ``state`` words messages."""
+    active = np.array(rows, dtype=int)
+    kinds = tuple(module.ROW_KINDS[k] for k in active)
+    prescribed = np.array([k for k, kind in enumerate(kinds) if kind == "prescribed"], dtype=int)
+    has_angle = np.array([module.ROW_HAS_ANGLE[k] for k in active], dtype=bool)
+    M, diagonal = mass_matrix(module, p)
+    n = module.N
+    if not active.size:
+        _check_mass(module, M, np.arange(n), state)
+        inverse = 1.0 / diagonal if diagonal is not None else None
+        reduce = np.linalg.inv(M) if diagonal is None else None
+        return Configuration(active, np.arange(n), kinds, M, inverse, None, None, None,
+                             reduce, None, prescribed, has_angle)
+    G = shared(module.constraint_matrix(p)[:, active, :])
+    elim = eliminate(G, module.ELIMINATION_PRIORITY)
+    T, U = elim.T, elim.U
+    Tt = np.swapaxes(T, 1, 2)
+    Mr = Tt @ M @ T
+    _check_mass(module, Mr, elim.survivors, state)
+    reduce = np.linalg.solve(Mr, np.broadcast_to(Tt, (Mr.shape[0], *Tt.shape[1:])))
+    lam = np.linalg.pinv(np.swapaxes(G, 1, 2))
+    return Configuration(active, elim.survivors, kinds, M, None, T, U, M @ U, reduce, lam,
+                         prescribed, has_angle)
+
+
+def _check_mass(module, Mr, survivors, state):
+    for b in range(Mr.shape[0]):
+        eig = np.linalg.eigvalsh(Mr[b]) if Mr.shape[1] else np.array([1.0])
+        if eig.min() <= 1e-12 * max(eig.max(), 1e-300):
+            names = [module.COORDINATES[i] for i in survivors]
+            raise SimulationError(f"in state '{state}' the mass matrix of parameter set {b} is "
+                                  f"singular (coordinates {', '.join(names)}): a massless node "
+                                  "is not removed by a constraint")
+
+
+class PythonSystem:
+    """The equations of a generated module for a batch of parameter sets, all members in
+    the same configuration (hybrid models are run one member at a time).
+
+    ``members`` arguments select batch members (an index array, one per row of q and ω);
+    ``None`` means all members in order, which avoids copying per-member arrays. ``modes``
+    holds the current mode of every hybrid element (the same for all members).
+    """
+
+    def __init__(self, module: ModuleType, p: np.ndarray, state: str):
+        self.module = module
+        self.p = p
+        self.n = module.N
+        self.state = state
+        self._configs: dict[tuple[int, ...], Configuration] = {}
+        self.set_modes(state_modes(module, state))
+
+    @property
+    def size(self) -> int:
+        """Length of y: q, ω, input work, dissipated energy, one energy per hybrid."""
+        return 2 * self.n + 2 + self.module.N_HYBRID
+
+    def set_modes(self, modes: np.ndarray) -> None:
+        """Switch the modes and the configuration they imply (reductions are cached)."""
+        self.modes = np.asarray(modes, dtype=float).copy()
+        rows = active_rows(self.module, self.modes)
+        if rows not in self._configs:
+            self._configs[rows] = configure(self.module, self.p, rows, self.state)
+        self.config = self._configs[rows]
+
+    def mode_matrix(self, count: int) -> np.ndarray:
+        return np.broadcast_to(self.modes, (count, len(self.modes)))
+
+    def _params(self, members) -> np.ndarray:
+        return self.p if members is None else self.p[members]
+
+    def accelerations(self, members, t, q, w, p=None):
+        """(q̈, f, motion of the active rows or None) at (t, q, ω); ``p`` defaults to the
+        members' parameters (one row per row of q)."""
+        c, mod = self.config, self.module
+        p = self._params(members) if p is None else p
+        f = mod.forces(t, q, w, p, self.mode_matrix(len(q)))
+        if c.T is None:
+            if c.inverse_mass is not None:
+                return f * take(c.inverse_mass, members), f, None
+            return matvec(take(c.reduce, members), f), f, None
+        motion = mod.constraint_motion(t, p)[:, :, c.active]
+        rdd = motion[:, 2]
+        g = f - matvec(take(c.MU, members), rdd)
+        ar = matvec(take(c.reduce, members), g)
+        qdd = matvec(take(c.T, members), ar) + matvec(take(c.U, members), rdd)
+        return qdd, f, motion
+
+    def constraint_forces(self, members, q, qdd, f):
+        c = self.config
+        if c.lam is None:
+            return np.zeros((len(q), 0))
+        return matvec(take(c.lam, members), matvec(take(c.M, members), qdd) - f)
+
+    def rhs(self, members, t, y):
+        n = self.n
+        if members is not None and len(members) == len(self.p):
+            members = None  # everyone, in order: no per-member copies
+        q, w = y[:, :n], y[:, n:2 * n]
+        qdd, f, motion = self.accelerations(members, t, q, w)
+        p, modes = self._params(members), self.mode_matrix(len(y))
+        powers = self.module.powers(t, q, w, p, modes)
+        dy = np.empty_like(y)
+        dy[:, :n] = w
+        dy[:, n:2 * n] = qdd
+        dy[:, 2 * n] = powers[:, 0]
+        dy[:, 2 * n + 1] = powers[:, 1]
+        if self.module.N_HYBRID:
+            dy[:, 2 * n + 2:] = self.module.hybrid_values(t, q, w, p, modes)[:, :, 5]
+        if motion is not None and self.config.prescribed.size:
+            lam = self.constraint_forces(members, q, qdd, f)
+            k = self.config.prescribed
+            dy[:, 2 * n] += np.sum(lam[:, k] * motion[:, 1, k], axis=1)
+        return dy
+
+    def project(self, members, t, y):
+        """Re-impose the constraints on positions and speeds, momentum-consistently:
+        q_r = (TᵀMT)⁻¹TᵀM(q − U r), q = T q_r + U r (likewise for ω with ṙ)."""
+        c, n = self.config, self.n
+        if c.T is None:
+            return y
+        p = self._params(members)
+        motion = self.module.constraint_motion(t, p)[:, :, c.active]
+        G = self.module.constraint_matrix(p)[:, c.active, :]
+        q, w = y[:, :n], y[:, n:2 * n]
+        r = np.where(c.has_angle[None, :], motion[:, 0], matvec(G, q))
+        out = y.copy()
+        out[:, :n] = self._project(members, q, r)
+        out[:, n:2 * n] = self._project(members, w, motion[:, 1])
+        return out
+
+    def _project(self, members, values, target):
+        c = self.config
+        U = take(c.U, members)
+        base = values - matvec(U, target)
+        reduced = matvec(take(c.reduce, members), matvec(take(c.M, members), base))
+        return matvec(take(c.T, members), reduced) + matvec(U, target)
+
+
+def initial_state(system: PythonSystem) -> np.ndarray:
+    """y at t = 0: the reduced coordinates take their initial conditions (0 where none is
+    given); eliminated ones follow from the constraints. A given value that contradicts
+    them is an error naming the node."""
+    mod, c, n = system.module, system.config, system.n
+    batch = len(system.p)
+    given = mod.initial(system.p)
+    phi0, w0 = given[:, 0], given[:, 1]
+    y = np.zeros((batch, system.size))
+    if c.T is None:
+        y[:, :n], y[:, n:2 * n] = phi0, w0
+        return y
+    motion = mod.constraint_motion(np.zeros(batch), system.p)[:, :, c.active]
+    G = mod.constraint_matrix(system.p)[:, c.active, :]
+    prescribed = np.array([kind == "prescribed" for kind in c.kinds], dtype=bool)
+    # the angle of a prescribed speed starts at the node's own initial angle
+    r = np.where(c.has_angle[None, :], motion[:, 0],
+                 np.where(prescribed[None, :], matvec(G, phi0), 0.0))
+    for k, (values, mask, target, what) in enumerate((
+            (phi0, mod.GIVEN_PHI, r, "angle"), (w0, mod.GIVEN_W, motion[:, 1], "speed"))):
+        full = matvec(c.T, values[:, c.survivors]) + matvec(c.U, target)
+        _check_consistent(mod, values, full, mask, what)
+        y[:, k * n:(k + 1) * n] = full
+    return y
+
+
+def _check_consistent(mod, values, full, mask, what):
+    given = np.array(mask, dtype=bool)
+    bad = given[None, :] & (np.abs(full - values) > 1e-9 * np.maximum(1.0, np.abs(full)))
+    if bad.any():
+        b, i = (int(x[0]) for x in np.nonzero(bad))
+        raise SimulationError(
+            f"the initial {what} of '{mod.COORDINATES[i]}' ({values[b, i]:.6g}) contradicts "
+            f"the constraints, which make it {full[b, i]:.6g}")
+
+
