@@ -110,7 +110,8 @@ class ModelPrinter(C99CodePrinter):
     every number exactly. Anything else it cannot print is an error (``strict``)."""
 
     def __init__(self, symbols: dict[sp.Symbol, tuple[str, int]], tables: tuple):
-        super().__init__({"strict": True, "allow_unknown_functions": False})
+        # no math macros (M_PI_2, M_SQRT2, …): C99 does not define them
+        super().__init__({"strict": True, "allow_unknown_functions": False, "math_macros": {}})
         self.arguments = symbols
         self.tables = tables
         self.used_tables: set[int] = set()

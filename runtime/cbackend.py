@@ -302,6 +302,10 @@ def _results(module: ModuleType, p: np.ndarray, grid: np.ndarray, data: np.ndarr
     energy = 1 + 2 * n + n_out
     energies = {"kinetic": data[:, :, energy], "potential": data[:, :, energy + 1],
                 "dissipated": data[:, :, energy + 2], "input": data[:, :, energy + 3]}
+    # dogs and couplings held by the gear state (all this backend runs for now) dissipate
+    # nothing
+    for name, _, _ in module.HYBRIDS:
+        energies[f"dissipated.{name}"] = np.zeros_like(data[:, :, energy])
     columns: dict[str, np.ndarray] = {}
     units: dict[str, str] = {}
     for i, node in enumerate(module.COORDINATES):

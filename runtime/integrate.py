@@ -18,7 +18,8 @@ implements the same algorithm for one member.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -53,13 +54,37 @@ class Options:
 
 @dataclass
 class Trajectory:
-    """States on the output grid: ``y[member, k]`` at ``grid[k]``; step statistics."""
+    """States on the output grid: ``y[member, k]`` at ``grid[k]``; step statistics.
+
+    With events (a single member): ``modes[k]`` the hybrid modes of grid row k, and
+    ``event_rows``: (t, y before, modes before, y after, modes after) at every event.
+    """
 
     grid: np.ndarray
     y: np.ndarray
     steps: np.ndarray
     rejected: np.ndarray
     evaluations: np.ndarray
+    modes: np.ndarray | None = None
+    event_rows: list = field(default_factory=list)
+
+
+class Events(Protocol):
+    """Discrete behaviour of a single member (see :mod:`ptmc.runtime.hybrid`)."""
+
+    modes: np.ndarray
+
+    def values(self, t: float, y: np.ndarray) -> np.ndarray:
+        """Event functions; an event is a crossing from ≥ 0 to < 0 (or > 0 to ≤ 0)."""
+
+    def handle(self, t: float, y: np.ndarray) -> np.ndarray:
+        """The state after the mode changes at a located event."""
+
+    def at_stop(self, t: float, y: np.ndarray) -> tuple[np.ndarray, bool]:
+        """(state, whether anything discrete happened) at a stop before the end."""
+
+
+LOCATE_TOLERANCE = 1e-12  # [s]: events are located to this in time
 
 
 class IntegrationError(RuntimeError):
@@ -67,13 +92,19 @@ class IntegrationError(RuntimeError):
 
 
 def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
-              options: Options, on_stop: Callable | None = None) -> Trajectory:
+              options: Options, on_stop: Callable | None = None,
+              events: Events | None = None) -> Trajectory:
     """Integrate from t = grid[0] to stops[:, -1].
 
     ``y0``: (batch, N). ``grid``: output times, increasing, shared by all members.
     ``stops``: (batch, S) increasing stop times per member, padded with +inf, each row
     containing the end time. ``on_stop(members, t, y) → y`` is called at stops before the end.
+    ``events`` (a batch of one): after every accepted step its event functions are
+    checked; the first crossing is located on the step's continuous extension to
+    LOCATE_TOLERANCE, the step is cut there and ``events.handle`` gives the new state.
     """
+    if events is not None and y0.shape[0] != 1:
+        raise ValueError("events are handled one member at a time")
     if options.method not in ("dopri5", "rk4"):
         raise ValueError(f"unknown method '{options.method}' (dopri5 or rk4)")
     batch, size = y0.shape
@@ -101,6 +132,12 @@ def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
         evaluations += 1
     just_rejected = np.zeros(batch, dtype=bool)
     scale_t = max(abs(t_end), 1.0)
+    row_modes = event_rows = g_prev = None
+    if events is not None:
+        row_modes = np.zeros((len(grid), len(events.modes)))
+        row_modes[: g[0]] = events.modes
+        event_rows = []
+        g_prev = events.values(float(t[0]), y[0])
 
     while not done.all():
         idx = np.flatnonzero(~done)
@@ -143,6 +180,38 @@ def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
         acc = idx[accept]
         t_new = t_i[accept] + h_i[accept]
         t_new = np.where(hits[accept], t_target[accept], t_new)
+        if events is not None:
+            # like the stages, a step that ends at a stop sees the equations just before it
+            t_end_step = float(min(t_new[0], t_limit[accept][0]))
+            g1 = events.values(t_end_step, y_new[0])
+            crossed = _crossed(g_prev, g1)
+            if crossed.any():
+                interp = _interpolant(float(t_i[0]), float(h_i[0]), y_i[0], f_i[0],
+                                      y_new[0], f_new[0], dense)
+                t_ev = min(_locate(events, interp, j, float(t_i[0]), t_end_step, g_prev[j])
+                           for j in np.flatnonzero(crossed))
+                y_ev = interp(t_ev)
+                first = g[0]
+                if dense is not None:
+                    _fill_dense(out, grid, g, acc, t_i[accept], h_i[accept],
+                                np.array([t_ev]), [d[accept] for d in dense])
+                else:
+                    _fill_interp(out, grid, g, t_ev, interp)
+                row_modes[first: g[0]] = events.modes
+                before = events.modes.copy()
+                y_after = events.handle(t_ev, y_ev)
+                event_rows.append((t_ev, y_ev, before, y_after, events.modes.copy()))
+                t[0], y[0] = t_ev, y_after
+                f[0] = rhs(acc, np.array([t_ev]), y_after[None])[0]
+                evaluations[0] += 1
+                steps[0] += 1
+                first = g[0]
+                _fill_at(out, grid, g, acc, t[acc], y[acc])
+                row_modes[first: g[0]] = events.modes
+                g_prev = events.values(t_ev, y_after)
+                continue
+            g_prev = g1
+        first = g[0] if events is not None else 0
         if dense is not None:
             _fill_dense(out, grid, g, acc, t_i[accept], h_i[accept], t_new,
                         [d[accept] for d in dense])
@@ -152,14 +221,84 @@ def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
         finished = at_stop[np.isinf(_next_stop(stops, stop_k, at_stop))]
         middle = np.setdiff1d(at_stop, finished)
         if middle.size:
-            if on_stop is not None:
+            if events is not None:
+                row_modes[first: g[0]] = events.modes
+                first = g[0]
+                before = events.modes.copy()
+                y_after, changed = events.at_stop(float(t[0]), y[0])
+                if changed:
+                    event_rows.append((float(t[0]), y[0].copy(), before, y_after,
+                                       events.modes.copy()))
+                y[0] = y_after
+                g_prev = events.values(float(t[0]), y[0])
+            elif on_stop is not None:
                 y[middle] = on_stop(middle, t[middle], y[middle])
+            if events is not None or on_stop is not None:
                 f[middle] = rhs(middle, t[middle], y[middle])
                 evaluations[middle] += 1
             stop_k[middle] += 1
         _fill_at(out, grid, g, acc, t[acc], y[acc])
+        if events is not None:
+            row_modes[first: g[0]] = events.modes
         done[finished] = True
-    return Trajectory(grid, out, steps, rejected, evaluations)
+    return Trajectory(grid, out, steps, rejected, evaluations, row_modes,
+                      event_rows or [])
+
+
+def _crossed(g0: np.ndarray, g1: np.ndarray) -> np.ndarray:
+    """Components that went from ≥ 0 to < 0, or from > 0 to ≤ 0."""
+    return ((g0 >= 0) & (g1 < 0)) | ((g0 > 0) & (g1 <= 0))
+
+
+def _interpolant(t0, h, y0, f0, y1, f1, dense):
+    """y(t) on [t0, t0 + h]: the step's continuous extension (DOPRI5) or, for RK4, the
+    cubic Hermite polynomial through the step's ends."""
+    if dense is not None:
+        r1, r2, r3, r4, r5 = (d[0] for d in dense)
+
+        def at(t):
+            th = (t - t0) / h
+            return r1 + th * (r2 + (1 - th) * (r3 + th * (r4 + (1 - th) * r5)))
+        return at
+
+    def hermite(t):
+        th = (t - t0) / h
+        h00, h10 = (1 + 2 * th) * (1 - th) ** 2, th * (1 - th) ** 2
+        h01, h11 = th**2 * (3 - 2 * th), th**2 * (th - 1)
+        return h00 * y0 + h10 * h * f0 + h01 * y1 + h11 * h * f1
+    return hermite
+
+
+def _locate(events: Events, interp, j: int, ta: float, tb: float, ga: float) -> float:
+    """The time at which event function j crosses, by the Illinois method on
+    [ta, tb] with g_j(ta) on the valid side; returns the crossed side's end."""
+    gb = float(events.values(tb, interp(tb))[j])
+    side = 0
+    for _ in range(200):
+        if tb - ta <= max(LOCATE_TOLERANCE, 4e-16 * abs(tb)):
+            break
+        tm = tb - gb * (tb - ta) / (gb - ga) if gb != ga else 0.5 * (ta + tb)
+        if not ta < tm < tb:
+            tm = 0.5 * (ta + tb)
+        gm = float(events.values(tm, interp(tm))[j])
+        if (ga >= 0 and gm < 0) or (ga > 0 and gm <= 0):
+            tb, gb = tm, gm
+            if side == -1:
+                ga /= 2
+            side = -1
+        else:
+            ta, ga = tm, gm
+            if side == 1:
+                gb /= 2
+            side = 1
+    return tb
+
+
+def _fill_interp(out, grid, g, t1, interp):
+    """Rows for grid times strictly before t1 within the current step (member 0)."""
+    while g[0] < len(grid) and grid[g[0]] < t1 - 1e-12 * max(1.0, abs(t1)):
+        out[0, g[0]] = interp(grid[g[0]])
+        g[0] += 1
 
 
 def _next_stop(stops: np.ndarray, stop_k: np.ndarray, members: np.ndarray) -> np.ndarray:

@@ -35,6 +35,7 @@ class Results:
     probes: tuple[str, ...]
     batch: bool = False
     metadata: dict[str, Any] = field(default_factory=dict)
+    events: list[tuple[float, str, str, str]] = field(default_factory=list)
 
     # --- access ------------------------------------------------------------------------
 
@@ -83,20 +84,29 @@ class Results:
 
     # --- export ------------------------------------------------------------------------
 
+    def events_csv(self, path: str | Path | None = None) -> str:
+        """The event log as CSV ``time,element,from,to``; the text, written to ``path``."""
+        lines = ["time,element,from,to"]
+        lines += [f"{_number(t)},{element},{a},{b}" for t, element, a, b in self.events]
+        text = "\n".join(lines) + "\n"
+        if path is not None:
+            Path(path).write_text(text)
+        return text
+
     def to_csv(self, path: str | Path | None = None, *, energies: bool = False) -> str:
         """Write CSV (header ``time``, the columns, optionally ``energy.*``); return the text
         when ``path`` is None. A batch gets a leading ``member`` column."""
         names = list(self.columns)
-        extra = [f"energy.{e}" for e in ENERGY_NAMES] if energies else []
+        energy_names = list(self.energies) if energies else []
+        extra = [f"energy.{e}" for e in energy_names]
         header = (["member"] if self.batch else []) + ["time"] + names + extra
         lines = [",".join(header)]
         members = range(len(next(iter(self.columns.values())))) if self.batch else [None]
         for k in members:
             cols = [self.time] + [self.columns[n] if k is None else self.columns[n][k]
                                   for n in names]
-            if energies:
-                cols += [self.energies[e] if k is None else self.energies[e][k]
-                         for e in ENERGY_NAMES]
+            cols += [self.energies[e] if k is None else self.energies[e][k]
+                     for e in energy_names]
             table = np.column_stack(cols)
             prefix = "" if k is None else f"{k},"
             lines.extend(prefix + ",".join(_number(x) for x in row) for row in table)

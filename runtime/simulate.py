@@ -18,33 +18,118 @@ from types import ModuleType
 
 import numpy as np
 
-from .integrate import Options, integrate
+from .hybrid import HybridEvents
+from .integrate import Options, Trajectory, integrate
 from .results import Results
 from .system import PythonSystem, SimulationError, initial_state
 
 __all__ = ["PythonSystem", "SimulationError", "simulate"]
 
 
+def is_hybrid(module: ModuleType) -> bool:
+    """Whether a run needs events: hybrid elements other than dogs held by the gear state,
+    synchronising dogs, or schedules."""
+    return bool(module.SCHEDULE) or any(logic != "dog" for _, logic, _ in module.HYBRIDS)
+
+
 def simulate(module: ModuleType, params: np.ndarray, t_end: float, *, dt_out: float | None,
              options: Options, state: str | None = None, batch: bool = False) -> Results:
-    """Run the generated module's equations for every row of ``params``."""
+    """Run the generated module's equations for every row of ``params``.
+
+    Models without events run as one vectorised batch. Hybrid models run one member at a
+    time, each with its own events; a single run then has two rows at every event time
+    (before and after) besides the output grid, a batch only the grid rows.
+    """
     if not t_end > 0:
         raise SimulationError("t_end must be positive")
     p = np.atleast_2d(np.asarray(params, dtype=float))
-    unsupported = [name for name, logic, _ in module.HYBRIDS if logic != "dog"]
-    if unsupported or module.SCHEDULE:
-        raise SimulationError("simulating " + (f"hybrid element '{unsupported[0]}'"
-                                               if unsupported else "schedules")
-                              + " is not supported yet")
     state = state or module.STATES[0][0]
-    system = PythonSystem(module, p, state)
-    y0 = initial_state(system)
     grid = output_grid(t_end, dt_out)
-    stops = stop_times(module.breakpoints(p), t_end)
     if options.method == "rk4" and not options.dt:
         raise SimulationError("the rk4 method needs a step: --dt")
-    trajectory = integrate(system.rhs, y0, grid, stops, options, on_stop=system.project)
-    return _results(system, trajectory, "python", batch, options)
+    if not is_hybrid(module):
+        system = PythonSystem(module, p, state)
+        y0 = initial_state(system)
+        stops = stop_times(module.breakpoints(p), t_end)
+        trajectory = integrate(system.rhs, y0, grid, stops, options, on_stop=system.project)
+        rows = [_member_rows(system, b, grid, trajectory.y[b], None) for b in range(len(p))]
+        return _assemble(module, system.p, grid, rows, trajectory, "python", batch, options)
+    runs = [_hybrid_member(module, p[b:b + 1], state, grid, t_end, options)
+            for b in range(len(p))]
+    rows = [run[0] for run in runs]
+    stats = Trajectory(grid, None, *(np.array([getattr(r[1], k)[0] for r in runs])
+                                      for k in ("steps", "rejected", "evaluations")))
+    result = _assemble(module, p, grid, rows, stats, "python", batch, options)
+    if batch:
+        result.metadata["events"] = [run[2] for run in runs]
+    else:
+        result.events = runs[0][2]
+    return result
+
+
+def _hybrid_member(module: ModuleType, p: np.ndarray, state: str, grid: np.ndarray,
+                   t_end: float, options: Options):
+    """One member with events: (rows, trajectory, event log)."""
+    system = PythonSystem(module, p, state)
+    events = HybridEvents(system, module.schedule_times(p)[0])
+    y0 = initial_state(system)[0]
+    y0 = events.settle(0.0, y0, log=False)
+    y0 = system.project(None, np.zeros(1), y0[None])[0]
+    stops = stop_times(np.concatenate([module.breakpoints(p), module.schedule_times(p)],
+                                      axis=1), t_end)
+    trajectory = integrate(system.rhs, y0[None], grid, stops, options, events=events)
+    times = list(grid)
+    states = list(trajectory.y[0])
+    modes = list(trajectory.modes)
+    order = [2] * len(grid)
+    for t, y_before, m_before, y_after, m_after in trajectory.event_rows:
+        times += [t, t]
+        states += [y_before, y_after]
+        modes += [m_before, m_after]
+        order += [0, 1]
+    rank = np.lexsort((np.array(order), np.array(times)))
+    if not len(trajectory.event_rows):
+        rank = np.arange(len(grid))
+    rows = _member_rows(system, 0, np.array(times)[rank], np.array(states)[rank],
+                        np.array(modes)[rank])
+    return rows, trajectory, list(events.log)
+
+
+def _member_rows(system: PythonSystem, b: int, times: np.ndarray, y: np.ndarray,
+                 modes: np.ndarray | None) -> dict:
+    """Outputs and energies of one member's rows, each row in its own modes."""
+    mod, n = system.module, system.n
+    R = len(times)
+    outputs = np.empty((R, len(mod.OUTPUTS)))
+    kinetic = np.empty(R)
+    potential = np.empty(R)
+    if modes is None:
+        groups = [(system.modes, np.arange(R))]
+    else:
+        keys = [tuple(m) for m in modes]
+        groups = [(np.array(key), np.array([i for i, k in enumerate(keys) if k == key]))
+                  for key in dict.fromkeys(keys)]
+    saved = system.modes.copy()
+    member = np.array([b])  # broadcasts over the rows
+    for group_modes, idx in groups:
+        system.set_modes(group_modes)
+        q, w = y[idx, :n], y[idx, n:2 * n]
+        p = np.broadcast_to(system.p[b], (len(idx), system.p.shape[1]))
+        mm = np.broadcast_to(system.modes, (len(idx), mod.N_HYBRID))
+        qdd, f, _ = system.accelerations(member, times[idx], q, w, p)
+        lam = np.zeros((len(idx), mod.N_ROWS))
+        if system.config.active.size:
+            lam[:, system.config.active] = system.constraint_forces(member, q, qdd, f)
+        outputs[idx] = mod.outputs(times[idx], q, w, lam, p, mm)
+        M = system.config.M[min(b, system.config.M.shape[0] - 1)]
+        kinetic[idx] = 0.5 * np.einsum("ri,ij,rj->r", w, M, w)
+        potential[idx] = mod.potential(q, p, mm)[:, 0]
+    system.set_modes(saved)
+    energies = {"kinetic": kinetic, "potential": potential, "dissipated": y[:, 2 * n + 1],
+                "input": y[:, 2 * n]}
+    for k, (name, _, _) in enumerate(mod.HYBRIDS):
+        energies[f"dissipated.{name}"] = y[:, 2 * n + 2 + k]
+    return {"time": np.asarray(times), "y": y, "outputs": outputs, "energies": energies}
 
 
 def output_grid(t_end: float, dt_out: float | None) -> np.ndarray:
@@ -69,47 +154,39 @@ def stop_times(breakpoints: np.ndarray, t_end: float) -> np.ndarray:
     return np.array([np.pad(r, (0, width - len(r)), constant_values=np.inf) for r in rows])
 
 
-def _results(system: PythonSystem, trajectory, backend: str, batch: bool,
-             options: Options) -> Results:
-    mod, n = system.module, system.n
-    y = trajectory.y  # (batch, rows, N)
-    B, R, _ = y.shape
-    grid = trajectory.grid
-    outputs = np.empty((B, R, len(mod.OUTPUTS)))
-    kinetic = np.empty((B, R))
-    potential = np.empty((B, R))
-    for b in range(B):  # one member at a time: its rows share its matrices
-        q, w = y[b, :, :n], y[b, :, n:2 * n]
-        member = np.array([b])  # broadcasts over the rows
-        p = np.broadcast_to(system.p[b], (R, system.p.shape[1]))
-        qdd, f, _ = system.accelerations(member, grid, q, w, p)
-        lam = np.zeros((R, mod.N_ROWS))
-        if system.config.active.size:
-            lam[:, system.config.active] = system.constraint_forces(member, q, qdd, f)
-        modes = np.broadcast_to(system.modes, (R, mod.N_HYBRID))
-        outputs[b] = mod.outputs(grid, q, w, lam, p, modes)
-        M = system.config.M[min(b, system.config.M.shape[0] - 1)]
-        kinetic[b] = 0.5 * np.einsum("ri,ij,rj->r", w, M, w)
-        potential[b] = mod.potential(q, p, modes)[:, 0]
-    energies = {"kinetic": kinetic, "potential": potential,
-                "dissipated": y[:, :, 2 * n + 1], "input": y[:, :, 2 * n]}
+def _assemble(module: ModuleType, p: np.ndarray, grid: np.ndarray, rows: list[dict],
+              trajectory, backend: str, batch: bool, options: Options) -> Results:
+    """Results from the rows of every member (grid rows only for a batch)."""
+    mod, n = module, module.N
+    if batch:
+        keep = [np.isin(r["time"], grid) & _first_of_duplicates(r["time"]) for r in rows]
+        rows = [{k: (v[m] if k != "energies" else {e: x[m] for e, x in v.items()})
+                 for k, v in r.items()} for r, m in zip(rows, keep, strict=True)]
+    time = rows[0]["time"]
+    stack = (lambda f: np.stack([f(r) for r in rows])) if batch else (lambda f: f(rows[0]))
     columns: dict[str, np.ndarray] = {}
     units: dict[str, str] = {}
     for i, node in enumerate(mod.COORDINATES):
-        columns[f"{node}.phi"], units[f"{node}.phi"] = y[:, :, i], "rad"
-        columns[f"{node}.w"], units[f"{node}.w"] = y[:, :, n + i], "rad/s"
+        columns[f"{node}.phi"], units[f"{node}.phi"] = stack(lambda r, i=i: r["y"][:, i]), "rad"
+        columns[f"{node}.w"], units[f"{node}.w"] = stack(lambda r, i=i: r["y"][:, n + i]), \
+            "rad/s"
     for k, name in enumerate(mod.OUTPUTS):
-        columns[name], units[name] = outputs[:, :, k], mod.OUTPUT_UNITS[k]
+        columns[name] = stack(lambda r, k=k: r["outputs"][:, k])
+        units[name] = mod.OUTPUT_UNITS[k]
+    energies = {e: stack(lambda r, e=e: r["energies"][e]) for e in rows[0]["energies"]}
     elements = tuple(o[:-4] for o in mod.OUTPUTS if o.endswith(".tau"))
     probes = tuple(o for o in mod.OUTPUTS if not o.endswith(".tau"))
-    if not batch:
-        columns = {k: v[0] for k, v in columns.items()}
-        energies = {k: v[0] for k, v in energies.items()}
-    params = {name: (system.p[:, k] if batch else float(system.p[0, k]))
+    params = {name: (p[:, k] if batch else float(p[0, k]))
               for k, name in enumerate(mod.PARAMETERS)}
-    meta = {"steps": trajectory.steps if batch else int(trajectory.steps[0]),
-            "rejected": trajectory.rejected if batch else int(trajectory.rejected[0]),
-            "evaluations": trajectory.evaluations if batch else int(trajectory.evaluations[0]),
+    pick = (lambda a: np.asarray(a)) if batch else (lambda a: int(np.asarray(a)[0]))
+    meta = {"steps": pick(trajectory.steps), "rejected": pick(trajectory.rejected),
+            "evaluations": pick(trajectory.evaluations),
             "method": options.method, "rtol": options.rtol, "atol": options.atol}
-    return Results(mod.MODEL, backend, trajectory.grid, columns, units, energies, params,
+    return Results(mod.MODEL, backend, time, columns, units, energies, params,
                    tuple(mod.COORDINATES), elements, probes, batch, meta)
+
+
+def _first_of_duplicates(times: np.ndarray) -> np.ndarray:
+    keep = np.ones(len(times), dtype=bool)
+    keep[1:] = times[1:] != times[:-1]
+    return keep

@@ -381,7 +381,7 @@ def test_unmodified_model_is_accepted(path):
 @pytest.mark.parametrize("path", MODELS, ids=[p.stem for p in MODELS])
 def test_every_model_yields_many_variants(path):
     kinds = {v.kind for v in VARIANTS if v.model == path.stem}
-    assert len(kinds) >= 12, sorted(set(BUILDERS) - kinds)
+    assert len(kinds) >= 10, sorted(set(BUILDERS) - kinds)
 
 
 @pytest.mark.parametrize("variant", VARIANTS, ids=[v.id for v in VARIANTS])

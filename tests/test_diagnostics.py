@@ -113,7 +113,8 @@ CASES = [
     ("unknown-element-kind-did-you-mean", with_nodes("sprung s a -- b k = 1 N*m/rad"), 4, 1,
      "unknown element kind 'sprung'; did you mean 'spring'?"),
     ("unknown-element-kind-lists-kinds", with_nodes("zzz s a -- b k = 1 N*m/rad"), 4, 1,
-     "unknown element kind 'zzz' (kinds: brake, clutch, coupling, damper, dog, gear, mesh, one_way, planetary, shaft, spring)"),
+     "unknown element kind 'zzz' (kinds: brake, clutch, coupling, damper, dog, gear, mesh, "
+     "one_way, planetary, shaft, spring)"),
     ("unknown-node", with_nodes("spring s a -- c k = 1 N*m/rad"), 4, 15,
      "unknown node 'c' in spring 's'"),
     ("unknown-node-did-you-mean",
