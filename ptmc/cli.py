@@ -103,6 +103,8 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--energies", action="store_true",
                      help="add energy.kinetic, .potential, .dissipated, .input to the CSV")
     sim.add_argument("--plot", metavar="PNG", help="plot speeds and torques to a PNG file")
+    sim.add_argument("--events", metavar="CSV",
+                     help="write the event log (time,element,from,to) to a CSV file")
     sim.set_defaults(run=_simulate)
 
     emit = sub.add_parser("emit", parents=[common], help="write generated code",
@@ -175,6 +177,8 @@ def _simulate(model: Model, args: argparse.Namespace) -> int:
         results.to_csv(args.output, energies=args.energies)
     else:
         raise UsageError(f"-o {args.output}: the results file ends in .csv or .npz")
+    if args.events:
+        results.events_csv(args.events)
     if args.plot:
         from .runtime.plot import PlotUnavailable, plot_results
         try:

@@ -22,8 +22,10 @@ lash
     contact on the positive side beyond +b/2, on the negative side beyond −b/2, gap between;
     at a boundary the sign of δ̇ decides.
 
-Event functions are positive while a mode is valid (two per element). At an event, stop or
-schedule time the rules are applied one element at a time until nothing changes; more than
+Event functions are positive while a mode is valid (two per element), and each rule
+switches exactly where its event function changes sign, so a located crossing (taken on its
+far side) always switches. At an event, stop or schedule time the rules are applied one
+element at a time until nothing changes; more than
 MAX_ITERATIONS rounds at one instant, or more than ZENO_EVENTS events of one element within
 ZENO_WINDOW, is a chattering (Zeno) error naming the element. The C runtime
 (``ptmc_runtime.c``) implements the same rules.
@@ -129,12 +131,12 @@ class HybridEvents:
         before = self.modes.copy()
         count = len(self.log)
         for k in np.flatnonzero(np.abs(self.schedule_times - t) <= 1e-12 * max(1.0, abs(t))):
-            self._schedule(int(k), t, y)
+            y = self._schedule(int(k), t, y)
         y = self.settle(t, y, initial_modes=before)
         y = self.system.project(None, np.array([t]), y[None])[0]
         return y, len(self.log) > count
 
-    def _schedule(self, index: int, t: float, y: np.ndarray) -> None:
+    def _schedule(self, index: int, t: float, y: np.ndarray) -> np.ndarray:
         action, target = self.module.SCHEDULE[index]
         new = self.modes.copy()
         if action == "state":
@@ -154,7 +156,7 @@ class HybridEvents:
                     new[k] = ENGAGED  # already synchronous
                 else:
                     self.arm_sign[k] = 1.0 if x > 0 else -1.0
-        self._apply(t, y, new)
+        return self._apply(t, y, new)
 
     def settle(self, t: float, y: np.ndarray, initial_modes: np.ndarray | None = None,
                log: bool = True) -> np.ndarray:
@@ -195,14 +197,15 @@ class HybridEvents:
             hold = peak * max(cap, 0.0)
             if mode == FREE and x <= still:
                 return STUCK if self._holding_torque(k, t, y) + hold >= 0 else FREE
-            if mode == STUCK and tau[k] + hold < -1e-9 * max(1.0, hold):
+            if mode == STUCK and tau[k] + hold < 0:
                 return FREE
             return None
         # friction
         if cap <= 0:
             return FREE
         if mode == STUCK:
-            if abs(tau[k]) > peak * cap * (1 + 1e-12):
+            # exactly the event function's sign: a located crossing always switches
+            if abs(tau[k]) > peak * cap:
                 return BACKWARD if tau[k] > 0 else FORWARD
             return None
         if mode == FREE and abs(x) > still:

@@ -78,18 +78,20 @@ def _hybrid_member(module: ModuleType, p: np.ndarray, state: str, grid: np.ndarr
     stops = stop_times(np.concatenate([module.breakpoints(p), module.schedule_times(p)],
                                       axis=1), t_end)
     trajectory = integrate(system.rhs, y0[None], grid, stops, options, events=events)
-    times = list(grid)
-    states = list(trajectory.y[0])
-    modes = list(trajectory.modes)
-    order = [2] * len(grid)
+    # a grid row at an event time is replaced by the event's two rows (before, after)
+    event_times = [row[0] for row in trajectory.event_rows]
+    keep = [k for k, t in enumerate(grid)
+            if not any(abs(t - te) <= 1e-12 * max(1.0, abs(te)) for te in event_times)]
+    times = [grid[k] for k in keep]
+    states = [trajectory.y[0][k] for k in keep]
+    modes = [trajectory.modes[k] for k in keep]
+    order = [2] * len(keep)
     for t, y_before, m_before, y_after, m_after in trajectory.event_rows:
         times += [t, t]
         states += [y_before, y_after]
         modes += [m_before, m_after]
         order += [0, 1]
     rank = np.lexsort((np.array(order), np.array(times)))
-    if not len(trajectory.event_rows):
-        rank = np.arange(len(grid))
     rows = _member_rows(system, 0, np.array(times)[rank], np.array(states)[rank],
                         np.array(modes)[rank])
     return rows, trajectory, list(events.log)
