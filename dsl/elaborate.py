@@ -365,7 +365,9 @@ class _Elaborator:
         nodes = frozenset() if prescribed else self._node_names()
         where = f"a prescribed {decl.kind.name}" if prescribed else "a torque source"
         spec = kind.attributes[0]
-        q = self._build(decl.value, Scope(where, time=True, nodes=nodes, tables=self.tables))
+        engaged = frozenset() if prescribed else self._engageable()
+        q = self._build(decl.value, Scope(where, time=True, nodes=nodes, tables=self.tables,
+                                          engaged=engaged))
         if q is None:
             return None
         if not q.dim.compatible(spec.dim):
@@ -385,6 +387,12 @@ class _Elaborator:
             return None
         self.breakpoints.extend(builder.breakpoints)
         return q
+
+    def _engageable(self) -> frozenset[str]:
+        """Dog clutches and couplings, whose ``.engaged`` sources and probes may use."""
+        return frozenset(s.name.name for s in self.program.statements
+                         if isinstance(s, ast.ElementDecl) and s.kind.name in ("dog",
+                                                                               "coupling"))
 
     def _node_names(self) -> frozenset[str]:
         return frozenset(n for n, d in self.declared.items() if d.what == "node")
@@ -428,7 +436,7 @@ class _Elaborator:
         torques = frozenset(n for n, d in self.declared.items() if d.what in ("element",
                                                                                "source"))
         scope = Scope("a probe", time=True, nodes=self._node_names(), torques=torques,
-                      tables=self.tables)
+                      tables=self.tables, engaged=self._engageable())
         q = self._build(decl.value, scope)
         if q is None:
             return None

@@ -19,6 +19,7 @@ from ..compiler.functions import (
     Interp2,
     Table,
     angle_of,
+    mode_of,
     speed_of,
     time_helper,
     torque_of,
@@ -76,6 +77,7 @@ TIME_HELPERS: dict[str, tuple[int, int, tuple[Dim, ...]]] = {
 }
 
 _NODE_QUANTITIES = {"phi": (angle_of, ANGLE), "w": (speed_of, ANGULAR_SPEED)}
+ENGAGED_MODE = 3  # runtime.modes.ENGAGED
 
 
 @dataclass(frozen=True)
@@ -92,6 +94,7 @@ class Scope:
     time: bool = False
     nodes: frozenset[str] = frozenset()
     torques: frozenset[str] = frozenset()
+    engaged: frozenset[str] = frozenset()  # dogs and couplings: NAME.engaged is 1 or 0
     tables: Mapping[str, tuple[int, Table]] = field(default_factory=dict)
 
 
@@ -159,7 +162,10 @@ class ExpressionBuilder:
             return Quantity(symbol(base), dim)
         if base in self.scope.torques and attr == "tau":
             return Quantity(torque_of(base), TORQUE)
-        if not (self.scope.nodes or self.scope.torques):
+        if base in self.scope.engaged and attr == "engaged":
+            engaged = sp.Piecewise((1, sp.Eq(mode_of(base), ENGAGED_MODE)), (0, True))
+            return Quantity(engaged, DIMENSIONLESS)
+        if not (self.scope.nodes or self.scope.torques or self.scope.engaged):
             raise ModelError.at(node.span, f"'{base}.{attr}' is a quantity of the simulation; "
                                            f"{self.scope.where} may use only parameters and "
                                            "literals")
@@ -169,7 +175,10 @@ class ExpressionBuilder:
         if base in self.scope.torques:
             raise ModelError.at(node.attr.span, f"an element has 'tau' (its torque), "
                                                 f"not '{attr}'")
-        known = sorted(self.scope.nodes | self.scope.torques)
+        if base in self.scope.engaged:
+            raise ModelError.at(node.attr.span, f"a dog clutch or coupling has 'engaged' (and "
+                                                f"'tau' in probes), not '{attr}'")
+        known = sorted(self.scope.nodes | self.scope.torques | self.scope.engaged)
         raise ModelError.at(node.base.span, f"unknown node or element '{base}'"
                             + did_you_mean(base, known))
 

@@ -15,7 +15,7 @@ PTU = STDLIB / "seed001_ptu.ptm"
 def test_check_prints_one_summary_line():
     result = run_ptmc("check", PTU)
     assert result.returncode == 0
-    assert result.stdout.strip() == ("seed001_ptu: ok — 4 nodes, 4 elements, 11 parameters; "
+    assert result.stdout.strip() == ("seed001_ptu: ok — 5 nodes, 6 elements, 16 parameters; "
                                      "states: connected (3 DOF), disconnected (4 DOF)")
     assert result.stderr == ""
 
