@@ -195,6 +195,19 @@ def speed(port: str | None) -> sp.Expr:
     return speed_of(port) if port is not None else sp.Integer(0)
 
 
+def lock_row(element: Element) -> ConstraintRow:
+    """The lockable row θ_a − θ_b = 0 (θ_a = 0 to ground) of a clutch, dog or coupling."""
+    terms = port_terms(element.ports, (sp.Integer(1), sp.Integer(-1)))
+    return ConstraintRow(element.name, terms, grounded=None in element.ports, lockable=True)
+
+
+def torque_pair(ports: tuple[str | None, ...], torque_on_b: sp.Expr
+                ) -> tuple[tuple[str, sp.Expr], ...]:
+    """Generalized forces of a torque acting +τ on b and −τ on a (ground ends dropped)."""
+    a, b = ports
+    return tuple((p, f) for p, f in ((a, -torque_on_b), (b, torque_on_b)) if p is not None)
+
+
 def port_terms(ports: tuple[str | None, ...], coeffs: tuple[sp.Expr, ...]
                ) -> tuple[tuple[str, sp.Expr], ...]:
     """Constraint terms for the non-ground ports."""

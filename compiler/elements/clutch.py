@@ -14,12 +14,10 @@ state that locks it, free-vibration analysis treats it as stuck.
 
 from __future__ import annotations
 
-import sympy as sp
-
 from ..functions import constraint_force
 from ..ir import Element
 from . import friction
-from .base import ConstraintRow, Contribution, ElementKind, Hybrid, port_terms, register
+from .base import Contribution, ElementKind, Hybrid, lock_row, register, torque_pair
 
 
 @register
@@ -40,10 +38,8 @@ class Clutch(ElementKind):
         cap = friction.capacity(element.attrs)
         w_rel = friction.relative_speed(ports)
         slide = friction.sliding_torque(element.name, cap)
-        a, b = ports
-        row = ConstraintRow(element.name, port_terms(ports, (sp.Integer(1), sp.Integer(-1))),
-                            grounded=None in ports, lockable=True)
-        forces = tuple((p, f) for p, f in ((a, -slide), (b, slide)) if p is not None)
+        row = lock_row(element)
+        forces = torque_pair(ports, slide)
         hybrid = Hybrid("friction", w_rel, capacity=cap, peak=element.attr("peak"),
                         dissipation=friction.slip_power(element.name, cap, w_rel))
         return Contribution(ports, constraints=(row,), forces=forces, hybrid=hybrid,

@@ -8,11 +8,9 @@ passes to b, −λ (λ being the constraint torque on a; zero while open).
 
 from __future__ import annotations
 
-import sympy as sp
-
 from ..functions import constraint_force
 from ..ir import Element
-from .base import ConstraintRow, Contribution, ElementKind, Hybrid, port_terms, register, speed
+from .base import Contribution, ElementKind, Hybrid, lock_row, register, speed
 
 
 @register
@@ -22,8 +20,7 @@ class Coupling(ElementKind):
     lockable = True
 
     def contribute(self, element: Element) -> Contribution:
-        terms = port_terms(element.ports, (sp.Integer(1), sp.Integer(-1)))
-        row = ConstraintRow(element.name, terms, grounded=None in element.ports, lockable=True)
+        row = lock_row(element)
         # in a simulation it behaves as a dog clutch: locked as the gear state says, and
         # engaged or disengaged by schedules (impulsively)
         hybrid = Hybrid("dog", speed(element.ports[1]) - speed(element.ports[0]))

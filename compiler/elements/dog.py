@@ -15,15 +15,7 @@ from ...dsl.units import DIMENSIONLESS
 from ..functions import constraint_force
 from ..ir import Element
 from . import friction
-from .base import (
-    AttributeSpec,
-    ConstraintRow,
-    Contribution,
-    ElementKind,
-    Hybrid,
-    port_terms,
-    register,
-)
+from .base import AttributeSpec, Contribution, ElementKind, Hybrid, lock_row, register
 
 
 @register
@@ -39,8 +31,7 @@ class Dog(ElementKind):
 
     def contribute(self, element: Element) -> Contribution:
         ports = element.ports
-        row = ConstraintRow(element.name, port_terms(ports, (sp.Integer(1), sp.Integer(-1))),
-                            grounded=None in ports, lockable=True)
+        row = lock_row(element)
         hybrid = Hybrid("dog", friction.relative_speed(ports), sync=element.attr("sync"))
         return Contribution(ports, constraints=(row,), hybrid=hybrid,
                             torque=-constraint_force(element.name))

@@ -15,7 +15,7 @@ import sympy as sp
 from ..functions import constraint_force, mode_of
 from ..ir import Element
 from . import friction
-from .base import ConstraintRow, Contribution, ElementKind, Hybrid, port_terms, register
+from .base import Contribution, ElementKind, Hybrid, lock_row, register, torque_pair
 
 FREE = 0  # overrunning (runtime.modes.FREE)
 
@@ -39,10 +39,8 @@ class OneWay(ElementKind):
         w_rel = friction.relative_speed(ports)
         overrunning = sp.Eq(mode_of(element.name), FREE)
         drag = sp.Piecewise((-cap, overrunning), (0, True))
-        a, b = ports
-        row = ConstraintRow(element.name, port_terms(ports, (sp.Integer(1), sp.Integer(-1))),
-                            grounded=None in ports, lockable=True)
-        forces = tuple((p, f) for p, f in ((a, -drag), (b, drag)) if p is not None)
+        row = lock_row(element)
+        forces = torque_pair(ports, drag)
         dissipation = sp.Piecewise((cap * w_rel, overrunning), (0, True))
         hybrid = Hybrid("one_way", w_rel, capacity=cap, peak=element.attr("peak"),
                         dissipation=dissipation)

@@ -18,7 +18,15 @@ import sympy as sp
 from ...dsl.units import ANGLE, ANGULAR_SPEED, TORQUE
 from ..functions import TIME, constraint_force
 from ..ir import Element
-from .base import AttributeSpec, ConstraintRow, Contribution, ElementKind, register, speed
+from .base import (
+    AttributeSpec,
+    ConstraintRow,
+    Contribution,
+    ElementKind,
+    register,
+    speed,
+    torque_pair,
+)
 
 
 @register
@@ -31,8 +39,7 @@ class TorqueSource(ElementKind):
     def contribute(self, element: Element) -> Contribution:
         tau = element.attr("value")
         a, b = element.ports
-        forces = tuple((p, f) for p, f in ((a, -tau), (b, tau)) if p is not None)
-        return Contribution(element.ports, forces=forces, torque=tau,
+        return Contribution(element.ports, forces=torque_pair(element.ports, tau), torque=tau,
                             power_in=tau * (speed(b) - speed(a)))
 
 
