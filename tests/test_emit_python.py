@@ -7,6 +7,7 @@ import sys
 import textwrap
 
 import numpy as np
+import pytest
 
 import ptmc
 
@@ -93,11 +94,20 @@ def test_cli_emit_and_simulate(tmp_path):
     lines = result.stdout.splitlines()
     assert lines[0].startswith("time,inertia1.phi,inertia1.w,") and len(lines) == 4
     result = run_ptmc("simulate", FIRST, "--t-end", "0.02", "--backend", "python", "-o",
-                      tmp_path / "r.npz", "--plot", tmp_path / "r.png")
+                      tmp_path / "r.npz")
     assert result.returncode == 0, result.stderr
-    assert (tmp_path / "r.npz").exists() and (tmp_path / "r.png").stat().st_size > 1000
+    assert (tmp_path / "r.npz").exists()
     bad = run_ptmc("simulate", FIRST, "--t-end", "0.02", "--backend", "python", "-o", "r.txt")
     assert bad.returncode == 2 and "ends in .csv or .npz" in bad.stderr
+
+
+def test_cli_plot_writes_a_png(tmp_path):
+    # matplotlib is the optional `plot` extra; CI installs only `test`.
+    pytest.importorskip("matplotlib")
+    result = run_ptmc("simulate", FIRST, "--t-end", "0.02", "--backend", "python", "-o",
+                      tmp_path / "r.npz", "--plot", tmp_path / "r.png")
+    assert result.returncode == 0, result.stderr
+    assert (tmp_path / "r.png").stat().st_size > 1000
 
 
 def test_plot_without_matplotlib_is_one_line(monkeypatch, tmp_path, capsys):
