@@ -1,12 +1,14 @@
 """C backend: one C99 translation unit and its header (libc and libm only).
 
-The ``.c`` file holds, in order: the model's sizes and metadata as static const data, its
-tables, the model functions of :func:`~ptmc.compiler.codegen.functions` (printed by
+The ``.c`` file holds, in order: the model's sizes and metadata as static const data (with
+the hybrid elements' mode logics, lockable rows and sync flags, and the scheduled actions),
+its tables, the model functions of :func:`~ptmc.compiler.codegen.functions` (printed by
 SymPy's C99 printer, subclassed only to map symbols onto array elements, print table
 look-ups and keep numbers exact, with CSE temporaries as ``const`` locals), ``derive``,
 and the runtime: the template files under ``runtime/c/`` (the C twin of the Python
-runtime), pasted verbatim except that the prefix ``ptmc_model_`` becomes
-``ptmc_<model>_``. The ``.h`` is ``runtime/c/ptmc_model.h`` with the same prefix.
+runtime: system, hybrid events, integrators, simulation, ``main``), pasted verbatim except
+that the prefix ``ptmc_model_`` becomes ``ptmc_<model>_``. The ``.h`` is
+``runtime/c/ptmc_model.h`` with the same prefix.
 
 Safety: C identifiers come only from ``[A-Za-z0-9_]``; model text (names, units, the
 description) reaches the C code only as string literals whose every character outside a
@@ -33,15 +35,22 @@ from .codegen import (
 )
 from .equations import Equations
 
-RUNTIME_FILES = ("ptmc_runtime.c", "ptmc_integrate.c", "ptmc_simulate.c", "ptmc_main.c")
+RUNTIME_FILES = ("ptmc_runtime.c", "ptmc_hybrid.c", "ptmc_integrate.c", "ptmc_simulate.c",
+                 "ptmc_main.c")
 HEADER_TEMPLATE = "ptmc_model.h"
 TABLES_TEMPLATE = "ptmc_tables.c"
 PLACEHOLDER = "ptmc_model_"
 ROW_KINDS = {"rigid": 0, "lockable": 1, "prescribed": 2}
+LOGICS = {"friction": 0, "one_way": 1, "dog": 2, "lash": 3}  # PTMC_LOGIC_* of the runtime
+ACTIONS = {"state": 0, "engage": 1, "disengage": 2}        # PTMC_SCHEDULE_*
 # The model functions the C runtime calls (codegen's dense ``mass`` is not among them: the
-# runtime builds M by rows from ``mass_entries`` and the static mass positions).
+# runtime builds M by rows from ``mass_entries`` and the static mass positions), and
+# ``hybrid_power``: the dissipation column of ``hybrid_values`` alone, for the right-hand
+# side.
 C_FUNCTIONS = ("mass_entries", "forces", "constraint_matrix", "constraint_motion", "powers",
-               "potential", "outputs", "initial", "breakpoints")
+               "potential", "outputs", "initial", "breakpoints", "hybrid_values",
+               "hybrid_power", "schedule_times")
+POWER_COLUMN = 5  # of hybrid_values
 _TEMPORARY = re.compile(r"_x(\d+)")
 _MAX_LITERAL = 4000  # bytes; C99 compilers need only accept 4095 (-pedantic warns beyond)
 
@@ -189,6 +198,8 @@ def emit_c(eqs: Equations) -> dict[str, str]:
     prefix = f"ptmc_{identifier(eqs.model)}_"
     printer = ModelPrinter(argument_symbols(eqs), eqs.tables)
     available = {fn.name: fn for fn in functions(eqs)}
+    if "hybrid_values" in available:
+        available["hybrid_power"] = _hybrid_power(available["hybrid_values"])
     missing = [name for name in C_FUNCTIONS if name not in available]
     if missing:
         raise ValueError(f"the C runtime needs the model functions {', '.join(missing)}")
@@ -211,21 +222,35 @@ def emit_c(eqs: Equations) -> dict[str, str]:
     return {f"{stem}.c": source, f"{stem}.h": _header(eqs, prefix)}
 
 
+def has_events(eqs: Equations) -> bool:
+    """Whether a run needs events (``runtime.simulate.is_hybrid`` on the equations): hybrid
+    elements other than dogs held by the gear state, synchronising dogs, or schedules."""
+    return bool(eqs.schedules) or any(h.logic != "dog" for h in eqs.hybrids)
+
+
+def _hybrid_power(values: Function) -> Function:
+    """The dissipated power of every hybrid element: column 5 of ``hybrid_values``."""
+    results = tuple(((k,), e) for (k, j), e in values.results if j == POWER_COLUMN)
+    return Function("hybrid_power", values.args, values.shape[:1], results,
+                    "power dissipated by each hybrid element [W]")
+
+
 def _template(name: str) -> str:
     return resources.files("ptmc.runtime").joinpath("c", name).read_text(encoding="utf-8")
 
 
 def _header(eqs: Equations, prefix: str) -> str:
     upper = prefix.upper()
-    n, outputs = eqs.n, len(eqs.outputs)
+    n, outputs, hybrids = eqs.n, len(eqs.outputs), len(eqs.hybrids)
     macros = "\n".join([
         f"/* Sizes of model {comment_text(eqs.model)}. */",
         f"#define {upper}N_COORDINATES {n}",
         f"#define {upper}N_PARAMETERS {len(eqs.parameters)}",
         f"#define {upper}N_OUTPUTS {outputs}",
         f"#define {upper}N_STATES {len(eqs.states)}",
-        f"#define {upper}STATE_SIZE {2 * n + 2}     /* q, w, W_in, E_diss */",
-        f"#define {upper}N_COLUMNS {1 + 2 * n + outputs + 4}     /* of a result row */",
+        f"#define {upper}N_HYBRIDS {hybrids}",
+        f"#define {upper}STATE_SIZE {2 * n + 2 + hybrids}     /* q, w, W_in, E_diss, E_k */",
+        f"#define {upper}N_COLUMNS {1 + 2 * n + outputs + 4 + hybrids}     /* of a result row */",
     ])
     text = _template(HEADER_TEMPLATE).replace("/* @MODEL_MACROS@ */", macros)
     text = text.replace("PTMC_MODEL_H", f"{upper}H").replace(PLACEHOLDER, prefix)
@@ -263,6 +288,8 @@ def _sizes(eqs: Equations) -> str:
         f"#define PTMC_NP {len(eqs.parameters)}    /* parameters */",
         f"#define PTMC_NR {len(eqs.rows)}    /* constraint rows */",
         f"#define PTMC_NH {len(eqs.hybrids)}    /* hybrid elements (modes) */",
+        f"#define PTMC_NSCH {len(eqs.schedules)}    /* scheduled actions */",
+        f"#define PTMC_EVENTS {int(has_events(eqs))}    /* whether a run has events */",
         f"#define PTMC_NO {len(eqs.outputs)}    /* outputs */",
         f"#define PTMC_NB {len(eqs.breakpoints)}    /* breakpoints */",
         f"#define PTMC_NS {len(eqs.states)}    /* states */",
@@ -275,7 +302,7 @@ def _sizes(eqs: Equations) -> str:
 def _array(ctype: str, name: str, items: list[str]) -> str:
     """A static const array; a dummy element when the list is empty (C has no empty
     arrays)."""
-    values = items or ["0"]
+    values = items or ['""' if ctype.startswith("char") else "0"]
     return f"static const {ctype}{name}[{len(values)}] = {{{', '.join(values)}}};"
 
 
@@ -310,6 +337,14 @@ def _metadata(eqs: Equations) -> str:
         "/* which initial angles and speeds the model gives */",
         _array("int ", "model_given_phi", [str(int(e is not None)) for e in eqs.initial_phi]),
         _array("int ", "model_given_w", [str(int(e is not None)) for e in eqs.initial_w]),
+        "/* hybrid elements: name, mode logic (PTMC_LOGIC_*), lockable row (-1: none), sync */",
+        _array("char *const ", "model_hybrid_names", [c_string(h.element) for h in eqs.hybrids]),
+        _array("int ", "model_hybrid_logic", [str(LOGICS[h.logic]) for h in eqs.hybrids]),
+        _array("int ", "model_hybrid_rows", [str(h.row) for h in eqs.hybrids]),
+        _array("int ", "model_hybrid_sync", [str(int(h.sync)) for h in eqs.hybrids]),
+        "/* scheduled actions (PTMC_SCHEDULE_*) and their targets (a state, a hybrid) */",
+        _array("int ", "model_schedule_actions", [str(ACTIONS[a.action]) for a in eqs.schedules]),
+        _array("int ", "model_schedule_targets", [str(a.target) for a in eqs.schedules]),
     ]
     return "\n".join(lines) + "\n"
 

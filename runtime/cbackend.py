@@ -5,8 +5,9 @@ compiles them with ``$CC`` (default ``cc``) into a shared library in the cache o
 :mod:`ptmc.runtime.cache`, keyed by a hash of the C text, the compiler command and flags and
 the compiler's ``--version`` (compiled under a temporary name and renamed into place, so
 concurrent builds are safe), and loads it. :meth:`CLibrary.simulate` runs one C simulation
-per parameter set (the C runtime mirrors the Python one for a single set) and returns the
-same :class:`~ptmc.runtime.results.Results` as the ``python`` backend, with the same errors.
+per parameter set (the C runtime mirrors the Python one for a single set, events and all)
+and returns the same :class:`~ptmc.runtime.results.Results` as the ``python`` backend, laid
+out by the same code (``runtime/simulate.py``), with the same errors and event log.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import os
 import shlex
 import subprocess
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 
@@ -28,9 +30,11 @@ from ..compiler.equations import Equations
 from ..dsl.diagnostics import UsageError
 from .cache import cache_dir
 from .constraints import ConstraintError
-from .integrate import IntegrationError, Options
+from .hybrid import ZenoError
+from .integrate import IntegrationError, Options, Trajectory
+from .modes import mode_name
 from .results import Results
-from .simulate import SimulationError, output_grid
+from .simulate import SimulationError, _assemble, is_hybrid, output_grid
 
 # -ffp-contract=off: no fused multiply-adds, so the C arithmetic rounds as numpy's does.
 CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-shared", "-fPIC", "-DPTMC_NO_MAIN")
@@ -38,8 +42,8 @@ LIBS = ("-lm",)
 COMPILE_TIMEOUT = 600  # s
 
 # Status codes of runtime/c/ptmc_model.h.
-OK, ARGUMENT, MEMORY, DEGENERATE, SINGULAR_MASS, INCONSISTENT, STEP_UNDERFLOW, TOO_MANY = (
-    range(8))
+OK, ARGUMENT, MEMORY, DEGENERATE, SINGULAR_MASS, INCONSISTENT, STEP_UNDERFLOW, TOO_MANY, ZENO = (
+    range(9))
 METHODS = {"dopri5": 0, "rk4": 1}
 MESSAGE_SIZE = 512
 
@@ -48,11 +52,19 @@ class CompilerError(UsageError):
     """No usable C compiler, or the generated C did not compile."""
 
 
+class _Event(ctypes.Structure):
+    _fields_ = [("time", ctypes.c_double), ("element", ctypes.c_int), ("from_", ctypes.c_int),
+                ("to", ctypes.c_int)]
+
+
 class _Result(ctypes.Structure):
     _fields_ = [("status", ctypes.c_int), ("message", ctypes.c_char * MESSAGE_SIZE),
                 ("rows", ctypes.c_long), ("columns", ctypes.c_int),
                 ("data", ctypes.POINTER(ctypes.c_double)), ("steps", ctypes.c_long),
-                ("rejected", ctypes.c_long), ("evaluations", ctypes.c_long)]
+                ("rejected", ctypes.c_long), ("evaluations", ctypes.c_long),
+                ("kinds", ctypes.POINTER(ctypes.c_int)), ("n_events", ctypes.c_long),
+                ("events", ctypes.POINTER(_Event)), ("grid_rows", ctypes.c_long),
+                ("grid_data", ctypes.POINTER(ctypes.c_double))]
 
 
 _Names = ctypes.POINTER(ctypes.c_char_p)
@@ -65,7 +77,9 @@ class _Info(ctypes.Structure):
                 ("n_rows", ctypes.c_int), ("n_states", ctypes.c_int),
                 ("n_columns", ctypes.c_int), ("coordinates", _Names), ("parameters", _Names),
                 ("parameter_units", _Names), ("defaults", ctypes.POINTER(ctypes.c_double)),
-                ("outputs", _Names), ("output_units", _Names), ("states", _Names)]
+                ("outputs", _Names), ("output_units", _Names), ("states", _Names),
+                ("n_hybrids", ctypes.c_int), ("hybrids", _Names),
+                ("hybrid_logic", ctypes.POINTER(ctypes.c_int)), ("events", ctypes.c_int)]
 
 
 def compiler_command() -> list[str]:
@@ -144,6 +158,8 @@ class CLibrary:
         self._system_free = self._function("system_free", None, [ctypes.c_void_p])
         self._rhs = self._function("rhs", None, [ctypes.c_void_p, ctypes.c_double, double_p,
                                                  double_p])
+        self._set_modes = self._function("set_modes", ctypes.c_int, [
+            ctypes.c_void_p, double_p, ctypes.c_char_p, ctypes.c_size_t])
         self.info = self._info().contents
 
     def _function(self, name: str, restype, argtypes):
@@ -154,11 +170,6 @@ class CLibrary:
     @classmethod
     def build(cls, eqs: Equations) -> CLibrary:
         """Emit, compile (unless cached) and load the model's C code."""
-        unsupported = [h.element for h in eqs.hybrids if h.logic != "dog"]
-        if unsupported or eqs.schedules:
-            what = (f"hybrid element '{unsupported[0]}'" if unsupported else "schedules")
-            raise UsageError(f"the C backend does not simulate {what} yet; "
-                             "use --backend python")
         files = emit_c(eqs)
         command = compiler_command()
         version = compiler_version(tuple(command))
@@ -176,7 +187,10 @@ class CLibrary:
                  dt_out: float | None, options: Options, state: str | None = None,
                  batch: bool = False) -> Results:
         """Simulate every row of ``p`` (SI parameters, derived ones already computed) from
-        t = 0 to ``t_end`` [s]; the same checks, errors and Results as the Python backend."""
+        t = 0 to ``t_end`` [s]; the same checks, errors and Results as the Python backend.
+        Hybrid models run member by member, each raising its errors in turn, as in
+        Python; a single run has the event rows and ``events``, a batch only the grid
+        rows and the event logs in ``metadata["events"]``."""
         if not t_end > 0:
             raise SimulationError("t_end must be positive")
         p = np.atleast_2d(np.asarray(p, dtype=float))
@@ -186,7 +200,9 @@ class CLibrary:
         if state not in names:
             raise SimulationError(f"no state '{state}' (states: {', '.join(names)})")
         index = names.index(state)
-        self._check_members(p, index)
+        hybrid = is_hybrid(module)
+        if not hybrid:
+            self._check_members(p, index)
         grid = output_grid(t_end, dt_out)
         if options.method == "rk4" and not options.dt:
             raise SimulationError("the rk4 method needs a step: --dt")
@@ -195,15 +211,22 @@ class CLibrary:
         if options.method == "rk4" and not options.dt > 0:
             raise ValueError("rk4 needs a positive step dt")
         runs = [self._run(row, t_end, dt_out or 0.0, options, index) for row in p]
-        data = np.stack([r[0] for r in runs])
-        if data.shape[1] != len(grid) or not np.array_equal(data[0, :, 0], grid):
+        if any(not np.array_equal(run.grid[:, 0], grid) for run in runs):
             raise RuntimeError("the C runtime's output grid differs from the Python one")
-        stats = {key: np.array([r[1][key] for r in runs], dtype=int)
-                 for key in ("steps", "rejected", "evaluations")}
-        return _results(module, p, grid, data, stats, batch, options)
+        stats = Trajectory(grid, None, *(np.array([getattr(run, key) for run in runs])
+                                         for key in ("steps", "rejected", "evaluations")))
+        rows = [_rows(module, run.grid if batch else run.data) for run in runs]
+        result = _assemble(module, p, grid, rows, stats, "c", batch, options)
+        if hybrid:
+            logs = [_event_log(module, run.events) for run in runs]
+            if batch:
+                result.metadata["events"] = logs
+            else:
+                result.events = logs[0]
+        return result
 
     def _run(self, row: np.ndarray, t_end: float, dt_out: float, options: Options,
-             state: int) -> tuple[np.ndarray, dict[str, int]]:
+             state: int) -> _Run:
         row = np.ascontiguousarray(row, dtype=float)
         result = ctypes.POINTER(_Result)()
         status = self._simulate(_pointer(row), t_end, dt_out, METHODS[options.method],
@@ -216,8 +239,10 @@ class CLibrary:
             if status != OK:
                 raise _error(status, r.message.decode("utf-8", "replace"))
             data = np.ctypeslib.as_array(r.data, shape=(r.rows, r.columns)).copy()
-            return data, {"steps": r.steps, "rejected": r.rejected,
-                          "evaluations": r.evaluations}
+            grid = np.ctypeslib.as_array(r.grid_data, shape=(r.grid_rows, r.columns)).copy()
+            events = [(r.events[k].time, r.events[k].element, r.events[k].from_,
+                       r.events[k].to) for k in range(r.n_events)]
+            return _Run(data, grid, events, r.steps, r.rejected, r.evaluations)
         finally:
             self._free_result(result)
 
@@ -242,8 +267,10 @@ class CLibrary:
 
     def _check_layout(self, module: ModuleType, p: np.ndarray) -> None:
         info = self.info
-        if (info.n_coordinates, info.n_parameters, info.n_outputs, info.n_states) != (
-                module.N, len(module.PARAMETERS), len(module.OUTPUTS), len(module.STATES)):
+        if (info.n_coordinates, info.n_parameters, info.n_outputs, info.n_states,
+                info.n_hybrids, bool(info.events)) != (
+                module.N, len(module.PARAMETERS), len(module.OUTPUTS), len(module.STATES),
+                module.N_HYBRID, is_hybrid(module)):
             raise RuntimeError(f"the C library {self.path} does not match the model's module")
         if p.shape[1] != info.n_parameters:
             raise ValueError(f"expected {info.n_parameters} parameters per row, got "
@@ -261,22 +288,93 @@ class CLibrary:
         self._derive(_pointer(p), flags)
         return p
 
-    def rhs(self, p: np.ndarray, state: int, t: float, y: np.ndarray) -> np.ndarray:
-        """dy/dt of the C runtime for one parameter row at (t, y): y = [q, ω, W_in, E_diss]."""
+    def rhs(self, p: np.ndarray, state: int, t: float, y: np.ndarray,
+            modes: np.ndarray | None = None) -> np.ndarray:
+        """dy/dt of the C runtime for one parameter row at (t, y), y = [q, ω, W_in, E_diss,
+        E_k…], in the state's modes or in ``modes`` (one code per hybrid element)."""
+        with self.system(p, state) as system:
+            if modes is not None:
+                system.set_modes(modes)
+            return system.rhs(t, y)
+
+    def system(self, p: np.ndarray, state: int) -> CSystem:
+        """A configured C system for one parameter row in a gear state (a context manager
+        that frees it)."""
+        return CSystem(self, p, state)
+
+
+class CSystem:
+    """One ``ptmc_<model>_system``: the C equations at one parameter set, in the modes last
+    set (it caches the reduced configurations it meets)."""
+
+    def __init__(self, library: CLibrary, p: np.ndarray, state: int):
+        self.library = library
         p = np.ascontiguousarray(p, dtype=float)
-        y = np.ascontiguousarray(y, dtype=float)
-        out = np.empty_like(y)
         status = ctypes.c_int()
         message = ctypes.create_string_buffer(1 << 12)
-        system = self._system_new(_pointer(p), state, ctypes.byref(status), message,
-                                  len(message))
-        if not system:
+        self.handle = library._system_new(_pointer(p), state, ctypes.byref(status), message,
+                                          len(message))
+        if not self.handle:
             raise _error(status.value, message.value.decode("utf-8", "replace"))
-        try:
-            self._rhs(system, float(t), _pointer(y), _pointer(out))
-        finally:
-            self._system_free(system)
+
+    def set_modes(self, modes: np.ndarray) -> None:
+        codes = np.ascontiguousarray(modes, dtype=float)
+        message = ctypes.create_string_buffer(1 << 12)
+        status = self.library._set_modes(self.handle, _pointer(codes), message, len(message))
+        if status != OK:
+            raise _error(status, message.value.decode("utf-8", "replace"))
+
+    def rhs(self, t: float, y: np.ndarray) -> np.ndarray:
+        y = np.ascontiguousarray(y, dtype=float)
+        out = np.empty_like(y)
+        self.library._rhs(self.handle, float(t), _pointer(y), _pointer(out))
         return out
+
+    def close(self) -> None:
+        if self.handle:
+            self.library._system_free(self.handle)
+            self.handle = None
+
+    def __enter__(self) -> CSystem:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+@dataclass
+class _Run:
+    """One C simulation: its rows (time, q, ω, outputs, energies: the grid and two rows
+    per event), the grid rows alone, the event log (time, element index, mode codes) and
+    the step statistics."""
+
+    data: np.ndarray
+    grid: np.ndarray
+    events: list[tuple[float, int, int, int]]
+    steps: int
+    rejected: int
+    evaluations: int
+
+
+def _rows(module: ModuleType, data: np.ndarray) -> dict:
+    """One run's rows as ``runtime/simulate.py`` (``_member_rows``) makes them."""
+    n, n_out = module.N, len(module.OUTPUTS)
+    energy = 1 + 2 * n + n_out
+    energies = {name: data[:, energy + k]
+                for k, name in enumerate(("kinetic", "potential", "dissipated", "input"))}
+    for k, (name, _, _) in enumerate(module.HYBRIDS):
+        energies[f"dissipated.{name}"] = data[:, energy + 4 + k]
+    return {"time": data[:, 0], "y": data[:, 1:1 + 2 * n], "outputs": data[:, 1 + 2 * n:energy],
+            "energies": energies}
+
+
+def _event_log(module: ModuleType, events) -> list[tuple[float, str, str, str]]:
+    """(time, element, from, to) with the mode names of ``runtime.modes.mode_name``."""
+    log = []
+    for t, k, old, new in events:
+        name, logic, _ = module.HYBRIDS[k]
+        log.append((float(t), name, mode_name(logic, old), mode_name(logic, new)))
+    return log
 
 
 def _pointer(a: np.ndarray):
@@ -287,40 +385,10 @@ def _error(status: int, message: str) -> Exception:
     """The exception the Python backend raises for the same failure."""
     if status == DEGENERATE:
         return ConstraintError(message)
+    if status == ZENO:
+        return ZenoError(message)
     if status in (STEP_UNDERFLOW, TOO_MANY):
         return IntegrationError(message)
     if status == MEMORY:
         return MemoryError(message)
     return SimulationError(message)
-
-
-def _results(module: ModuleType, p: np.ndarray, grid: np.ndarray, data: np.ndarray,
-             stats: dict[str, np.ndarray], batch: bool, options: Options) -> Results:
-    """Results laid out as runtime/simulate.py's ``_results``; ``data``: (batch, rows,
-    columns) with columns time, q, ω, outputs, kinetic, potential, dissipated, input."""
-    n, n_out = module.N, len(module.OUTPUTS)
-    energy = 1 + 2 * n + n_out
-    energies = {"kinetic": data[:, :, energy], "potential": data[:, :, energy + 1],
-                "dissipated": data[:, :, energy + 2], "input": data[:, :, energy + 3]}
-    # dogs and couplings held by the gear state (all this backend runs for now) dissipate
-    # nothing
-    for name, _, _ in module.HYBRIDS:
-        energies[f"dissipated.{name}"] = np.zeros_like(data[:, :, energy])
-    columns: dict[str, np.ndarray] = {}
-    units: dict[str, str] = {}
-    for i, node in enumerate(module.COORDINATES):
-        columns[f"{node}.phi"], units[f"{node}.phi"] = data[:, :, 1 + i], "rad"
-        columns[f"{node}.w"], units[f"{node}.w"] = data[:, :, 1 + n + i], "rad/s"
-    for k, name in enumerate(module.OUTPUTS):
-        columns[name], units[name] = data[:, :, 1 + 2 * n + k], module.OUTPUT_UNITS[k]
-    elements = tuple(o[:-4] for o in module.OUTPUTS if o.endswith(".tau"))
-    probes = tuple(o for o in module.OUTPUTS if not o.endswith(".tau"))
-    if not batch:
-        columns = {k: v[0] for k, v in columns.items()}
-        energies = {k: v[0] for k, v in energies.items()}
-    params = {name: (p[:, k] if batch else float(p[0, k]))
-              for k, name in enumerate(module.PARAMETERS)}
-    meta = {key: (values if batch else int(values[0])) for key, values in stats.items()}
-    meta.update(method=options.method, rtol=options.rtol, atol=options.atol)
-    return Results(module.MODEL, "c", grid, columns, units, energies, params,
-                   tuple(module.COORDINATES), elements, probes, batch, meta)

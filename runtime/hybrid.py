@@ -7,7 +7,8 @@ engaged element passes to b, −λ of its row; cap its capacity; peak its static
 friction (clutch, brake)
     free while cap ≤ 0; on becoming engaged it slides in the direction of ω_rel, or sticks
     if ω_rel = 0 and |τ| ≤ peak·cap in the stuck configuration. Sliding, it tries to stick
-    when ω_rel crosses 0: stuck if |τ| ≤ peak·cap, else it slides on the other way. Stuck,
+    when ω_rel crosses 0: stuck if |τ| ≤ peak·cap, else it slides on the other way (and
+    keeps a direction it was given at that instant). Stuck,
     it slips when |τ| > peak·cap, in the direction τ cannot hold (backward for τ > 0), and
     an element that slipped at an instant does not stick again at that instant.
 one_way
@@ -162,13 +163,15 @@ class HybridEvents:
                log: bool = True) -> np.ndarray:
         """Apply the rules until no element changes; returns the (projected) state."""
         slipped: set[int] = set()
+        switched: set[int] = set()
         for _ in range(MAX_ITERATIONS):
             changed = False
             for k in range(len(self.names)):
-                new = self._rule(k, t, y, slipped)
+                new = self._rule(k, t, y, slipped, switched)
                 if new is not None and new != int(self.modes[k]):
                     if int(self.modes[k]) == STUCK and new != STUCK:
                         slipped.add(k)
+                    switched.add(k)
                     modes = self.modes.copy()
                     modes[k] = new
                     y = self._apply(t, y, modes, log=log)
@@ -180,7 +183,8 @@ class HybridEvents:
         raise ZenoError(f"element '{self.names[k]}' keeps switching modes at t = {t:.9g} s "
                         f"(more than {MAX_ITERATIONS} changes at one instant)")
 
-    def _rule(self, k: int, t: float, y: np.ndarray, slipped: set[int]) -> int | None:
+    def _rule(self, k: int, t: float, y: np.ndarray, slipped: set[int],
+              switched: set[int]) -> int | None:
         logic, mode = self.logic[k], int(self.modes[k])
         values, tau = self._quantities(t, y)
         x, x_rate, cap, peak, half = (values[k, j] for j in (X, X_RATE, CAP, PEAK, HALF))
@@ -216,7 +220,10 @@ class HybridEvents:
             needed = self._holding_torque(k, t, y)
             if abs(needed) <= peak * cap:
                 return STUCK
-            return BACKWARD if needed > 0 else FORWARD
+            if mode == FREE:
+                return BACKWARD if needed > 0 else FORWARD
+            if k not in switched:  # ω_rel reached 0 sliding: on the other way
+                return BACKWARD if mode == FORWARD else FORWARD
         return None
 
     def _holding_torque(self, k: int, t: float, y: np.ndarray) -> float:

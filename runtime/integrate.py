@@ -150,6 +150,9 @@ def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
             t_next_grid = grid[np.minimum(g[idx], len(grid) - 1)]
             t_next_grid = np.where(g[idx] < len(grid), t_next_grid, np.inf)
             t_target = np.minimum(t_stop, np.where(t_next_grid > t_i, t_next_grid, np.inf))
+            # an output time within rounding of the stop is filled at the stop (no sliver)
+            near = np.abs(t_stop - t_target) <= 1e-12 * np.maximum(1.0, np.abs(t_stop))
+            t_target = np.where(near, t_stop, t_target)
         else:
             t_target = t_stop
         h_i = np.minimum(h[idx], t_target - t_i)
@@ -271,7 +274,8 @@ def _interpolant(t0, h, y0, f0, y1, f1, dense):
 
 def _locate(events: Events, interp, j: int, ta: float, tb: float, ga: float) -> float:
     """The time at which event function j crosses, by the Illinois method on
-    [ta, tb] with g_j(ta) on the valid side; returns the crossed side's end."""
+    [ta, tb] with g_j(ta) on the valid side; returns the crossed side's end, where g_j < 0
+    if it is anywhere (a value of exactly 0 is still valid: the rules switch below it)."""
     gb = float(events.values(tb, interp(tb))[j])
     side = 0
     for _ in range(200):
@@ -281,7 +285,7 @@ def _locate(events: Events, interp, j: int, ta: float, tb: float, ga: float) -> 
         if not ta < tm < tb:
             tm = 0.5 * (ta + tb)
         gm = float(events.values(tm, interp(tm))[j])
-        if (ga >= 0 and gm < 0) or (ga > 0 and gm <= 0):
+        if gm < 0:  # (ga >= 0 throughout)
             tb, gb = tm, gm
             if side == -1:
                 ga /= 2

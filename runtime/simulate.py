@@ -54,7 +54,7 @@ def simulate(module: ModuleType, params: np.ndarray, t_end: float, *, dt_out: fl
         trajectory = integrate(system.rhs, y0, grid, stops, options, on_stop=system.project)
         rows = [_member_rows(system, b, grid, trajectory.y[b], None) for b in range(len(p))]
         return _assemble(module, system.p, grid, rows, trajectory, "python", batch, options)
-    runs = [_hybrid_member(module, p[b:b + 1], state, grid, t_end, options)
+    runs = [_hybrid_member(module, p[b:b + 1], state, grid, t_end, options, batch)
             for b in range(len(p))]
     rows = [run[0] for run in runs]
     stats = Trajectory(grid, None, *(np.array([getattr(r[1], k)[0] for r in runs])
@@ -68,8 +68,9 @@ def simulate(module: ModuleType, params: np.ndarray, t_end: float, *, dt_out: fl
 
 
 def _hybrid_member(module: ModuleType, p: np.ndarray, state: str, grid: np.ndarray,
-                   t_end: float, options: Options):
-    """One member with events: (rows, trajectory, event log)."""
+                   t_end: float, options: Options, grid_only: bool = False):
+    """One member with events: (rows, trajectory, event log); the rows of the grid alone
+    when ``grid_only`` (a batch)."""
     system = PythonSystem(module, p, state)
     events = HybridEvents(system, module.schedule_times(p)[0])
     y0 = initial_state(system)[0]
@@ -78,6 +79,9 @@ def _hybrid_member(module: ModuleType, p: np.ndarray, state: str, grid: np.ndarr
     stops = stop_times(np.concatenate([module.breakpoints(p), module.schedule_times(p)],
                                       axis=1), t_end)
     trajectory = integrate(system.rhs, y0[None], grid, stops, options, events=events)
+    if grid_only:
+        return (_member_rows(system, 0, grid, trajectory.y[0], trajectory.modes), trajectory,
+                list(events.log))
     # a grid row at an event time is replaced by the event's two rows (before, after)
     event_times = [row[0] for row in trajectory.event_rows]
     keep = [k for k, t in enumerate(grid)

@@ -6,6 +6,14 @@ while both backends take the same steps: for stiff models (kHz modes) step-size 
 at the stability limit is chaotic, so rounding-level differences give different, equally
 valid step sequences; those models are compared with fixed-step RK4, where both backends
 do the same arithmetic.
+
+Models with events (clutches, brakes, one-way and dog clutches, couplings and schedules,
+backlash) must give the same event log (elements, transitions, times to 1e-9 s) and rows.
+The backends locate an event to 1e-12 s, where rounding decides on which side of the
+crossing the bracket ends, so the integration restarts up to 1e-12 s apart; that is
+harmless where step control is well conditioned (tight tolerances), but a backlash law
+has kinks inside its contact mode (where the damper would pull: no event), which adaptive
+steps cross with rounding-sensitive errors, so backlash models are compared with RK4 too.
 """
 
 from __future__ import annotations
@@ -13,6 +21,7 @@ from __future__ import annotations
 import functools
 import math
 import os
+import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -24,6 +33,7 @@ import ptmc
 from ptmc.compiler.emit_c import emit_c
 from ptmc.dsl.diagnostics import UsageError
 from ptmc.runtime.cbackend import CLibrary, CompilerError, compiler_command
+from ptmc.runtime.hybrid import ZenoError
 from ptmc.runtime.integrate import IntegrationError, Options
 from ptmc.runtime.results import Results, read_csv
 from ptmc.runtime.simulate import PythonSystem, SimulationError, is_hybrid
@@ -35,9 +45,11 @@ HAVE_CC = shutil.which(compiler_command()[0]) is not None
 needs_cc = pytest.mark.skipif(not HAVE_CC, reason="no C compiler (set CC)")
 STRICT = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2")
 TIGHT = {"rtol": 1e-10, "atol": 1e-12}
-# Models whose hybrid elements need events are not simulated by the C backend yet.
-STDLIB_MODELS = sorted(p for p in STDLIB.glob("*.ptm")
-                       if not is_hybrid(ptmc.load(str(p)).compiled.module))
+# The stdlib models without events and those with events (compared by their event logs).
+_STDLIB = {path: is_hybrid(ptmc.load(str(path)).compiled.module)
+           for path in sorted(STDLIB.glob("*.ptm"))}
+STDLIB_MODELS = [p for p, events in _STDLIB.items() if not events]
+EVENT_MODELS = [p for p, events in _STDLIB.items() if events]
 
 # Sources, tables, prescribed speed and angle, a gear onto a massless node, a lockable
 # brake, a torque between nodes, derived parameters, probes with min/max/abs/atan2, and a
@@ -111,6 +123,109 @@ initial engine w = 10 rad/s
 """
 
 
+# Hybrid elements, one model each (compared with the Python backend, see HYBRID_RUNS).
+CLUTCH = """
+model clutch "Two inertias joined by a clutch of constant capacity: slip, then lock"
+inertia a J = 2 kg*m^2
+inertia b J = 3 kg*m^2
+clutch C a -- b  capacity = 5 N*m
+initial a w = 10 rad/s
+"""
+
+BRAKE = """
+model brake "A brake engaged by a ramp under a varying torque: slips, holds, slips, holds"
+inertia a J = 0.2 kg*m^2
+inertia b J = 0.3 kg*m^2
+shaft s a -- b  k = 500 N*m/rad, c = 1 N*m*s/rad
+brake B b -- ground  capacity = 30 N*m * ramp(0.1 s, 0.2 s), peak = 1.2
+torque drive at a = 20 N*m * sin(2*pi*2 Hz * t) + 10 N*m
+initial a w = 5 rad/s
+initial b w = 5 rad/s
+"""
+
+ONE_WAY = """
+model one_way "A freewheel driven back and forth: locks and overruns"
+inertia a J = 0.2 kg*m^2
+inertia b J = 0.5 kg*m^2
+one_way F a -- b
+damper load b -- ground  c = 0.5 N*m*s/rad
+torque drive at a = 8 N*m * sin(2*pi*1.5 Hz * t)
+"""
+
+DOG = """
+model dog "A dog clutch engaged and disengaged by schedules: impulsive locks"
+inertia a J = 0.5 kg*m^2
+inertia b J = 1.5 kg*m^2
+dog D a -- b
+shaft s b -- ground  k = 100 N*m/rad, c = 0.5 N*m*s/rad
+torque drive at a = 2 N*m
+initial a w = 20 rad/s
+at 0.2 s: engage D
+at 0.6 s: disengage D
+at 0.8 s: engage D
+"""
+
+SYNC_DOG = """
+model sync_dog "A synchronising dog clutch: armed at 0.1 s, it locks at equal speeds"
+inertia a J = 0.5 kg*m^2
+inertia b J = 1.5 kg*m^2
+dog D a -- b  sync = 1
+shaft s b -- ground  k = 100 N*m/rad, c = 0.5 N*m*s/rad
+torque drive at a = -20 N*m
+initial a w = 20 rad/s
+at 0.1 s: engage D
+"""
+
+LASH = """
+model lash "A shaft with backlash between a driven inertia and a damped one"
+inertia a J = 0.01 kg*m^2
+inertia b J = 0.05 kg*m^2
+shaft s a -- b  k = 2000 N*m/rad, c = 0.5 N*m*s/rad, lash = 2 deg
+damper load b -- ground  c = 0.2 N*m*s/rad
+torque drive at a = 2 N*m * sin(2*pi*3 Hz * t)
+"""
+
+# Neither stuck (the drive exceeds the static 0.1 * 10 N*m) nor sliding (the sliding
+# capacity, 10 N*m, exceeds the drive): it chatters.
+CHATTER = """
+model chatter "A brake whose friction rises steeply from a low static value"
+table mu_w = [0 rad/s, 0.1; 1e-9 rad/s, 1]
+inertia a J = 0.1 kg*m^2
+brake br a -- ground  mu = mu_w, cgeo = 0.1 m, fn = 100 N
+torque drive at a = 5 N*m
+"""
+
+# Every hybrid element and schedule kind in one model (warnings, sanitizers, modes).
+ZOO = """
+model zoo "Every hybrid element: clutch, lash, one-way, brake, dogs, coupling, schedules"
+inertia e J = 0.2 kg*m^2
+inertia f J = 0.1 kg*m^2
+inertia g J = 0.3 kg*m^2
+inertia h J = 0.15 kg*m^2
+inertia i J = 0.05 kg*m^2
+inertia k J = 0.1 kg*m^2
+torque drive at e = 20 N*m * sin(2*pi*2 Hz * t) + 5 N*m
+clutch c1 e -- f  capacity = 15 N*m * ramp(0.05 s, 0.15 s), peak = 1.2
+shaft s1 f -- g  k = 800 N*m/rad, c = 0.5 N*m*s/rad, lash = 1 deg
+one_way ow g -- h  capacity = 1 N*m
+brake b1 h -- ground  capacity = 3 N*m * ramp(0.6 s, 0.7 s)
+dog d h -- i
+dog ds i -- k  sync = 1
+coupling cp k -- ground
+spring sk k -- ground  k = 50 N*m/rad
+state run: open d, ds, cp
+state held: lock d, cp; open ds
+at 0.3 s: engage d
+at 0.4 s: engage ds
+at 0.8 s: disengage d
+at 0.9 s: state held
+initial e w = 3 rad/s
+"""
+
+HYBRID_MODELS = {"clutch": CLUTCH, "brake": BRAKE, "one_way": ONE_WAY, "dog": DOG,
+                 "sync_dog": SYNC_DOG, "lash": LASH, "chatter": CHATTER, "zoo": ZOO}
+
+
 @pytest.fixture(scope="module", autouse=True)
 def private_cache(tmp_path_factory):
     """Compiled libraries and modules go to a fresh cache folder, so the build path runs."""
@@ -125,6 +240,8 @@ def model_dir(tmp_path_factory) -> Path:
     (folder / "features.ptm").write_text(FEATURES.lstrip())
     (folder / "kinks.ptm").write_text(KINKS.lstrip())
     (folder / "planet.ptm").write_text(PLANETARY.lstrip())
+    for name, text in HYBRID_MODELS.items():
+        (folder / f"{name}.ptm").write_text(text.lstrip())
     for path in STDLIB_MODELS:  # each stdlib model driven by a torque at its first node
         first = ptmc.load(str(path)).equations.coordinates[0]
         (folder / f"driven_{path.stem}.ptm").write_text(
@@ -141,9 +258,10 @@ def load(path: str) -> ptmc.Model:
     return ptmc.load(path)
 
 
-def assert_agree(a: Results, b: Results, tol: float) -> float:
+def assert_agree(a: Results, b: Results, tol: float, time_tol: float = 0.0) -> float:
     """Same layout; every column and energy within tol of its largest |value| (energies
-    relative to the largest energy). Returns the worst relative difference."""
+    relative to the largest energy), times within time_tol [s] (event rows). Returns the
+    worst relative difference."""
     assert (a.model, a.nodes, a.elements, a.probes, a.batch) == (
         b.model, b.nodes, b.elements, b.probes, b.batch)
     assert list(a.columns) == list(b.columns) and a.units == b.units
@@ -152,7 +270,8 @@ def assert_agree(a: Results, b: Results, tol: float) -> float:
     for name, value in a.parameters.items():
         np.testing.assert_array_equal(value, b.parameters[name])
     assert a.metadata.keys() == b.metadata.keys()
-    np.testing.assert_array_equal(a.time, b.time)
+    assert a.time.shape == b.time.shape
+    assert np.max(np.abs(a.time - b.time)) <= time_tol
     worst = 0.0
     energy_scale = max(np.max(np.abs(v)) for v in a.energies.values())
     pairs = [(name, a[name], b[name], np.max(np.abs(a[name]))) for name in a.columns]
@@ -246,13 +365,20 @@ def test_state_dependent_tables_agree_with_python(model_dir):
 
 
 def _all_models(model_dir: Path) -> list[Path]:
-    return [*STDLIB_MODELS, *(model_dir / f"{name}.ptm" for name in ("features", "kinks",
-                                                                      "planet"))]
+    return [*STDLIB_MODELS, *EVENT_MODELS, *(model_dir / f"{name}.ptm" for name in (
+        "features", "kinks", "planet", "zoo", "chatter"))]
+
+
+def _random_modes(module, rng) -> np.ndarray:
+    """A valid mode code for every hybrid element of a module."""
+    choices = {"friction": (0, 1, 2, 3), "one_way": (0, 3), "dog": (0, 3, 4), "lash": (0, 1, 2)}
+    return np.array([float(rng.choice(choices[logic])) for _, logic, _ in module.HYBRIDS])
 
 
 @needs_cc
 def test_right_hand_sides_agree_at_random_states(model_dir):
-    """The C rhs against the Python one at random (t, y): equal to rounding."""
+    """The C rhs against the Python one at random (t, y), in each state's modes and in
+    random modes of the hybrid elements: equal to rounding."""
     rng = np.random.default_rng(7)
     for path in _all_models(model_dir):
         model = load(str(path))
@@ -262,11 +388,40 @@ def test_right_hand_sides_agree_at_random_states(model_dir):
             system = PythonSystem(module, p, state)
             ys = rng.normal(scale=3.0, size=(40, system.size))
             ts = rng.uniform(0, 0.5, size=40)
-            want = np.array([system.rhs(np.array([0]), np.array([t]), y[None])[0]
-                             for t, y in zip(ts, ys, strict=True)])
-            got = np.array([library.rhs(p[0], index, t, y) for t, y in zip(ts, ys, strict=True)])
+            modes = [None] * 20 + [_random_modes(module, rng) for _ in range(20)]
+            want, got = [], []
+            for t, y, m in zip(ts, ys, modes, strict=True):
+                if m is not None:
+                    system.set_modes(m)
+                want.append(system.rhs(np.array([0]), np.array([t]), y[None])[0])
+                got.append(library.rhs(p[0], index, t, y, modes=m))
+            want, got = np.array(want), np.array(got)
             scale = np.maximum(np.max(np.abs(want), axis=0), 1e-300)
             assert np.max(np.abs(got - want) / scale) <= 1e-12, (path.stem, state)
+
+
+@needs_cc
+def test_one_system_switches_between_many_configurations(model_dir):
+    """One C system through 40 mode sets of the zoo's six lockable elements, twice: more
+    configurations than its cache holds (evicted ones are rebuilt), each rhs equal to the
+    Python one."""
+    model = load(str(model_dir / "zoo.ptm"))
+    module, library = model.compiled.module, model.compiled.c_library
+    p = np.array([module.DEFAULTS], dtype=float)
+    rng = np.random.default_rng(3)
+    sets = [_random_modes(module, rng) for _ in range(40)]
+    assert len({tuple(m) for m in sets}) > 16
+    python = PythonSystem(module, p, model.states[0])
+    y = rng.normal(size=python.size)
+    with library.system(p[0], 0) as system:
+        for m in sets + sets:
+            python.set_modes(m)
+            system.set_modes(m)
+            want = python.rhs(np.array([0]), np.array([0.3]), y[None])[0]
+            scale = np.maximum(np.abs(want), 1e-300)
+            assert np.max(np.abs(system.rhs(0.3, y) - want) / scale) <= 1e-12
+        with pytest.raises(SimulationError, match="not a mode code"):
+            system.set_modes(np.full(module.N_HYBRID, 7.0))
 
 
 @needs_cc
@@ -287,6 +442,184 @@ def test_batch_equals_looped_single_runs():
     for i in range(3):
         assert_agree(python.member(i), batch.member(i), 1e-10)
     assert batch.metadata["steps"].dtype == python.metadata["steps"].dtype
+
+
+# --- events -------------------------------------------------------------------------------
+
+# How each stdlib model with events is compared: t_end [s] and the run's options.
+EVENT_RUNS = {
+    "modelica_coupled_clutches": (1.5, {"dt_out": 0.01, **TIGHT}),
+    # the 1-2 upshift moved from 1 s to 0.2 s
+    "at_shift_planetary": (0.6, {"dt_out": 0.005, "params": {"t_shift": 0.2}, **TIGHT}),
+    # backlash: kinks inside the contact mode (module docstring)
+    "modelica_backlash": (1.0, {"dt_out": 0.01, "method": "rk4", "dt": 1e-3}),
+    # kHz mesh modes and mesh backlash: RK4 below the stability limit
+    "seed001_ptu": (0.02, {"dt_out": 5e-4, "method": "rk4", "dt": 5e-5}),
+}
+
+
+def event_run(model: ptmc.Model, stem: str) -> tuple[float, dict]:
+    """EVENT_RUNS[stem], or for a model added since: RK4 at a quarter of the fastest
+    mode's period over 300 steps."""
+    if stem in EVENT_RUNS:
+        return EVENT_RUNS[stem]
+    dt = min(1e-3, 0.25 / (2 * math.pi * highest_frequency(model)))
+    return 300 * dt, {"dt_out": 15 * dt, "method": "rk4", "dt": dt}
+
+
+def assert_same_events(a: Results, b: Results, tol: float = 1e-9) -> float:
+    """The same log (elements, transitions) at times within tol [s]; returns the largest
+    time difference."""
+    assert [e[1:] for e in a.events] == [e[1:] for e in b.events]
+    return max((abs(x[0] - y[0]) for x, y in zip(a.events, b.events, strict=True)),
+               default=0.0)
+
+
+def assert_hybrid_agree(a: Results, b: Results) -> float:
+    """Events to 1e-9 s, every column within 1e-8 of its largest |value|."""
+    worst = assert_same_events(a, b)
+    assert worst <= 1e-9, f"event times differ by {worst:.3g} s"
+    return assert_agree(a, b, 1e-8, time_tol=1e-9)
+
+
+@needs_cc
+@pytest.mark.parametrize("path", EVENT_MODELS, ids=lambda p: p.stem)
+def test_stdlib_models_with_events_agree_with_python(path):
+    model = load(str(path))
+    t_end, options = event_run(model, path.stem)
+    a, b = both(model, t_end, **options)
+    assert a.events, "the comparison should see events"
+    assert_hybrid_agree(a, b)
+    if options.get("method") == "rk4":
+        assert a.metadata == b.metadata
+
+
+# Each hybrid element's model (HYBRID_MODELS) and how it is compared.
+HYBRID_RUNS = {
+    "clutch": (3.0, {"dt_out": 0.1, **TIGHT}),
+    "brake": (0.75, {"dt_out": 0.01, **TIGHT}),
+    "one_way": (1.0, {"dt_out": 0.01, **TIGHT}),
+    "dog": (1.0, {"dt_out": 0.01, **TIGHT}),
+    "sync_dog": (1.0, {"dt_out": 0.01, **TIGHT}),
+    "lash": (0.4, {"dt_out": 0.01, "method": "rk4", "dt": 5e-4}),
+}
+
+
+@functools.cache
+def hybrid_pair(folder: Path, name: str) -> tuple[Results, Results]:
+    t_end, options = HYBRID_RUNS[name]
+    return both(load(str(folder / f"{name}.ptm")), t_end, **options)
+
+
+@needs_cc
+@pytest.mark.parametrize("name", list(HYBRID_RUNS))
+def test_hybrid_elements_agree_with_python(model_dir, name):
+    a, b = hybrid_pair(model_dir, name)
+    assert_hybrid_agree(a, b)
+    transitions = {(e[1], e[2], e[3]) for e in b.events}
+    want = {"clutch": {("C", "backward", "stuck")},
+            "brake": {("B", "free", "backward"), ("B", "backward", "stuck"),
+                      ("B", "stuck", "backward")},
+            "one_way": {("F", "stuck", "free"), ("F", "free", "stuck")},
+            "dog": {("D", "disengaged", "engaged"), ("D", "engaged", "disengaged")},
+            "sync_dog": {("D", "disengaged", "engaged")},
+            "lash": {("s", "gap", "contact"), ("s", "contact", "gap")}}[name]
+    assert transitions == want
+    # the energy balance holds in C: input = kinetic + potential + dissipated (from 0),
+    # and the hybrid elements' shares are part of the dissipated energy
+    e = b.energies
+    balance = e["input"] - (e["kinetic"] - e["kinetic"][0]) - e["potential"] - e["dissipated"]
+    scale = max(np.max(np.abs(v)) for v in e.values())
+    accuracy = 1e-4 if HYBRID_RUNS[name][1].get("method") == "rk4" else 1e-7
+    assert np.max(np.abs(balance)) <= accuracy * scale
+    parts = sum(v for k, v in e.items() if k.startswith("dissipated."))
+    assert np.all(e["dissipated"] - parts >= -1e-9 * scale)
+    if name == "clutch":  # nothing else dissipates
+        assert np.max(np.abs(e["dissipated"] - parts)) <= 1e-9 * scale
+
+
+@needs_cc
+def test_clutch_locks_at_the_closed_form_time(model_dir):
+    _, b = hybrid_pair(model_dir, "clutch")
+    (event,) = b.events
+    t_lock = 10.0 / (5.0 * (1 / 2 + 1 / 3))
+    assert event[0] == pytest.approx(t_lock, rel=1e-9)
+    assert b.energies["dissipated.C"][-1] == pytest.approx(0.5 * 1.2 * 10.0**2, rel=1e-9)
+
+
+@needs_cc
+def test_dog_engagement_is_impulsive_and_momentum_conserving(model_dir):
+    a, b = hybrid_pair(model_dir, "dog")
+    for r in (a, b):
+        assert [e[0] for e in r.events] == [0.2, 0.6, 0.8]
+        loss = 0.0
+        for t in (0.2, 0.8):  # the rows before and after each engagement
+            before, after = np.flatnonzero(r.time == t)[:2]
+            momentum = [0.5 * r["a.w"][k] + 1.5 * r["b.w"][k] for k in (before, after)]
+            assert momentum[1] == pytest.approx(momentum[0], rel=1e-12, abs=1e-12)
+            assert r["a.w"][after] == r["b.w"][after]
+            kinetic = r.energies["kinetic"]
+            step = r.energies["dissipated.D"][after] - r.energies["dissipated.D"][before]
+            assert step == pytest.approx(kinetic[before] - kinetic[after], rel=1e-12)
+            loss += step
+        assert r.energies["dissipated.D"][-1] == pytest.approx(loss, rel=1e-12)
+    assert b.energies["dissipated.D"][-1] == pytest.approx(a.energies["dissipated.D"][-1],
+                                                           rel=1e-12)
+
+
+@needs_cc
+def test_synchronising_dog_locks_without_loss(model_dir):
+    _, b = hybrid_pair(model_dir, "sync_dog")
+    (event,) = b.events
+    assert event[0] == pytest.approx(0.5, rel=1e-9)  # a: 20 rad/s − 40 rad/s² · t
+    assert abs(b.energies["dissipated.D"][-1]) <= 1e-9
+
+
+@needs_cc
+def test_a_chattering_brake_is_a_zeno_error_in_both_backends(model_dir):
+    model = load(str(model_dir / "chatter.ptm"))
+    messages = []
+    for backend in ("python", "c"):
+        with pytest.raises(ZenoError) as info:
+            model.simulate(0.1, backend=backend)
+        assert isinstance(info.value, SimulationError)
+        messages.append(str(info.value))
+    pattern = (r"element 'br' chatters: 101 mode changes within 1e-06 s up to t = "
+               r"([0-9.e+-]+) s \(Zeno behaviour\)")
+    times = [float(re.fullmatch(pattern, m).group(1)) for m in messages]
+    # the chattering itself is chaotic: where it gives up agrees to a few digits
+    assert times[1] == pytest.approx(times[0], rel=1e-3)
+
+
+@needs_cc
+def test_batch_of_a_hybrid_model_keeps_grid_rows_and_event_logs():
+    model = load(str(STDLIB / "modelica_coupled_clutches.ptm"))
+    mu = np.array([0.5, 0.4])
+    a, b = (model.simulate(1.5, backend=backend, dt_out=0.01, params={"mu": mu}, **TIGHT)
+            for backend in ("python", "c"))
+    assert_agree(a, b, 1e-8)
+    grid = np.round(np.arange(151) * 0.01, 12)
+    np.testing.assert_allclose(b.time, grid, rtol=0, atol=1e-12)
+    for k in range(2):
+        logs = a.metadata["events"][k], b.metadata["events"][k]
+        assert [e[1:] for e in logs[0]] == [e[1:] for e in logs[1]]
+        assert max(abs(x[0] - y[0]) for x, y in zip(*logs, strict=True)) <= 1e-9
+    single = model.simulate(1.5, backend="c", dt_out=0.01, params={"mu": 0.4}, **TIGHT)
+    assert single.events == b.metadata["events"][1]
+    on_grid = [np.flatnonzero(np.abs(single.time - t) <= 1e-12)[-1] for t in b.time]
+    np.testing.assert_array_equal(b["J3.w"][1], single["J3.w"][on_grid])
+
+
+@needs_cc
+def test_hybrid_errors_match_the_python_backend(write_model):
+    """Set-up errors of a model with events are raised member by member, as in Python
+    (each member configured alone: parameter set 0)."""
+    text = ("param Ja = 1 kg*m^2\ninertia a J = Ja\ninertia m J = 1 kg*m^2\n"
+            "clutch C a -- m capacity = 1 N*m\nspring s m -- ground k = 1 N*m/rad\n")
+    model = ptmc.load(str(write_model(text, "clutch.ptm")))
+    message = _both_raise(model, SimulationError, params={"Ja": 0.0})
+    assert "parameter set 0 is singular (coordinates a, m)" in message
+    assert _both_raise(model, SimulationError, params={"Ja": np.array([1.0, 0.0])}) == message
 
 
 # --- the generated C itself --------------------------------------------------------------
@@ -348,8 +681,6 @@ def _csv_columns(text: str, folder: Path) -> dict[str, np.ndarray]:
 
 
 @needs_cc
-@pytest.mark.xfail(strict=True, reason="the C main() does not write the per-element "
-                   "energy.dissipated.* columns yet")
 def test_standalone_program_writes_the_csv_of_to_csv(model_dir, builds, tmp_path):
     program = _program(builds, "modelica_first")
     run = _run(program, "--t-end", "0.5", "--dt-out", "0.001", "--rtol", "1e-10",
@@ -373,13 +704,43 @@ def test_standalone_program_writes_the_csv_of_to_csv(model_dir, builds, tmp_path
     _assert_same_table(_csv_columns(run.stdout, tmp_path), _csv_columns(want, tmp_path))
 
 
-def _assert_same_table(got: dict[str, np.ndarray], want: dict[str, np.ndarray]) -> None:
+@needs_cc
+def test_standalone_program_writes_event_rows_and_the_event_log(builds, tmp_path):
+    """Coupled clutches: the CSV with its event rows and per-element energies, and the
+    --events file, as Results.to_csv(energies=True) and Results.events_csv()."""
+    program = _program(builds, "modelica_coupled_clutches")
+    events = tmp_path / "events.csv"
+    run = _run(program, "--t-end", "1.5", "--dt-out", "0.01", "--rtol", "1e-10", "--atol",
+               "1e-12", "--energies", "--events", str(events))
+    assert run.returncode == 0 and not run.stderr, run.stderr
+    want = simulated(str(STDLIB / "modelica_coupled_clutches.ptm"), "python", 1.5,
+                     dt_out=0.01, **TIGHT)
+    text = want.to_csv(energies=True)
+    assert run.stdout.splitlines()[0] == text.splitlines()[0]
+    assert "energy.dissipated.clutch3" in text.splitlines()[0]
+    _assert_same_table(_csv_columns(run.stdout, tmp_path), _csv_columns(text, tmp_path),
+                       tol=1e-8, time_tol=1e-9)
+    got_lines = events.read_text().splitlines()
+    want_lines = want.events_csv().splitlines()
+    assert got_lines[0] == want_lines[0] == "time,element,from,to"
+    assert len(got_lines) == len(want_lines) == 1 + len(want.events)
+    for got, line in zip(got_lines[1:], want_lines[1:], strict=True):
+        (t_got, *rest_got), (t_want, *rest_want) = got.split(","), line.split(",")
+        assert rest_got == rest_want and abs(float(t_got) - float(t_want)) <= 1e-9
+    run = _run(program, "--t-end", "0.1", "--events", str(tmp_path / "no" / "such.csv"))
+    assert run.returncode == 1 and "cannot write the event log" in run.stderr
+
+
+def _assert_same_table(got: dict[str, np.ndarray], want: dict[str, np.ndarray],
+                       tol: float = 1e-10, time_tol: float = 0.0) -> None:
     assert list(got) == list(want)
     energies = [k for k in want if k.startswith("energy.")]
     energy_scale = max((np.max(np.abs(want[k])) for k in energies), default=1.0)
+    assert got["time"].shape == want["time"].shape
+    assert np.max(np.abs(got["time"] - want["time"])) <= max(time_tol, 1e-10 * want["time"][-1])
     for name, values in want.items():
         scale = energy_scale if name in energies else np.max(np.abs(values)) or 1.0
-        assert np.max(np.abs(got[name] - values)) <= 1e-10 * scale, name
+        assert np.max(np.abs(got[name] - values)) <= tol * scale, name
 
 
 @needs_cc
@@ -489,6 +850,37 @@ def test_sanitizers_find_nothing(model_dir, tmp_path):
         assert run.returncode == 0 and not run.stderr, run.stderr[-3000:]
     run = _run(program, "--t-end", "0.5", "-p", "J1=0", env=env)  # singular: error path
     assert run.returncode == 1 and "Sanitizer" not in run.stderr, run.stderr[-3000:]
+
+
+@needs_cc
+def test_sanitizers_find_nothing_with_events(model_dir, tmp_path):
+    """ASan and UBSan on the zoo of hybrid elements (events, schedules, many
+    configurations, the event log) with both methods, and on the Zeno error path."""
+    flags = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all",
+             "-fno-omit-frame-pointer", "-g")
+    programs = {}
+    for name in ("zoo", "chatter"):
+        source = _emit(load(str(model_dir / f"{name}.ptm")), tmp_path)
+        proc = _compile([*STRICT, "-O1", *flags, "-o", f"asan_{name}", source.name, "-lm"],
+                        tmp_path)
+        output, _ = proc.communicate(timeout=300)
+        if proc.returncode != 0:
+            pytest.skip(f"this compiler cannot build with -fsanitize=address,undefined: {output}")
+        programs[name] = tmp_path / f"asan_{name}"
+    env = {**os.environ, "ASAN_OPTIONS": "detect_leaks=1:abort_on_error=0",
+           "UBSAN_OPTIONS": "print_stacktrace=1"}
+    probe = _run(programs["zoo"], "--help", env=env)
+    if probe.returncode != 0 and "LeakSanitizer" in probe.stderr:
+        env["ASAN_OPTIONS"] = "detect_leaks=0"  # e.g. under ptrace, where LSan cannot run
+    events = tmp_path / "events.csv"
+    for args in (["--t-end", "1.2", "--energies", "--events", str(events)],
+                 ["--t-end", "1.2", "--method", "rk4", "--dt", "1e-3", "--state", "held"]):
+        run = _run(programs["zoo"], *args, env=env)
+        assert run.returncode == 0 and not run.stderr, run.stderr[-3000:]
+    assert len(events.read_text().splitlines()) > 20
+    run = _run(programs["chatter"], "--t-end", "0.1", env=env)
+    assert run.returncode == 1 and "chatters" in run.stderr, run.stderr[-3000:]
+    assert "Sanitizer" not in run.stderr and "runtime error" not in run.stderr
 
 
 @needs_cc

@@ -1,8 +1,12 @@
-/* ==== ptmc runtime, part 2 (runtime/c/ptmc_integrate.c): the integrators ====
+/* ==== ptmc runtime, part 3 (runtime/c/ptmc_integrate.c): the integrators ====
  *
  * runtime/integrate.py for one parameter set: Dormand-Prince 5(4) with Hairer's error
  * norm, step-size control, starting step and dense output, and fixed-step RK4 that lands
- * on the output times; both stop exactly at the stops, where the state is projected.
+ * on the output times; both stop exactly at the stops, where the state is projected (or,
+ * with events, where the scheduled actions and the rules apply). With events, the event
+ * functions are checked after every accepted step; the earliest crossing is located by
+ * the Illinois method on the step's continuous extension (cubic Hermite for RK4), the
+ * step is cut there, the rules give the new state and two rows (before, after) are kept.
  */
 
 /* Dormand-Prince 5(4) tableau (Hairer, Norsett & Wanner, Solving ODE I, table 5.2). */
@@ -33,19 +37,25 @@ typedef struct {
     long max_steps;
 } ptmc_settings;
 
+#define PTMC_LOCATE_TOLERANCE 1e-12   /* [s]: events are located to this in time */
+
 /* The integrator's vectors, allocated once per run (no allocation inside the step loop). */
 typedef struct {
     double y[PTMC_NY], f[PTMC_NY], y_new[PTMC_NY], stage[PTMC_NY], scale[PTMC_NY];
     double k[7][PTMC_NY];
     double dense[5][PTMC_NY];
     double row_state[PTMC_NY];
+    double g_prev[PTMC_NG], g_new[PTMC_NG], g_trial[PTMC_NG];   /* event functions */
+    double row_before[PTMC_NC], row_after[PTMC_NC];             /* an event's rows */
 } ptmc_work;
 
-/* The output of one run: rows on the grid, step statistics. */
+/* The output of one run: rows on the grid, event rows, step statistics. */
 typedef struct {
     const double *grid;
     long n_grid, next;   /* next: the first grid row not yet written */
     double *data;        /* n_grid x PTMC_NC */
+    double *event_rows;  /* at every event a row before and a row after it, PTMC_NC each */
+    long n_event_rows, event_capacity;
     long steps, rejected, evaluations;
 } ptmc_output;
 
@@ -209,6 +219,8 @@ static void ptmc_rk4_step(ptmc_model_system *s, ptmc_work *w, double t, double h
     ptmc_model_rhs(s, ptmc_minimum(t + h, t_limit), w->y_new, w->k[6]);
 }
 
+/* ---- output rows ------------------------------------------------------------------- */
+
 /* Rows for grid times equal to t (to rounding), from the state y at t. */
 static void ptmc_fill_at(ptmc_model_system *s, ptmc_output *out, double t, const double *y)
 {
@@ -219,35 +231,185 @@ static void ptmc_fill_at(ptmc_model_system *s, ptmc_output *out, double t, const
     }
 }
 
-/* Rows for grid times strictly inside (t0, t1), from the continuous extension. */
-static void ptmc_fill_dense(ptmc_model_system *s, ptmc_work *w, ptmc_output *out, double t0,
-                            double h, double t1)
+/* y(t) on the step [t0, t0 + h] just taken: its continuous extension (dopri5) or the cubic
+ * Hermite polynomial through its ends (rk4; w->y, w->f at t0 and w->y_new, w->k[6]). */
+static void ptmc_interpolate(const ptmc_work *w, int rk4, double t0, double h, double t,
+                             double *out)
+{
+    double th = (t - t0) / h, h00, h10, h01, h11;
+    int i;
+    if (!rk4) {
+        for (i = 0; i < PTMC_NY; ++i)
+            out[i] = w->dense[0][i] + th * (w->dense[1][i] + (1 - th) * (
+                w->dense[2][i] + th * (w->dense[3][i] + (1 - th) * w->dense[4][i])));
+        return;
+    }
+    h00 = (1 + 2 * th) * ((1 - th) * (1 - th));
+    h10 = th * ((1 - th) * (1 - th));
+    h01 = (th * th) * (3 - 2 * th);
+    h11 = (th * th) * (th - 1);
+    for (i = 0; i < PTMC_NY; ++i)
+        out[i] = h00 * w->y[i] + h10 * h * w->f[i] + h01 * w->y_new[i] + h11 * h * w->k[6][i];
+}
+
+/* Rows for grid times strictly before t1 within the step [t0, t0 + h], interpolated. */
+static void ptmc_fill_between(ptmc_model_system *s, ptmc_work *w, ptmc_output *out, int rk4,
+                              double t0, double h, double t1)
 {
     double tol = 1e-12 * (fabs(t1) > 1.0 ? fabs(t1) : 1.0);
-    int i;
     while (out->next < out->n_grid && out->grid[out->next] < t1 - tol) {
-        double theta = (out->grid[out->next] - t0) / h;
-        for (i = 0; i < PTMC_NY; ++i)
-            w->row_state[i] = w->dense[0][i] + theta * (w->dense[1][i] + (1 - theta) * (
-                w->dense[2][i] + theta * (w->dense[3][i] + (1 - theta) * w->dense[4][i])));
+        ptmc_interpolate(w, rk4, t0, h, out->grid[out->next], w->row_state);
         ptmc_model_outputs(s, out->grid[out->next], w->row_state,
                            out->data + out->next * PTMC_NC);
         out->next += 1;
     }
 }
 
+/* Keep w->row_before and w->row_after as an event's two rows. */
+static int ptmc_keep_event_rows(ptmc_work *w, ptmc_output *out, char *message, size_t size)
+{
+    if (out->n_event_rows + 2 > out->event_capacity) {
+        long capacity = out->event_capacity > 0 ? 2 * out->event_capacity : 32;
+        double *grown = realloc(out->event_rows, sizeof(double) * (size_t)capacity * PTMC_NC);
+        if (grown == NULL)
+            return ptmc_fail(message, size, PTMC_ERROR_MEMORY, "out of memory");
+        out->event_rows = grown;
+        out->event_capacity = capacity;
+    }
+    memcpy(out->event_rows + out->n_event_rows * PTMC_NC, w->row_before, sizeof w->row_before);
+    memcpy(out->event_rows + (out->n_event_rows + 1) * PTMC_NC, w->row_after,
+           sizeof w->row_after);
+    out->n_event_rows += 2;
+    return PTMC_OK;
+}
+
+/* ---- events ------------------------------------------------------------------------ */
+
+/* Whether an event function went from >= 0 to < 0, or from > 0 to <= 0. */
+static int ptmc_crossed(double g0, double g1)
+{
+    return (g0 >= 0 && g1 < 0) || (g0 > 0 && g1 <= 0);
+}
+
+/* Event function j at time t of the step [t0, t0 + h], on its interpolant. */
+static double ptmc_event_at(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w, int rk4,
+                            double t0, double h, double t, int j)
+{
+    ptmc_interpolate(w, rk4, t0, h, t, w->row_state);
+    ptmc_event_values(s, hy, t, w->row_state, w->g_trial);
+    return w->g_trial[j];
+}
+
+/* The time at which event function j crosses within [ta, tb], g_j(ta) = ga on the valid
+ * side, by the Illinois method; returns the crossed side's end, where g_j < 0 if it is
+ * anywhere (a value of exactly 0 is still valid: the rules switch below it). */
+static double ptmc_locate(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w, int rk4,
+                          double t0, double h, int j, double ta, double tb, double ga)
+{
+    double gb = ptmc_event_at(s, hy, w, rk4, t0, h, tb, j);
+    int side = 0, iteration;
+    for (iteration = 0; iteration < 200; ++iteration) {
+        double tol = 4e-16 * fabs(tb), tm, gm;
+        if (tb - ta <= (tol > PTMC_LOCATE_TOLERANCE ? tol : PTMC_LOCATE_TOLERANCE))
+            break;
+        tm = gb != ga ? tb - gb * (tb - ta) / (gb - ga) : 0.5 * (ta + tb);
+        if (!(ta < tm && tm < tb))
+            tm = 0.5 * (ta + tb);
+        gm = ptmc_event_at(s, hy, w, rk4, t0, h, tm, j);
+        if (gm < 0) {   /* (ga >= 0 throughout) */
+            tb = tm;
+            gb = gm;
+            if (side == -1)
+                ga /= 2;
+            side = -1;
+        } else {
+            ta = tm;
+            ga = gm;
+            if (side == 1)
+                gb /= 2;
+            side = 1;
+        }
+    }
+    return tb;
+}
+
+/* An accepted step [*t, *t + h] (event functions checked up to t_end) in which some event
+ * function crossed: cut it at the earliest crossing, apply the rules there, keep the rows
+ * before and after and restart from the new state. */
+static int ptmc_step_event(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
+                           ptmc_output *out, int rk4, double *t, double h, double t_end,
+                           char *message, size_t size)
+{
+    double t0 = *t, t_event = t_end;
+    int j, found = 0, status;
+    for (j = 0; j < 2 * PTMC_NH; ++j)
+        if (ptmc_crossed(w->g_prev[j], w->g_new[j])) {
+            double tj = ptmc_locate(s, hy, w, rk4, t0, h, j, t0, t_end, w->g_prev[j]);
+            if (!found || tj < t_event)
+                t_event = tj;
+            found = 1;
+        }
+    ptmc_interpolate(w, rk4, t0, h, t_event, w->stage);
+    ptmc_fill_between(s, w, out, rk4, t0, h, t_event);
+    ptmc_model_outputs(s, t_event, w->stage, w->row_before);
+    memcpy(w->y, w->stage, sizeof w->y);
+    if ((status = ptmc_settle(s, hy, t_event, w->y, 1, message, size)) != PTMC_OK)
+        return status;
+    ptmc_model_outputs(s, t_event, w->y, w->row_after);
+    if ((status = ptmc_keep_event_rows(w, out, message, size)) != PTMC_OK)
+        return status;
+    *t = t_event;
+    ptmc_model_rhs(s, t_event, w->y, w->f);
+    out->evaluations += 1;
+    out->steps += 1;
+    ptmc_fill_at(s, out, t_event, w->y);
+    ptmc_event_values(s, hy, t_event, w->y, w->g_prev);
+    return PTMC_OK;
+}
+
+/* At a stop before the end with events: the scheduled actions and the rules; the rows
+ * before and after when something happened. */
+static int ptmc_stop_event(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
+                           ptmc_output *out, double t, char *message, size_t size)
+{
+    int changed = 0, status;
+    ptmc_model_outputs(s, t, w->y, w->row_before);
+    if ((status = ptmc_at_stop(s, hy, t, w->y, &changed, message, size)) != PTMC_OK)
+        return status;
+    if (changed) {
+        ptmc_model_outputs(s, t, w->y, w->row_after);
+        if ((status = ptmc_keep_event_rows(w, out, message, size)) != PTMC_OK)
+            return status;
+    }
+    ptmc_event_values(s, hy, t, w->y, w->g_prev);
+    return PTMC_OK;
+}
+
+/* Whether some event function crossed during the step just accepted. */
+static int ptmc_any_crossed(const ptmc_work *w)
+{
+    int j;
+    for (j = 0; j < 2 * PTMC_NH; ++j)
+        if (ptmc_crossed(w->g_prev[j], w->g_new[j]))
+            return 1;
+    return 0;
+}
+
+/* ---- the integration loop ------------------------------------------------------------- */
+
 /*
  * Integrate from t = grid[0] to the last stop, stopping exactly at every stop (times where
- * the equations change); at a stop before the end the state is projected back onto the
- * constraints. w->y holds the initial state on entry.
+ * the equations change). At a stop before the end the state is projected back onto the
+ * constraints, or, with events (hy != NULL), the scheduled actions and the rules apply.
+ * w->y holds the initial state on entry.
  */
-static int ptmc_integrate(ptmc_model_system *s, ptmc_work *w, ptmc_output *out,
-                          const double *stops, int n_stops, const ptmc_settings *o,
-                          char *message, size_t size)
+static int ptmc_integrate(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
+                          ptmc_output *out, const double *stops, int n_stops,
+                          const ptmc_settings *o, char *message, size_t size)
 {
     double t = out->grid[0], h, t_end = stops[n_stops - 1];
     double scale_t = fabs(t_end) > 1.0 ? fabs(t_end) : 1.0;
-    int stop_k = 0, done = 0, just_rejected = 0, rk4 = o->method == PTMC_RK4;
+    int stop_k = 0, done = 0, just_rejected = 0, rk4 = o->method == PTMC_RK4, status;
 
     ptmc_model_rhs(s, t, w->y, w->f);
     out->evaluations += 1;
@@ -258,6 +420,8 @@ static int ptmc_integrate(ptmc_model_system *s, ptmc_work *w, ptmc_output *out,
         h = ptmc_initial_step(s, w, t, stops[0] - t, o);
         out->evaluations += 1;
     }
+    if (hy != NULL)
+        ptmc_event_values(s, hy, t, w->y, w->g_prev);
     while (!done) {
         double t_stop = stops[stop_k], t_target = t_stop, t_limit = HUGE_VAL, h_i, t_new;
         int hits, accept = 1;
@@ -265,8 +429,12 @@ static int ptmc_integrate(ptmc_model_system *s, ptmc_work *w, ptmc_output *out,
             return ptmc_fail(message, size, PTMC_ERROR_TOO_MANY_STEPS, "more than %ld steps",
                              o->max_steps);
         if (rk4 && out->next < out->n_grid && out->grid[out->next] > t
-            && out->grid[out->next] < t_target)
-            t_target = out->grid[out->next];   /* rk4 lands on the output times too */
+            && out->grid[out->next] < t_target
+            && !(fabs(t_stop - out->grid[out->next])
+                 <= 1e-12 * (fabs(t_stop) > 1.0 ? fabs(t_stop) : 1.0)))
+            t_target = out->grid[out->next];   /* rk4 lands on the output times too (one
+                                                * within rounding of the stop is filled
+                                                * at the stop) */
         h_i = ptmc_minimum(h, t_target - t);
         /* a step that would leave a sliver before the target goes all the way to it */
         hits = (t_target - t) - h_i <= 1e-8 * h_i;
@@ -296,8 +464,21 @@ static int ptmc_integrate(ptmc_model_system *s, ptmc_work *w, ptmc_output *out,
             continue;
         }
         t_new = hits ? t_target : t + h_i;
+        if (hy != NULL) {   /* like the stages, a step ending at a stop sees the equations
+                             * just before it */
+            double t_checked = t_limit < t_new ? t_limit : t_new;
+            ptmc_event_values(s, hy, t_checked, w->y_new, w->g_new);
+            if (ptmc_any_crossed(w)) {
+                status = ptmc_step_event(s, hy, w, out, rk4, &t, h_i, t_checked, message,
+                                         size);
+                if (status != PTMC_OK)
+                    return status;
+                continue;
+            }
+            memcpy(w->g_prev, w->g_new, sizeof w->g_prev);
+        }
         if (!rk4)
-            ptmc_fill_dense(s, w, out, t, h_i, t_new);
+            ptmc_fill_between(s, w, out, 0, t, h_i, t_new);
         t = t_new;
         memcpy(w->y, w->y_new, sizeof w->y);
         memcpy(w->f, w->k[6], sizeof w->f);
@@ -306,7 +487,10 @@ static int ptmc_integrate(ptmc_model_system *s, ptmc_work *w, ptmc_output *out,
             if (stop_k == n_stops - 1) {
                 done = 1;
             } else {
-                ptmc_model_project(s, t, w->y);
+                if (hy == NULL)
+                    ptmc_model_project(s, t, w->y);
+                else if ((status = ptmc_stop_event(s, hy, w, out, t, message, size)))
+                    return status;
                 ptmc_model_rhs(s, t, w->y, w->f);
                 out->evaluations += 1;
                 stop_k += 1;

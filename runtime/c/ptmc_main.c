@@ -2,7 +2,9 @@
  *
  * Compiled unless PTMC_NO_MAIN is defined. The CSV is that of ptmc's Results.to_csv():
  * header "time", then NODE.phi,NODE.w per node, then the outputs (optionally the
- * energies), SI units, numbers that read back to the same doubles.
+ * energies, with the energy each hybrid element dissipated), SI units, numbers that read
+ * back to the same doubles; two rows at every event time. --events FILE writes the event
+ * log as Results.events_csv() does: time,element,from,to.
  */
 #ifndef PTMC_NO_MAIN
 
@@ -10,7 +12,8 @@ static void ptmc_usage(FILE *to, const char *program)
 {
     int k;
     fprintf(to, "usage: %s --t-end T [--dt-out H] [--method dopri5|rk4] [--rtol R] "
-            "[--atol A]\n          [--dt H] [--state NAME] [-p NAME=VALUE]... [--energies]\n"
+            "[--atol A]\n          [--dt H] [--state NAME] [-p NAME=VALUE]... [--energies] "
+            "[--events FILE]\n"
             "Simulate model %s from t = 0 to T [s] and write CSV to stdout (SI units).\n"
             "  --dt-out H   output interval [s] (default: T/500)\n"
             "  --method M   dopri5 (adaptive, default) or rk4 (fixed step --dt)\n"
@@ -18,7 +21,9 @@ static void ptmc_usage(FILE *to, const char *program)
             "  --atol A     absolute tolerance (default 1e-9)\n"
             "  --state S    gear state at t = 0 (default: %s)\n"
             "  -p NAME=V    parameter value in SI units (repeatable)\n"
-            "  --energies   add the energy columns\n", program, model_name, model_states[0]);
+            "  --energies   add the energy columns\n"
+            "  --events F   write the event log to file F (CSV time,element,from,to)\n",
+            program, model_name, model_states[0]);
     fprintf(to, "states:");
     for (k = 0; k < PTMC_NS; ++k)
         fprintf(to, " %s", model_states[k]);
@@ -29,13 +34,13 @@ static void ptmc_usage(FILE *to, const char *program)
 }
 
 /* A number in full: the shortest of %.15g, %.16g, %.17g that reads back exactly. */
-static void ptmc_print_number(double x)
+static void ptmc_print_number(FILE *to, double x)
 {
     char text[40];
     int digits;
     x = x + 0.0;   /* no "-0.0", as Results.to_csv() */
     if (x != x) {
-        fputs("nan", stdout);
+        fputs("nan", to);
         return;
     }
     for (digits = 15; digits < 17; ++digits) {
@@ -46,7 +51,7 @@ static void ptmc_print_number(double x)
     snprintf(text, sizeof text, "%.*g", digits, x);
     if (strpbrk(text, ".eni") == NULL)
         strcat(text, ".0");   /* 2.0, as Python writes it */
-    fputs(text, stdout);
+    fputs(text, to);
 }
 
 static int ptmc_number_argument(const char *text, double *value)
@@ -68,22 +73,44 @@ static void ptmc_write_csv(const ptmc_model_result *r, int energies)
         printf(",%s", model_outputs_names[k]);
     for (k = 0; energies && k < 4; ++k)
         printf(",energy.%s", energy_names[k]);
+    for (k = 0; energies && k < PTMC_NH; ++k)
+        printf(",energy.dissipated.%s", model_hybrid_names[k]);
     fputs("\n", stdout);
     for (row = 0; row < r->rows; ++row) {
         const double *v = r->data + row * r->columns;
-        ptmc_print_number(v[0]);
+        ptmc_print_number(stdout, v[0]);
         for (i = 0; i < PTMC_N; ++i) {
             putchar(',');
-            ptmc_print_number(v[1 + i]);
+            ptmc_print_number(stdout, v[1 + i]);
             putchar(',');
-            ptmc_print_number(v[1 + PTMC_N + i]);
+            ptmc_print_number(stdout, v[1 + PTMC_N + i]);
         }
-        for (k = 0; k < PTMC_NO + (energies ? 4 : 0); ++k) {
+        for (k = 0; k < PTMC_NO + (energies ? 4 + PTMC_NH : 0); ++k) {
             putchar(',');
-            ptmc_print_number(v[1 + 2 * PTMC_N + k]);
+            ptmc_print_number(stdout, v[1 + 2 * PTMC_N + k]);
         }
         putchar('\n');
     }
+}
+
+/* The event log as CSV (Results.events_csv()); returns 0 when the file cannot be written. */
+static int ptmc_write_events(const ptmc_model_result *r, const char *path)
+{
+    FILE *to = fopen(path, "w");
+    long k;
+    int ok;
+    if (to == NULL)
+        return 0;
+    fputs("time,element,from,to\n", to);
+    for (k = 0; k < r->n_events; ++k) {
+        const ptmc_model_event *e = r->events + k;
+        ptmc_print_number(to, e->time);
+        fprintf(to, ",%s,%s,%s\n", model_hybrid_names[e->element],
+                ptmc_model_mode_name(e->element, e->from),
+                ptmc_model_mode_name(e->element, e->to));
+    }
+    ok = !ferror(to);
+    return fclose(to) == 0 && ok;
 }
 
 /* -p NAME=VALUE: set parameter NAME; returns 0 (with a message on stderr) when it cannot. */
@@ -119,7 +146,7 @@ int main(int argc, char **argv)
 {
     double p[PTMC_DIM(PTMC_NP)], t_end = 0.0, dt_out = 0.0, rtol = 1e-6, atol = 1e-9, dt = 0.0;
     int fixed[PTMC_DIM(PTMC_NP)], method = PTMC_DOPRI5, state = 0, energies = 0, k, status;
-    const char *program = argc > 0 ? argv[0] : "model";
+    const char *program = argc > 0 ? argv[0] : "model", *events = NULL;
     ptmc_model_result *r = NULL;
 
     for (k = 0; k < PTMC_NP; ++k) {
@@ -162,6 +189,8 @@ int main(int argc, char **argv)
                 fprintf(stderr, "%s: error: no state '%s' (see --help)\n", program, value);
                 return 2;
             }
+        } else if (strcmp(option, "--events") == 0) {
+            events = value;
         } else if (strcmp(option, "-p") == 0 || strcmp(option, "--param") == 0) {
             if (!ptmc_set_parameter(program, value, p, fixed))
                 return 2;
@@ -191,6 +220,11 @@ int main(int argc, char **argv)
         return 1;
     }
     ptmc_write_csv(r, energies);
+    if (events != NULL && !ptmc_write_events(r, events)) {
+        fprintf(stderr, "%s: error: cannot write the event log to '%s'\n", program, events);
+        ptmc_model_free_result(r);
+        return 1;
+    }
     ptmc_model_free_result(r);
     if (fflush(stdout) != 0 || ferror(stdout)) {
         fprintf(stderr, "%s: error: cannot write the results\n", program);

@@ -1,4 +1,4 @@
-/* ==== ptmc runtime, part 3 (runtime/c/ptmc_simulate.c): simulation and metadata ==== */
+/* ==== ptmc runtime, part 4 (runtime/c/ptmc_simulate.c): simulation and metadata ==== */
 
 /* 0, dt_out, 2 dt_out, ... and t_end (dt_out 0: t_end / 500). */
 static int ptmc_output_grid(double t_end, double dt_out, double **grid, long *n_grid,
@@ -30,15 +30,17 @@ static int ptmc_compare(const void *a, const void *b)
     return (x > y) - (x < y);
 }
 
-/* The breakpoints strictly inside (0, t_end), sorted and unique, then t_end. */
+/* The breakpoints and schedule times strictly inside (0, t_end), sorted and unique, then
+ * t_end. */
 static int ptmc_stop_times(const double *p, double t_end, double *stops)
 {
-    double breakpoints[PTMC_DIM(PTMC_NB)];
+    double times[PTMC_DIM(PTMC_NB + PTMC_NSCH)];
     int k, n = 0, unique;
-    model_breakpoints(p, breakpoints);
-    for (k = 0; k < PTMC_NB; ++k)
-        if (breakpoints[k] > 0 && breakpoints[k] < t_end * (1 - 1e-12))
-            stops[n++] = breakpoints[k];
+    model_breakpoints(p, times);
+    model_schedule_times(p, times + PTMC_NB);
+    for (k = 0; k < PTMC_NB + PTMC_NSCH; ++k)
+        if (times[k] > 0 && times[k] < t_end * (1 - 1e-12))
+            stops[n++] = times[k];
     qsort(stops, (size_t)n, sizeof(double), ptmc_compare);
     for (k = 0, unique = 0; k < n; ++k)
         if (unique == 0 || stops[k] != stops[unique - 1])
@@ -48,15 +50,126 @@ static int ptmc_stop_times(const double *p, double t_end, double *stops)
     return n;
 }
 
+/* ---- the rows of a result ----------------------------------------------------------- */
+
+#define PTMC_ROW_BEFORE 0   /* kinds of rows: the row before an event, after it, grid */
+#define PTMC_ROW_AFTER 1
+#define PTMC_ROW_GRID 2
+
+typedef struct {
+    double time;
+    int kind;
+    long index;   /* grid rows first, then the event rows, in the order they were made */
+} ptmc_row_key;
+
+static int ptmc_compare_rows(const void *a, const void *b)
+{
+    const ptmc_row_key *x = a, *y = b;
+    if (x->time != y->time)
+        return x->time < y->time ? -1 : 1;
+    if (x->kind != y->kind)
+        return x->kind < y->kind ? -1 : 1;
+    return (x->index > y->index) - (x->index < y->index);
+}
+
+/* Grid rows at an event time (to rounding) give way to the event's two rows. */
+static void ptmc_mark_event_times(const ptmc_output *out, unsigned char *replaced)
+{
+    long e, k;
+    for (e = 0; e < out->n_event_rows; e += 2) {
+        double te = out->event_rows[e * PTMC_NC];
+        double tol = 1e-12 * (fabs(te) > 1.0 ? fabs(te) : 1.0), lo = te - 2 * tol;
+        long first = 0, last = out->n_grid;
+        while (first < last) {   /* the first grid time >= lo */
+            long mid = first + (last - first) / 2;
+            if (out->grid[mid] < lo)
+                first = mid + 1;
+            else
+                last = mid;
+        }
+        for (k = first; k < out->n_grid && out->grid[k] <= te + 2 * tol; ++k)
+            if (fabs(out->grid[k] - te) <= tol)
+                replaced[k] = 1;
+    }
+}
+
+/* The result's rows: the grid rows and the event rows in order of time, at one time the
+ * row before an event first, then the row after it, then a grid row (runtime/simulate.py,
+ * _hybrid_member). */
+static int ptmc_merge_rows(const ptmc_output *out, ptmc_model_result *r)
+{
+    long total = out->n_grid + out->n_event_rows, n = 0, k;
+    ptmc_row_key *keys;
+    unsigned char *replaced;
+    int status = PTMC_OK;
+    r->kinds = malloc(sizeof(int) * (size_t)(total > 0 ? total : 1));
+    if (out->n_event_rows == 0) {   /* the rows are the grid's (shared, not copied) */
+        if (r->kinds == NULL)
+            return ptmc_fail(r->message, sizeof r->message, PTMC_ERROR_MEMORY,
+                             "out of memory");
+        for (k = 0; k < out->n_grid; ++k)
+            r->kinds[k] = PTMC_ROW_GRID;
+        r->data = out->data;
+        r->rows = out->n_grid;
+        return PTMC_OK;
+    }
+    keys = malloc(sizeof *keys * (size_t)total);
+    replaced = calloc((size_t)(out->n_grid > 0 ? out->n_grid : 1), 1);
+    r->data = malloc(sizeof(double) * (size_t)total * PTMC_NC);
+    if (keys == NULL || replaced == NULL || r->data == NULL || r->kinds == NULL) {
+        status = ptmc_fail(r->message, sizeof r->message, PTMC_ERROR_MEMORY, "out of memory");
+        goto done;
+    }
+    ptmc_mark_event_times(out, replaced);
+    for (k = 0; k < out->n_grid; ++k)
+        if (!replaced[k]) {
+            keys[n].time = out->data[k * PTMC_NC];
+            keys[n].kind = PTMC_ROW_GRID;
+            keys[n++].index = k;
+        }
+    for (k = 0; k < out->n_event_rows; ++k) {
+        keys[n].time = out->event_rows[k * PTMC_NC];
+        keys[n].kind = k % 2 == 0 ? PTMC_ROW_BEFORE : PTMC_ROW_AFTER;
+        keys[n++].index = out->n_grid + k;
+    }
+    qsort(keys, (size_t)n, sizeof *keys, ptmc_compare_rows);
+    for (k = 0; k < n; ++k) {
+        long i = keys[k].index;
+        const double *row = i < out->n_grid ? out->data + i * PTMC_NC
+                                             : out->event_rows + (i - out->n_grid) * PTMC_NC;
+        memcpy(r->data + k * PTMC_NC, row, sizeof(double) * PTMC_NC);
+        r->kinds[k] = keys[k].kind;
+    }
+    r->rows = n;
+done:
+    free(keys);
+    free(replaced);
+    return status;
+}
+
 /* ---- simulation ------------------------------------------------------------------- */
+
+/* The state at t = 0 in the configuration of the settled modes. */
+static int ptmc_start(ptmc_model_system *s, ptmc_hybrid *hy, double *y, char *message,
+                      size_t size)
+{
+    int status = ptmc_model_initial_state(s, y, message, size);
+    if (status != PTMC_OK || hy == NULL)
+        return status;
+    if ((status = ptmc_settle(s, hy, 0.0, y, 0, message, size)) != PTMC_OK)
+        return status;
+    ptmc_model_project(s, 0.0, y);
+    return PTMC_OK;
+}
 
 static int ptmc_run(const double *p, double t_end, double dt_out, const ptmc_settings *o,
                     int state, ptmc_model_result *r)
 {
     ptmc_model_system *s = NULL;
     ptmc_work *w = NULL;
+    ptmc_hybrid *hy = NULL;
     ptmc_output out;
-    double *grid = NULL, stops[PTMC_NB + 1];
+    double *grid = NULL, stops[PTMC_NB + PTMC_NSCH + 1];
     int status, n_stops;
     long k;
     size_t size = sizeof r->message;
@@ -73,32 +186,48 @@ static int ptmc_run(const double *p, double t_end, double dt_out, const ptmc_set
     if (s == NULL)
         return status;
     w = calloc(1, sizeof *w);
-    if (w == NULL) {
+    hy = PTMC_EVENTS ? calloc(1, sizeof *hy) : NULL;
+    if (w == NULL || (PTMC_EVENTS && hy == NULL)) {
         status = ptmc_fail(r->message, size, PTMC_ERROR_MEMORY, "out of memory");
         goto done;
     }
-    if ((status = ptmc_model_initial_state(s, w->y, r->message, size)) != PTMC_OK)
+    if (hy != NULL)
+        ptmc_hybrid_init(hy, s->p);
+    if ((status = ptmc_start(s, hy, w->y, r->message, size)) != PTMC_OK)
         goto done;
     if ((status = ptmc_output_grid(t_end, dt_out, &grid, &out.n_grid, r->message, size)))
         goto done;
     n_stops = ptmc_stop_times(s->p, t_end, stops);
-    r->data = malloc(sizeof(double) * (size_t)out.n_grid * PTMC_NC);
-    if (r->data == NULL) {
+    out.data = malloc(sizeof(double) * (size_t)out.n_grid * PTMC_NC);
+    if (out.data == NULL) {
         status = ptmc_fail(r->message, size, PTMC_ERROR_MEMORY, "out of memory");
         goto done;
     }
     for (k = 0; k < out.n_grid * PTMC_NC; ++k)
-        r->data[k] = NAN;   /* rows that an error leaves unreached */
-    r->rows = out.n_grid;
-    r->columns = PTMC_NC;
+        out.data[k] = NAN;   /* rows that an error leaves unreached */
     out.grid = grid;
-    out.data = r->data;
-    status = ptmc_integrate(s, w, &out, stops, n_stops, o, r->message, size);
+    status = ptmc_integrate(s, hy, w, &out, stops, n_stops, o, r->message, size);
     r->steps = out.steps;
     r->rejected = out.rejected;
     r->evaluations = out.evaluations;
+    r->columns = PTMC_NC;
+    if (status == PTMC_OK)
+        status = ptmc_merge_rows(&out, r);
+    r->grid_rows = out.n_grid;   /* the grid rows and the event log move to the result */
+    r->grid_data = out.data;
+    out.data = NULL;
+    if (hy != NULL) {
+        r->events = hy->log;
+        r->n_events = hy->n_log;
+        hy->log = NULL;
+    }
 done:
     free(grid);
+    free(out.data);
+    free(out.event_rows);
+    if (hy != NULL)
+        free(hy->log);
+    free(hy);
     free(w);
     ptmc_model_system_free(s);
     return status;
@@ -124,8 +253,13 @@ int ptmc_model_simulate(const double *p, double t_end, double dt_out, int method
 
 void ptmc_model_free_result(ptmc_model_result *result)
 {
-    if (result != NULL)
+    if (result != NULL) {
+        if (result->grid_data != result->data)
+            free(result->grid_data);
         free(result->data);
+        free(result->kinds);
+        free(result->events);
+    }
     free(result);
 }
 
@@ -146,8 +280,16 @@ int ptmc_model_check(const double *p, int state, int member, char *message, size
 static const ptmc_model_model_info ptmc_info = {
     model_name, model_description, PTMC_GENERATOR, PTMC_N, PTMC_NP, PTMC_NO, PTMC_NR, PTMC_NS,
     PTMC_NC, model_coordinates, model_parameters, model_parameter_units, model_defaults,
-    model_outputs_names, model_output_units, model_states,
+    model_outputs_names, model_output_units, model_states, PTMC_NH, model_hybrid_names,
+    model_hybrid_logic, PTMC_EVENTS,
 };
+
+const char *ptmc_model_mode_name(int element, int mode)
+{
+    if (element < 0 || element >= PTMC_NH)
+        return "unknown";
+    return ptmc_mode_name(model_hybrid_logic[element], mode);
+}
 
 const ptmc_model_model_info *ptmc_model_info(void)
 {
