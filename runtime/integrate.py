@@ -137,7 +137,7 @@ def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
         row_modes = np.zeros((len(grid), len(events.modes)))
         row_modes[: g[0]] = events.modes
         event_rows = []
-        g_prev = events.values(float(t[0]), y[0])
+        g_prev = _restart_values(events, float(t[0]), y[0])
 
     while not done.all():
         idx = np.flatnonzero(~done)
@@ -211,7 +211,7 @@ def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
                 first = g[0]
                 _fill_at(out, grid, g, acc, t[acc], y[acc])
                 row_modes[first: g[0]] = events.modes
-                g_prev = events.values(t_ev, y_after)
+                g_prev = _restart_values(events, t_ev, y_after)
                 continue
             g_prev = g1
         first = g[0] if events is not None else 0
@@ -233,7 +233,7 @@ def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
                     event_rows.append((float(t[0]), y[0].copy(), before, y_after,
                                        events.modes.copy()))
                 y[0] = y_after
-                g_prev = events.values(float(t[0]), y[0])
+                g_prev = _restart_values(events, float(t[0]), y[0])
             elif on_stop is not None:
                 y[middle] = on_stop(middle, t[middle], y[middle])
             if events is not None or on_stop is not None:
@@ -246,6 +246,17 @@ def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
         done[finished] = True
     return Trajectory(grid, out, steps, rejected, evaluations, row_modes,
                       event_rows or [])
+
+
+def _restart_values(events: Events, t: float, y: np.ndarray) -> np.ndarray:
+    """The event functions where integration (re)starts, negative ones taken as 0.
+
+    A rule decides on a boundary by a rate (a lash at δ = b/2 separating), so its mode's
+    event function may start a rounding amount below 0. Counted from 0, a return across
+    the boundary within the next step (−, +, − at the step's ends and inside) is still a
+    crossing; counted from its negative value it would be missed and the element would
+    stay in a mode that is no longer valid."""
+    return np.maximum(events.values(t, y), 0.0)
 
 
 def _crossed(g0: np.ndarray, g1: np.ndarray) -> np.ndarray:

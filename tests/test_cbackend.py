@@ -494,6 +494,36 @@ def test_stdlib_models_with_events_agree_with_python(path):
         assert a.metadata == b.metadata
 
 
+@needs_cc
+def test_the_ptu_thesis_run_in_c():
+    """seed001_ptu over the thesis' 15 s: connected, dog opened at 5 s (the PTU coasts down
+    with its mesh held on the drive flank), re-engaged at 10 s; the mesh never passes
+    through its backlash, and the connected steady state is the statics of the chain."""
+    model = load(str(STDLIB / "seed001_ptu.ptm"))
+    r = model.simulate(15.0, backend="c", dt_out=0.01)
+    assert [e for e in r.events if e[1] == "connect"] == [
+        (5.0, "connect", "engaged", "disengaged"), (10.0, "connect", "disengaged", "engaged")]
+    p = {name: float(v) for name, v in r.parameters.items()}
+    half = p["lash"] / 2
+    assert np.all(r["te"] >= -half - 1e-12) and np.max(r["te"]) <= half + 2e-5
+    w_drive, c = p["w_drive"], p["c_inertia"]
+    for t in (4.9, 14.9):  # connected, steady
+        k = np.flatnonzero(np.abs(r.time - t) <= 1e-9)[0]
+        assert r["input.w"][k] == pytest.approx(w_drive, rel=1e-9)
+        ratio = p["r_ring"] / p["r_pinion"]
+        assert r["pinion.w"][k] == pytest.approx(ratio * w_drive, rel=1e-4)
+        # the mesh carries the load and the pinion-side viscous losses; the tube that
+        # torque reflected to the ring plus the ring's own loss
+        mesh = p["load"] + c * (r["pinion.w"][k] + r["flange.w"][k])
+        assert r["hypoid.tau"][k] == pytest.approx(mesh, rel=1e-4)
+        assert r["tube.tau"][k] == pytest.approx(mesh * ratio + c * r["ring.w"][k], rel=1e-4)
+        force = mesh / p["r_pinion"]
+        assert r["te"][k] == pytest.approx(half + force / p["k_mesh"], rel=1e-4)
+    coasting = (r.time > 9.0) & (r.time < 10.0)
+    assert np.max(np.abs(r["ring.w"][coasting])) < 1e-6 * w_drive
+    assert r["flange_load.tau"][coasting].max() == 0.0  # the load acts only while engaged
+
+
 # Each hybrid element's model (HYBRID_MODELS) and how it is compared.
 HYBRID_RUNS = {
     "clutch": (3.0, {"dt_out": 0.1, **TIGHT}),

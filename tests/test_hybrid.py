@@ -281,3 +281,38 @@ def test_events_csv_through_the_cli(tmp_path, write_model):
                                             "1.5,D,engaged,disengaged"]
     lines = (tmp_path / "r.csv").read_text().splitlines()
     assert sum(1 for line in lines if line.startswith("0.5,")) == 2  # before and after
+
+
+# --- event detection from a boundary ----------------------------------------------------------
+
+class _BoundaryStart:
+    """One event function g = x that starts a rounding amount below 0 (a mode kept on its
+    boundary by a rate rule), rises, and crosses 0 again inside the first step."""
+
+    def __init__(self):
+        self.modes = np.zeros(1)
+        self.located = []
+
+    def values(self, t, y):
+        return np.array([1.0 if self.modes[0] else y[0], 1.0])
+
+    def handle(self, t, y):
+        self.located.append(t)
+        self.modes[0] = 1.0
+        return y
+
+    def at_stop(self, t, y):
+        return y, False
+
+
+def test_a_return_across_the_boundary_within_the_first_step_is_an_event():
+    from ptmc.runtime.integrate import Options, integrate
+
+    def rhs(members, t, y):  # x(t) = -1e-17 + t - 2 t^2: > 0 on (1e-17, 0.5), < 0 after
+        return (1.0 - 4.0 * t)[:, None] + 0.0 * y
+
+    events = _BoundaryStart()
+    integrate(rhs, np.array([[-1e-17]]), np.array([0.0, 1.0]), np.array([[1.0]]),
+              Options(method="rk4", dt=1.0), events=events)
+    (t_event,) = events.located  # a single RK4 step of 1 s: -, +, - at its ends and inside
+    assert t_event == pytest.approx(0.5, abs=1e-12)

@@ -285,6 +285,19 @@ static int ptmc_keep_event_rows(ptmc_work *w, ptmc_output *out, char *message, s
 
 /* ---- events ------------------------------------------------------------------------ */
 
+/* The event functions where integration (re)starts, negative ones taken as 0: a rule
+ * decides on a boundary by a rate (a lash at delta = b/2 separating), so its mode's event
+ * function may start a rounding amount below 0; counted from 0, a return across the
+ * boundary within the next step is still a crossing (as integrate._restart_values). */
+static void ptmc_restart_values(ptmc_model_system *s, ptmc_hybrid *hy, double t, ptmc_work *w)
+{
+    int j;
+    ptmc_event_values(s, hy, t, w->y, w->g_prev);
+    for (j = 0; j < 2 * PTMC_NH; ++j)
+        if (w->g_prev[j] < 0)
+            w->g_prev[j] = 0.0;
+}
+
 /* Whether an event function went from >= 0 to < 0, or from > 0 to <= 0. */
 static int ptmc_crossed(double g0, double g1)
 {
@@ -363,7 +376,7 @@ static int ptmc_step_event(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
     out->evaluations += 1;
     out->steps += 1;
     ptmc_fill_at(s, out, t_event, w->y);
-    ptmc_event_values(s, hy, t_event, w->y, w->g_prev);
+    ptmc_restart_values(s, hy, t_event, w);
     return PTMC_OK;
 }
 
@@ -381,7 +394,7 @@ static int ptmc_stop_event(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
         if ((status = ptmc_keep_event_rows(w, out, message, size)) != PTMC_OK)
             return status;
     }
-    ptmc_event_values(s, hy, t, w->y, w->g_prev);
+    ptmc_restart_values(s, hy, t, w);
     return PTMC_OK;
 }
 
@@ -421,7 +434,7 @@ static int ptmc_integrate(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
         out->evaluations += 1;
     }
     if (hy != NULL)
-        ptmc_event_values(s, hy, t, w->y, w->g_prev);
+        ptmc_restart_values(s, hy, t, w);
     while (!done) {
         double t_stop = stops[stop_k], t_target = t_stop, t_limit = HUGE_VAL, h_i, t_new;
         int hits, accept = 1;
