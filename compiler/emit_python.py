@@ -44,6 +44,19 @@ class ModulePrinter(NumPyPrinter):
     def _print_Max(self, expr) -> str:
         return self._nested("numpy.maximum", expr.args)
 
+    def _print_Piecewise(self, expr) -> str:
+        # nested numpy.where, not SymPy's numpy.select: the same first-true-branch choice,
+        # without select's per-call broadcasting of every branch (10x slower on small
+        # batches, where the hybrid runtime calls these functions one member at a time)
+        pieces = list(expr.args)
+        if pieces[-1].cond == sp.true:
+            text = self._print(pieces.pop().expr)
+        else:
+            text = "numpy.nan"
+        for piece in reversed(pieces):
+            text = f"numpy.where({self._print(piece.cond)}, {self._print(piece.expr)}, {text})"
+        return text
+
     def _nested(self, func: str, args) -> str:
         text = self._print(args[-1])
         for arg in reversed(args[:-1]):
