@@ -6,7 +6,8 @@ its tables, the model functions of :func:`~ptmc.compiler.codegen.functions` (pri
 SymPy's C99 printer, subclassed only to map symbols onto array elements, print table
 look-ups and keep numbers exact, with CSE temporaries as ``const`` locals), ``derive``,
 and the runtime: the template files under ``runtime/c/`` (the C twin of the Python
-runtime: system, hybrid events, integrators, simulation, ``main``), pasted verbatim except
+runtime: system, configurations, equations of motion, hybrid events, integrators,
+simulation, ``main``), pasted verbatim except
 that the prefix ``ptmc_model_`` becomes ``ptmc_<model>_``. The ``.h`` is
 ``runtime/c/ptmc_model.h`` with the same prefix.
 
@@ -35,8 +36,8 @@ from .codegen import (
 )
 from .equations import Equations
 
-RUNTIME_FILES = ("ptmc_runtime.c", "ptmc_hybrid.c", "ptmc_integrate.c", "ptmc_simulate.c",
-                 "ptmc_main.c")
+RUNTIME_FILES = ("ptmc_runtime.c", "ptmc_config.c", "ptmc_motion.c", "ptmc_hybrid.c",
+                 "ptmc_integrate.c", "ptmc_simulate.c", "ptmc_main.c")
 HEADER_TEMPLATE = "ptmc_model.h"
 TABLES_TEMPLATE = "ptmc_tables.c"
 PLACEHOLDER = "ptmc_model_"

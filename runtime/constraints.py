@@ -10,7 +10,7 @@ coordinates survive. The result is
 
 A row that reduces to zero is redundant (its column of U is zero). The pivot structure is
 taken from the first batch member; a member for which a pivot vanishes is an error.
-This mirrors ``runtime/c/ptmc_runtime.c`` (``ptmc_eliminate``).
+This mirrors ``runtime/c/ptmc_config.c`` (``ptmc_eliminate``).
 """
 
 from __future__ import annotations

@@ -29,7 +29,7 @@ far side) always switches. At an event, stop or schedule time the rules are appl
 element at a time until nothing changes; more than
 MAX_ITERATIONS rounds at one instant, or more than ZENO_EVENTS events of one element within
 ZENO_WINDOW, is a chattering (Zeno) error naming the element. The C runtime
-(``ptmc_runtime.c``) implements the same rules.
+(``runtime/c/ptmc_hybrid.c``) implements the same rules.
 """
 
 from __future__ import annotations

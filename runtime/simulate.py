@@ -9,7 +9,7 @@ configuration (gear state) with active constraint rows G q = r(t),
 so constraints hold exactly along the solution (Runge–Kutta methods preserve linear
 invariants) and are re-imposed, momentum-consistently, at every stop. The constraint forces
 λ solve Gᵀ λ = M q̈ − f (least squares); they give the torques of gears, couplings and
-prescribed motions and the power of prescribed motions. Mirrors ``ptmc_runtime.c``.
+prescribed motions and the power of prescribed motions. Mirrors ``runtime/c/ptmc_motion.c``.
 """
 
 from __future__ import annotations

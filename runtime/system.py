@@ -12,7 +12,8 @@ invariants) and are re-imposed, momentum-consistently, at every stop and event. 
 constraint forces λ solve Gᵀ λ = M q̈ − f (least squares); they give the torques of gears,
 couplings, stuck clutches and prescribed motions, and the power of prescribed motions.
 A configuration is the set of active rows: rigid and prescribed rows always, lockable rows
-while their element is stuck or engaged. Mirrors ``runtime/c/ptmc_runtime.c``.
+while their element is stuck or engaged. Mirrors ``runtime/c/ptmc_config.c`` and
+``ptmc_motion.c``.
 """
 
 from __future__ import annotations

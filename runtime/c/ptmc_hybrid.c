@@ -1,4 +1,4 @@
-/* ==== ptmc runtime, part 2 (runtime/c/ptmc_hybrid.c): modes, events, transitions ====
+/* ==== ptmc runtime, part 4 (runtime/c/ptmc_hybrid.c): modes, events, transitions ====
  *
  * runtime/hybrid.py for one parameter set, rule for rule (the rules are documented
  * there and in DESIGN §5). Two event functions per hybrid element are positive while its

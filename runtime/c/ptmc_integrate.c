@@ -1,4 +1,4 @@
-/* ==== ptmc runtime, part 3 (runtime/c/ptmc_integrate.c): the integrators ====
+/* ==== ptmc runtime, part 5 (runtime/c/ptmc_integrate.c): the integrators ====
  *
  * runtime/integrate.py for one parameter set: Dormand-Prince 5(4) with Hairer's error
  * norm, step-size control, starting step and dense output, and fixed-step RK4 that lands

@@ -1,4 +1,4 @@
-/* ==== ptmc runtime, part 4 (runtime/c/ptmc_simulate.c): simulation and metadata ==== */
+/* ==== ptmc runtime, part 6 (runtime/c/ptmc_simulate.c): simulation and metadata ==== */
 
 /* 0, dt_out, 2 dt_out, ... and t_end (dt_out 0: t_end / 500). */
 static int ptmc_output_grid(double t_end, double dt_out, double **grid, long *n_grid,
