@@ -22,11 +22,11 @@ import platform
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_ivp
+from timing import best_of
 
 import ptmc
 
@@ -71,14 +71,6 @@ class ScipyChain:
                          t_eval=grid, rtol=rtol, atol=atol)
 
 
-def timed(fn, repeat: int):
-    best, value = float("inf"), None
-    for _ in range(repeat):
-        start = time.perf_counter()
-        value = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, value
-
 
 def run_size(n: int, batch: int, repeat: int, folder: Path) -> dict:
     path = folder / f"chain{n}.ptm"
@@ -91,19 +83,19 @@ def run_size(n: int, batch: int, repeat: int, folder: Path) -> dict:
     row: dict = {"n": n}
 
     scipy_model = ScipyChain(n)
-    row["scipy_s"], sol = timed(lambda: scipy_model.solve(grid), repeat)
+    row["scipy_s"], sol = best_of(lambda: scipy_model.solve(grid), repeat)
     row["scipy_evals"] = sol.nfev
     reference = sol.y[n:2 * n].T  # speeds (rows, n)
 
-    row["c_s"], rc = timed(lambda: model.simulate(T_END, backend="c", dt_out=dt_out,
+    row["c_s"], rc = best_of(lambda: model.simulate(T_END, backend="c", dt_out=dt_out,
                                                   rtol=RTOL, atol=ATOL), repeat)
     row["c_evals"] = rc.metadata["evaluations"]
-    row["py_s"], rp = timed(lambda: model.simulate(T_END, backend="python", dt_out=dt_out,
+    row["py_s"], rp = best_of(lambda: model.simulate(T_END, backend="python", dt_out=dt_out,
                                                    rtol=RTOL, atol=ATOL), max(1, repeat // 2))
     row["py_evals"] = rp.metadata["evaluations"]
     ks = K * (1 + 0.1 * np.arange(batch) / batch)
     row["batch"] = batch
-    row["batch_s"], rb = timed(lambda: model.simulate(
+    row["batch_s"], rb = best_of(lambda: model.simulate(
         T_END, backend="python", dt_out=dt_out, rtol=RTOL, atol=ATOL, params={"k": ks}), 1)
     row["batch_evals"] = int(np.sum(rb.metadata["evaluations"]))
 
@@ -116,7 +108,7 @@ def run_size(n: int, batch: int, repeat: int, folder: Path) -> dict:
     row["err_c"] = np.max(np.abs(speeds(rc) - exact)) / scale
     for tol in (1e-9, 1e-10, 1e-11, 1e-12):
         matched = ScipyChain(n)
-        seconds, sol = timed(lambda m=matched, tol=tol: m.solve(grid, tol, tol * 1e-2), repeat)
+        seconds, sol = best_of(lambda m=matched, tol=tol: m.solve(grid, tol, tol * 1e-2), repeat)
         if np.max(np.abs(sol.y[n:2 * n].T - exact)) / scale <= row["err_c"]:
             break
     row["matched_rtol"], row["matched_s"] = tol, seconds

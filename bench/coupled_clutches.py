@@ -13,18 +13,10 @@ from __future__ import annotations
 import argparse
 import os
 import platform
-import time
+
+from timing import best_of
 
 import ptmc
-
-
-def best_of(fn, repeat: int):
-    best, value = float("inf"), None
-    for _ in range(repeat):
-        start = time.perf_counter()
-        value = fn()
-        best = min(best, time.perf_counter() - start)
-    return best, value
 
 
 def main() -> None:
