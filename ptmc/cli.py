@@ -16,7 +16,7 @@ from pathlib import Path
 from . import __version__
 from .api import Model, load
 from .compiler import printing
-from .dsl.diagnostics import ModelError, UsageError
+from .dsl.diagnostics import Diagnostic, ModelError, Span, UsageError
 from .runtime.constraints import ConstraintError
 from .runtime.integrate import IntegrationError
 from .runtime.simulate import SimulationError
@@ -25,6 +25,7 @@ from .runtime.simulate import SimulationError
 def main(argv: Sequence[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
+    model = None
     try:
         overrides = _overrides(args.param)
         model = load(args.file, overrides)
@@ -36,7 +37,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"ptmc: error: {err}", file=sys.stderr)
         return 2
     except (SimulationError, IntegrationError, ConstraintError) as err:
-        print(f"ptmc: error: simulation failed: {err}", file=sys.stderr)
+        print(Diagnostic(_element_span(model, getattr(err, "element", None)),
+                         f"simulation failed: {err}").render(), file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         return 130
@@ -113,6 +115,13 @@ def _parser() -> argparse.ArgumentParser:
     emit.add_argument("-o", "--output", metavar="DIR", required=True, help="output folder")
     emit.set_defaults(run=_emit)
     return parser
+
+
+def _element_span(model: Model | None, name: str | None) -> Span | None:
+    """Where the element a runtime error names is declared (None: unlocated)."""
+    if model is None or name is None:
+        return None
+    return next((e.span for e in model.system.elements if e.name == name), None)
 
 
 def _overrides(items: list[str]) -> dict[str, str]:

@@ -15,6 +15,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import os
+import re
 import shlex
 import subprocess
 import tempfile
@@ -385,8 +386,9 @@ def _error(status: int, message: str) -> Exception:
     """The exception the Python backend raises for the same failure."""
     if status == DEGENERATE:
         return ConstraintError(message)
-    if status == ZENO:
-        return ZenoError(message)
+    if status == ZENO:  # the C runtime names the element as hybrid.py does
+        named = re.match(r"element '(\w+)'", message)
+        return ZenoError(message, named.group(1) if named else None)
     if status in (STEP_UNDERFLOW, TOO_MANY):
         return IntegrationError(message)
     if status == MEMORY:

@@ -58,7 +58,12 @@ X, X_RATE, CAP, PEAK, HALF, POWER = range(6)  # columns of hybrid_values()
 
 
 class ZenoError(SimulationError):
-    """Events of one element accumulate: chattering or a Zeno model."""
+    """Events of one element accumulate: chattering or a Zeno model. ``element``: its
+    name (the CLI points at its declaration)."""
+
+    def __init__(self, message: str, element: str | None = None):
+        super().__init__(message)
+        self.element = element
 
 
 class HybridEvents:
@@ -181,7 +186,7 @@ class HybridEvents:
                 return y
         k = self._busiest()
         raise ZenoError(f"element '{self.names[k]}' keeps switching modes at t = {t:.9g} s "
-                        f"(more than {MAX_ITERATIONS} changes at one instant)")
+                        f"(more than {MAX_ITERATIONS} changes at one instant)", self.names[k])
 
     def _rule(self, k: int, t: float, y: np.ndarray, slipped: set[int],
               switched: set[int]) -> int | None:
@@ -277,7 +282,8 @@ class HybridEvents:
             recent.pop(0)
         if len(recent) > ZENO_EVENTS:
             raise ZenoError(f"element '{self.names[k]}' chatters: {len(recent)} mode changes "
-                            f"within {ZENO_WINDOW:g} s up to t = {t:.9g} s (Zeno behaviour)")
+                            f"within {ZENO_WINDOW:g} s up to t = {t:.9g} s (Zeno behaviour)",
+                            self.names[k])
 
     def _busiest(self) -> int:
         if not self._recent:

@@ -612,7 +612,7 @@ def test_a_chattering_brake_is_a_zeno_error_in_both_backends(model_dir):
     for backend in ("python", "c"):
         with pytest.raises(ZenoError) as info:
             model.simulate(0.1, backend=backend)
-        assert isinstance(info.value, SimulationError)
+        assert isinstance(info.value, SimulationError) and info.value.element == "br"
         messages.append(str(info.value))
     pattern = (r"element 'br' chatters: 101 mode changes within 1e-06 s up to t = "
                r"([0-9.e+-]+) s \(Zeno behaviour\)")

@@ -270,6 +270,17 @@ def test_a_chattering_model_stops_with_the_zeno_error(write_model):
     assert issubclass(ZenoError, ptmc.SimulationError)
 
 
+def test_the_cli_points_at_the_chattering_element(write_model):
+    text = ("inertia a J = 1 kg*m^2\ninitial a w = 10 rad/s\n"
+            "brake hold a -- ground capacity = 5 N*m * (0.5 + sine(2e8 Hz))\n")
+    path = write_model(text)
+    result = run_ptmc("simulate", path, "--t-end", "1", "--backend", "python")
+    assert result.returncode == 1 and "Traceback" not in result.stderr
+    head, source, caret = result.stderr.splitlines()[:3]
+    assert head.startswith(f"{path}:3:1: error: simulation failed: element 'hold' chatters")
+    assert source.strip().startswith("brake hold") and caret.strip().startswith("^~~")
+
+
 def test_events_csv_through_the_cli(tmp_path, write_model):
     path = write_model(DOG)
     out = tmp_path / "events.csv"
