@@ -499,6 +499,10 @@ class _Elaborator:
             self.sink.error(decl.time.span, f"a schedule time must be a time, not "
                             f"{describe_dim(q.dim)}")
             return None
+        if _evaluates(q.expr, self.values) and evaluate(q.expr, self.values) < 0:
+            self.sink.error(decl.time.span, "a schedule time must not be negative (it is "
+                            f"{evaluate(q.expr, self.values):g} s; simulations start at 0)")
+            return None
         action, target = decl.action.name, decl.target.name
         if action == "state":
             if self._what(target) != "state":

@@ -138,9 +138,14 @@ def _overrides(items: list[str]) -> dict[str, str]:
 def _check(model: Model, args: argparse.Namespace) -> int:
     system = model.system
     states = ", ".join(f"{s} ({len(model.reduced(s).coordinates)} DOF)" for s in model.states)
-    print(f"{model.name}: ok — {len(system.nodes)} nodes, {len(system.elements)} elements, "
-          f"{len(system.parameters)} parameters; states: {states}")
+    counts = ", ".join(_count(len(items), word) for items, word in (
+        (system.nodes, "node"), (system.elements, "element"), (system.parameters, "parameter")))
+    print(f"{model.name}: ok — {counts}; states: {states}")
     return 0
+
+
+def _count(number: int, word: str) -> str:
+    return f"{number} {word}" + ("" if number == 1 else "s")
 
 
 def _matrices(model: Model, args: argparse.Namespace) -> int:

@@ -236,6 +236,12 @@ CASES = [
      "inconsistent rigid constraints: with 'g3' the constraints g1, g2, g3 force a, b, c to "
      "stand still (conflicting ratios around a loop)"),
     ("duplicate-model-line", "model a\nmodel b\n", 2, 1, "a file has at most one 'model' line"),
+    # schedules
+    ("schedule-before-the-start", with_nodes("dog d a -- b", "at -J1/(1 kg*m^2) * 2 s: engage d"),
+     5, 4, "a schedule time must not be negative (it is -2 s; simulations start at 0)"),
+    ("schedule-engages-a-clutch",
+     with_nodes("clutch c a -- b capacity = 1 N*m", "at 1 s: engage c"), 5, 16,
+     "'engage' takes a dog clutch or a coupling; 'c' is a clutch"),
 ]
 
 
