@@ -76,6 +76,11 @@ def _hybrid_member(module: ModuleType, p: np.ndarray, state: str, grid: np.ndarr
     y0 = initial_state(system)[0]
     y0 = events.settle(0.0, y0, log=False)
     y0 = system.project(None, np.zeros(1), y0[None])[0]
+    start = []  # the event rows of scheduled actions at 0, which act on the start
+    if np.any(np.abs(events.schedule_times) <= 1e-12):
+        before, modes = y0, events.modes.copy()
+        y0, changed = events.at_stop(0.0, y0)
+        start = [(0.0, before, modes, y0, events.modes.copy())] if changed else []
     stops = stop_times(np.concatenate([module.breakpoints(p), module.schedule_times(p)],
                                       axis=1), t_end)
     trajectory = integrate(system.rhs, y0[None], grid, stops, options, events=events)
@@ -83,14 +88,15 @@ def _hybrid_member(module: ModuleType, p: np.ndarray, state: str, grid: np.ndarr
         return (_member_rows(system, 0, grid, trajectory.y[0], trajectory.modes), trajectory,
                 list(events.log))
     # a grid row at an event time is replaced by the event's two rows (before, after)
-    event_times = [row[0] for row in trajectory.event_rows]
+    event_rows = start + trajectory.event_rows
+    event_times = [row[0] for row in event_rows]
     keep = [k for k, t in enumerate(grid)
             if not any(abs(t - te) <= 1e-12 * max(1.0, abs(te)) for te in event_times)]
     times = [grid[k] for k in keep]
     states = [trajectory.y[0][k] for k in keep]
     modes = [trajectory.modes[k] for k in keep]
     order = [2] * len(keep)
-    for t, y_before, m_before, y_after, m_after in trajectory.event_rows:
+    for t, y_before, m_before, y_after, m_after in event_rows:
         times += [t, t]
         states += [y_before, y_after]
         modes += [m_before, m_after]

@@ -5,16 +5,21 @@ from __future__ import annotations
 
 import csv
 import math
+import shutil
 
 import numpy as np
 import pytest
 
 import ptmc
+from ptmc.runtime.cbackend import compiler_command
 from ptmc.runtime.hybrid import ZenoError
 
 from support import SHARED, STDLIB, run_ptmc
 
 TIGHT = {"rtol": 1e-10, "atol": 1e-12}
+
+needs_cc = pytest.mark.skipif(shutil.which(compiler_command()[0]) is None,
+                              reason="no C compiler (set CC)")
 
 
 def sim(write_model, text, t_end, **options):
@@ -192,6 +197,23 @@ initial a w = 10 rad/s
 at 0.5 s: engage D
 at 1.5 s: disengage D
 """
+
+
+@pytest.mark.parametrize("backend", ["python", pytest.param("c", marks=needs_cc)])
+def test_an_action_at_zero_acts_on_the_start(write_model, backend):
+    """`at 0 s: engage D`: logged at 0, with the rows before and after the impulsive lock,
+    so the energy balance holds from the first row."""
+    model = ptmc.load(str(write_model(DOG.replace("at 0.5 s", "at 0 s"))))
+    r = model.simulate(1.0, backend=backend, dt_out=0.1, **TIGHT)
+    assert r.events == [(0.0, "D", "disengaged", "engaged")]
+    before, after = np.flatnonzero(r.time == 0.0)
+    assert (r["a.w"][before], r["b.w"][before]) == (10.0, 0.0)
+    assert r["a.w"][after] == pytest.approx(2.0, rel=1e-14)  # (1 * 10 + 4 * 0) / 5
+    assert r["b.w"][after] == pytest.approx(2.0, rel=1e-14)
+    e = r.energies
+    assert e["dissipated.D"][before] == 0.0
+    assert e["dissipated.D"][-1] == pytest.approx(0.5 * 10.0**2 - 0.5 * 5 * 2.0**2, rel=1e-12)
+    assert np.max(np.abs(e["kinetic"][0] - e["kinetic"] - e["dissipated"])) <= 1e-9
 
 
 def test_dog_engagement_conserves_momentum(write_model):

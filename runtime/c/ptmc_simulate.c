@@ -162,6 +162,18 @@ static int ptmc_start(ptmc_model_system *s, ptmc_hybrid *hy, double *y, char *me
     return PTMC_OK;
 }
 
+/* Scheduled actions due at 0 act on the start, with event rows and log entries (as
+ * runtime/simulate.py). */
+static int ptmc_start_actions(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
+                              ptmc_output *out, char *message, size_t size)
+{
+    int k;
+    for (k = 0; k < PTMC_NSCH; ++k)
+        if (fabs(hy->schedule[k]) <= 1e-12)
+            return ptmc_stop_event(s, hy, w, out, 0.0, message, size);
+    return PTMC_OK;
+}
+
 static int ptmc_run(const double *p, double t_end, double dt_out, const ptmc_settings *o,
                     int state, ptmc_model_result *r)
 {
@@ -206,7 +218,9 @@ static int ptmc_run(const double *p, double t_end, double dt_out, const ptmc_set
     for (k = 0; k < out.n_grid * PTMC_NC; ++k)
         out.data[k] = NAN;   /* rows that an error leaves unreached */
     out.grid = grid;
-    status = ptmc_integrate(s, hy, w, &out, stops, n_stops, o, r->message, size);
+    status = hy != NULL ? ptmc_start_actions(s, hy, w, &out, r->message, size) : PTMC_OK;
+    if (status == PTMC_OK)
+        status = ptmc_integrate(s, hy, w, &out, stops, n_stops, o, r->message, size);
     r->steps = out.steps;
     r->rejected = out.rejected;
     r->evaluations = out.evaluations;
