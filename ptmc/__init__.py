@@ -17,6 +17,7 @@ if not (_here / "dsl").is_dir() and (_here.parent / "dsl" / "grammar.lark").is_f
 
 from .api import Model, StateMatrices, load  # noqa: E402
 from .dsl.diagnostics import ModelError, UsageError  # noqa: E402
+from .runtime.hybrid import ZenoError  # noqa: E402
 from .runtime.integrate import IntegrationError  # noqa: E402
 from .runtime.modal import Mode  # noqa: E402
 from .runtime.results import Results  # noqa: E402
@@ -24,4 +25,4 @@ from .runtime.simulate import SimulationError  # noqa: E402
 
 __version__ = "0.1.0"
 __all__ = ["IntegrationError", "Model", "ModelError", "Mode", "Results", "SimulationError",
-           "StateMatrices", "UsageError", "load", "__version__"]
+           "StateMatrices", "UsageError", "ZenoError", "load", "__version__"]
