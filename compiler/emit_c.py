@@ -45,13 +45,10 @@ ROW_KINDS = {"rigid": 0, "lockable": 1, "prescribed": 2}
 LOGICS = {"friction": 0, "one_way": 1, "dog": 2, "lash": 3}  # PTMC_LOGIC_* of the runtime
 ACTIONS = {"state": 0, "engage": 1, "disengage": 2}        # PTMC_SCHEDULE_*
 # The model functions the C runtime calls (codegen's dense ``mass`` is not among them: the
-# runtime builds M by rows from ``mass_entries`` and the static mass positions), and
-# ``hybrid_power``: the dissipation column of ``hybrid_values`` alone, for the right-hand
-# side.
+# runtime builds M by rows from ``mass_entries`` and the static mass positions).
 C_FUNCTIONS = ("mass_entries", "forces", "constraint_matrix", "constraint_motion", "powers",
                "potential", "outputs", "initial", "breakpoints", "hybrid_values",
-               "hybrid_power", "schedule_times")
-POWER_COLUMN = 5  # of hybrid_values
+               "schedule_times")
 _TEMPORARY = re.compile(r"_x(\d+)")
 _MAX_LITERAL = 4000  # bytes; C99 compilers need only accept 4095 (-pedantic warns beyond)
 
@@ -199,8 +196,6 @@ def emit_c(eqs: Equations) -> dict[str, str]:
     prefix = f"ptmc_{identifier(eqs.model)}_"
     printer = ModelPrinter(argument_symbols(eqs), eqs.tables)
     available = {fn.name: fn for fn in functions(eqs)}
-    if "hybrid_values" in available:
-        available["hybrid_power"] = _hybrid_power(available["hybrid_values"])
     missing = [name for name in C_FUNCTIONS if name not in available]
     if missing:
         raise ValueError(f"the C runtime needs the model functions {', '.join(missing)}")
@@ -227,13 +222,6 @@ def has_events(eqs: Equations) -> bool:
     """Whether a run needs events (``runtime.simulate.is_hybrid`` on the equations): hybrid
     elements other than dogs held by the gear state, synchronising dogs, or schedules."""
     return bool(eqs.schedules) or any(h.logic != "dog" for h in eqs.hybrids)
-
-
-def _hybrid_power(values: Function) -> Function:
-    """The dissipated power of every hybrid element: column 5 of ``hybrid_values``."""
-    results = tuple(((k,), e) for (k, j), e in values.results if j == POWER_COLUMN)
-    return Function("hybrid_power", values.args, values.shape[:1], results,
-                    "power dissipated by each hybrid element [W]")
 
 
 def _template(name: str) -> str:

@@ -210,14 +210,11 @@ class PythonSystem:
         q, w = y[:, :n], y[:, n:2 * n]
         qdd, f, motion = self.accelerations(members, t, q, w)
         p, modes = self._params(members), self.mode_matrix(len(y))
-        powers = self.module.powers(t, q, w, p, modes)
         dy = np.empty_like(y)
         dy[:, :n] = w
         dy[:, n:2 * n] = qdd
-        dy[:, 2 * n] = powers[:, 0]
-        dy[:, 2 * n + 1] = powers[:, 1]
-        if self.module.N_HYBRID:
-            dy[:, 2 * n + 2:] = self.module.hybrid_values(t, q, w, p, modes)[:, :, 5]
+        # the energy states' rates: input, dissipated, then per hybrid element
+        dy[:, 2 * n:] = self.module.powers(t, q, w, p, modes)
         if motion is not None and self.config.prescribed.size:
             lam = self.constraint_forces(members, q, qdd, f)
             k = self.config.prescribed

@@ -81,25 +81,22 @@ void ptmc_model_rhs(ptmc_model_system *s, double t, const double *y, double *dyd
 {
     const ptmc_config *c = s->c;
     const double *q = y, *w = y + PTMC_N;
-    double powers[2], prescribed_power = 0.0;
+    double prescribed_power = 0.0;
     int i, k, moving = ptmc_accelerations(s, t, q, w);
-    model_powers(t, q, w, s->p, s->mode, powers);
+    /* the energy states' rates: input, dissipated, then per hybrid element */
+    model_powers(t, q, w, s->p, s->mode, dydt + 2 * PTMC_N);
     if (moving && c->n_prescribed > 0) {   /* the power of the prescribed motions */
         ptmc_residual(s);
         for (k = 0; k < c->m; ++k)
             if (c->prescribed[k])
                 prescribed_power += ptmc_constraint_force(s, k)
                                     * s->motion[PTMC_NR + c->active[k]];
-        powers[0] = powers[0] + prescribed_power;
+        dydt[2 * PTMC_N] = dydt[2 * PTMC_N] + prescribed_power;
     }
     for (i = 0; i < PTMC_N; ++i) {
         dydt[i] = w[i];
         dydt[PTMC_N + i] = s->qdd[i];
     }
-    dydt[2 * PTMC_N] = powers[0];
-    dydt[2 * PTMC_N + 1] = powers[1];
-    if (PTMC_NH > 0)   /* the power each hybrid element dissipates */
-        model_hybrid_power(t, q, w, s->p, s->mode, dydt + 2 * PTMC_N + 2);
 }
 
 /* v <- T (T'MT)^-1 T'M (v - U target) + U target: the momentum-consistent projection. */
