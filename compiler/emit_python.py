@@ -208,5 +208,7 @@ def _function(fn: Function, printer: ModulePrinter) -> str:
     for target, expr in zip(targets, reduced, strict=True):
         index = ", ".join(str(i) for i in target)
         lines.append(f"    out[{index}] = {printer.doprint(expr)}")
-    lines.append("    return numpy.moveaxis(out, -1, 0)")
+    # the batch axis first (numpy.moveaxis(out, -1, 0), as a plain transpose: cheaper)
+    axes = ", ".join(str(a) for a in (len(fn.shape), *range(len(fn.shape))))
+    lines.append(f"    return out.transpose({axes})")
     return "\n" + "\n".join(lines) + "\n"

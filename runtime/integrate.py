@@ -374,20 +374,28 @@ def _initial_step(rhs, members, t, y, f, span, options):
     return np.minimum(np.minimum(100 * h0, h1), span)
 
 
+def _combine(coefficients: np.ndarray, k: np.ndarray) -> np.ndarray:
+    """Σ_s coefficients[s]·k[s]: np.tensordot(coefficients, k, axes=1), the same dot
+    product (so the same rounding) without tensordot's per-call overhead, which dominates
+    for the single-member runs of models with events."""
+    s = len(coefficients)
+    return np.dot(coefficients.reshape(1, s), k[:s].reshape(s, -1)).reshape(k.shape[1:])
+
+
 def _dopri_step(rhs, idx, t, y, f, h, options, t_limit):
     hh = h[:, None]
     k = np.empty((7, *y.shape))
     k[0] = f
     for s in range(1, 7):
-        ys = y + hh * np.tensordot(A[s], k[:s], axes=1)
+        ys = y + hh * _combine(A[s], k)
         k[s] = rhs(idx, np.minimum(t + C[s] * h, t_limit), ys)
-    y_new = y + hh * np.tensordot(A[6], k[:6], axes=1)
-    err_vec = hh * np.tensordot(E, k, axes=1)
+    y_new = y + hh * _combine(A[6], k)
+    err_vec = hh * _combine(E, k)
     scale = options.atol + options.rtol * np.maximum(np.abs(y), np.abs(y_new))
     err = _norm(err_vec, scale)
     ydiff = y_new - y
     bspl = hh * k[0] - ydiff
-    dense = (y, ydiff, bspl, ydiff - hh * k[6] - bspl, hh * np.tensordot(D, k, axes=1))
+    dense = (y, ydiff, bspl, ydiff - hh * k[6] - bspl, hh * _combine(D, k))
     return y_new, k[6], err, dense
 
 

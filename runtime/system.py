@@ -169,13 +169,19 @@ class PythonSystem:
     def set_modes(self, modes: np.ndarray) -> None:
         """Switch the modes and the configuration they imply (reductions are cached)."""
         self.modes = np.asarray(modes, dtype=float).copy()
+        self._mode_rows: dict[int, np.ndarray] = {}
         rows = active_rows(self.module, self.modes)
         if rows not in self._configs:
             self._configs[rows] = configure(self.module, self.p, rows, self.state)
         self.config = self._configs[rows]
 
     def mode_matrix(self, count: int) -> np.ndarray:
-        return np.broadcast_to(self.modes, (count, len(self.modes)))
+        """The modes as (count, n_hybrid) rows (a read-only view, kept until they change)."""
+        rows = self._mode_rows.get(count)
+        if rows is None:
+            rows = self._mode_rows[count] = np.broadcast_to(self.modes,
+                                                             (count, len(self.modes)))
+        return rows
 
     def _params(self, members) -> np.ndarray:
         return self.p if members is None else self.p[members]
