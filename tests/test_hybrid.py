@@ -349,3 +349,29 @@ def test_a_return_across_the_boundary_within_the_first_step_is_an_event():
               Options(method="rk4", dt=1.0), events=events)
     (t_event,) = events.located  # a single RK4 step of 1 s: -, +, - at its ends and inside
     assert t_event == pytest.approx(0.5, abs=1e-12)
+
+
+# --- the automatic-transmission upshift -------------------------------------------------------
+
+def test_the_planetary_upshift_hands_over_from_brake_to_clutch():
+    """at_shift_planetary: first gear (ring braked: sun/carrier = 1 + 70/30) until the
+    handover at 1 s, the clutch slips until sun and carrier turn together (second gear,
+    direct), the brake lets go when its capacity reaches 0 at 1.25 s; the energy balance
+    holds and both shift elements dissipate."""
+    model = ptmc.load(str(STDLIB / "at_shift_planetary.ptm"))
+    r = model.simulate(2.0, backend="python", dt_out=0.01, **TIGHT)
+    assert [e[1:] for e in r.events] == [("C2", "free", "backward"), ("B1", "stuck", "backward"),
+                                         ("C2", "backward", "stuck"), ("B1", "backward", "free")]
+    times = [e[0] for e in r.events]
+    assert times[0] == pytest.approx(1.0, abs=1e-9) and times[3] == pytest.approx(1.25, abs=1e-9)
+    assert 1.0 < times[1] < times[2] < 1.25
+    first, second = r.time < 1.0, r.time > times[2] + 1e-9
+    np.testing.assert_allclose(r["sun.w"][first][1:], 10 / 3 * r["carrier.w"][first][1:],
+                               rtol=1e-9)
+    np.testing.assert_allclose(r["sun.w"][second], r["carrier.w"][second], rtol=1e-9)
+    assert np.all(r["ring.w"][first] == 0.0)
+    e = r.energies
+    balance = e["input"] - (e["kinetic"] - e["kinetic"][0]) - e["potential"] - e["dissipated"]
+    assert np.max(np.abs(balance)) <= 1e-7 * np.max(e["input"])
+    assert e["dissipated.B1"][-1] > 0 and e["dissipated.C2"][-1] > 0
+    assert e["dissipated.B1"][0] == e["dissipated.C2"][0] == 0.0
