@@ -83,6 +83,13 @@ class _Info(ctypes.Structure):
                 ("hybrid_logic", ctypes.POINTER(ctypes.c_int)), ("events", ctypes.c_int)]
 
 
+def compiler_flags() -> tuple[str, ...]:
+    """CFLAGS, then ``$PTMC_CFLAGS`` (split like a shell would), e.g. ``-O3 -march=native``:
+    the flags are part of the cache key. (Not the default: a library built for one CPU may
+    not run on another that shares the cache.)"""
+    return CFLAGS + tuple(shlex.split(os.environ.get("PTMC_CFLAGS", "")))
+
+
 def compiler_command() -> list[str]:
     """The C compiler command: ``$CC`` (split like a shell would) or ``cc``."""
     return shlex.split(os.environ.get("CC", "").strip() or "cc")
@@ -120,7 +127,7 @@ def compile_library(files: dict[str, str], command: list[str], target: Path) -> 
         with tempfile.TemporaryDirectory(prefix="ptmc-c-") as folder:
             for name, text in files.items():
                 Path(folder, name).write_text(text, encoding="utf-8")
-            argv = [*command, *CFLAGS, "-o", tmp, source, *LIBS]
+            argv = [*command, *compiler_flags(), "-o", tmp, source, *LIBS]
             try:
                 proc = subprocess.run(argv, cwd=folder, capture_output=True, text=True,
                                       timeout=COMPILE_TIMEOUT)
@@ -175,7 +182,7 @@ class CLibrary:
         command = compiler_command()
         version = compiler_version(tuple(command))
         key = content_hash(*(files[name] for name in sorted(files)), "\0".join(command),
-                           " ".join(CFLAGS + LIBS), version, GENERATOR_VERSION)
+                           " ".join(compiler_flags() + LIBS), version, GENERATOR_VERSION)
         stem = Path(next(name for name in files if name.endswith(".c"))).stem
         target = cache_dir() / f"{stem}_{key}.so"
         if not target.exists():

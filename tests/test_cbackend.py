@@ -1022,6 +1022,25 @@ def test_failed_compile_is_a_clear_usage_error(monkeypatch, tmp_path):
 
 
 @needs_cc
+def test_extra_compiler_flags_build_their_own_library(monkeypatch):
+    """$PTMC_CFLAGS is appended to the flags and is part of the cache key; -O3 does not
+    change the arithmetic (no contraction, no reassociation)."""
+    model = ptmc.load(str(STDLIB / "modelica_coupled_clutches.ptm"))
+    default = CLibrary.build(model.equations)
+    monkeypatch.setenv("PTMC_CFLAGS", "-O3 -funroll-loops")
+    tuned = CLibrary.build(model.equations)
+    assert tuned.path != default.path
+    p = np.array([model.compiled.module.DEFAULTS], dtype=float)
+    a, b = (lib.simulate(model.compiled.module, p, 1.5, dt_out=0.01, options=Options(**TIGHT))
+            for lib in (default, tuned))
+    assert a.events == b.events
+    np.testing.assert_array_equal(a["J3.w"], b["J3.w"])
+    monkeypatch.setenv("PTMC_CFLAGS", "-no-such-flag")
+    with pytest.raises(CompilerError, match="no-such-flag"):
+        CLibrary.build(model.equations)
+
+
+@needs_cc
 def test_cli_uses_the_c_backend_by_default(tmp_path):
     result = run_ptmc("simulate", STDLIB / "modelica_first.ptm", "--t-end", "0.05",
                       "--dt-out", "0.01", "-o", tmp_path / "c.csv")
