@@ -14,37 +14,18 @@ state that locks it, free-vibration analysis treats it as stuck.
 
 from __future__ import annotations
 
-from ..functions import constraint_force
-from ..ir import Element
 from . import friction
-from .base import Contribution, ElementKind, Hybrid, lock_row, register, torque_pair
+from .base import register
 
 
 @register
-class Clutch(ElementKind):
+class Clutch(friction.FrictionKind):
     keyword = "clutch"
     summary = "friction clutch with stick-slip: capacity or mu*cgeo*fn, static factor peak"
-    lockable = True
-    attributes = friction.CAPACITY_ATTRIBUTES
+    logic = "friction"
 
-    def check_given(self, given):
-        return friction.capacity_problems(given)
-
-    def check(self, values):
-        return friction.peak_problems(values)
-
-    def contribute(self, element: Element) -> Contribution:
-        ports = element.ports
-        cap = friction.capacity(element.attrs)
-        w_rel = friction.relative_speed(ports)
-        slide = friction.sliding_torque(element.name, cap)
-        row = lock_row(element)
-        forces = torque_pair(ports, slide)
-        hybrid = Hybrid("friction", w_rel, capacity=cap, peak=element.attr("peak"),
-                        dissipation=friction.slip_power(element.name, cap, w_rel))
-        return Contribution(ports, constraints=(row,), forces=forces, hybrid=hybrid,
-                            torque=slide - constraint_force(element.name),
-                            dissipation=hybrid.dissipation)
+    def unlocked_torque(self, name, cap, w_rel):
+        return friction.sliding_torque(name, cap), friction.slip_power(name, cap, w_rel)
 
 
 @register

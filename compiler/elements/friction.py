@@ -7,15 +7,20 @@ that holds a stuck element. Relative speed ω_rel = ω_b − ω_a; sliding oppos
 torque on b is −capacity while forward (ω_rel > 0) and +capacity while backward. The
 modes (codes of :mod:`ptmc.runtime.modes`) are free, forward, backward and stuck; stuck is
 the element's lockable constraint row θ_a = θ_b, whose force λ is then its torque.
+:class:`FrictionKind` is the element kind that clutch, brake and one-way clutch share.
 """
 
 from __future__ import annotations
 
+from abc import abstractmethod
+from typing import ClassVar
+
 import sympy as sp
 
 from ...dsl.units import DIMENSIONLESS, FORCE, LENGTH, TORQUE
-from ..functions import mode_of
-from .base import AttributeSpec, speed
+from ..functions import constraint_force, mode_of
+from ..ir import Element
+from .base import AttributeSpec, Contribution, ElementKind, Hybrid, lock_row, speed, torque_pair
 
 FORWARD, BACKWARD = 1, 2  # mode codes (runtime.modes)
 
@@ -82,3 +87,38 @@ def slip_power(name: str, cap: sp.Expr, w_rel: sp.Expr) -> sp.Expr:
     mode = mode_of(name)
     return sp.Piecewise((cap * w_rel, sp.Eq(mode, FORWARD)), (-cap * w_rel, sp.Eq(mode, BACKWARD)),
                         (0, True))
+
+
+class FrictionKind(ElementKind):
+    """A lockable friction element between a and b (clutch, brake, one-way clutch): the
+    capacity attributes, the lock row θ_a = θ_b (stuck: its torque is the constraint
+    torque), and, while not stuck, the torque on b and its dissipated power that each kind
+    gives by its mode logic (``logic``, see :mod:`ptmc.runtime.hybrid`)."""
+
+    lockable = True
+    attributes = CAPACITY_ATTRIBUTES
+    logic: ClassVar[str]
+    capacity_required: ClassVar[bool] = True
+
+    def check_given(self, given):
+        return capacity_problems(given, required=self.capacity_required)
+
+    def check(self, values):
+        return peak_problems(values)
+
+    @abstractmethod
+    def unlocked_torque(self, name: str, cap: sp.Expr,
+                        w_rel: sp.Expr) -> tuple[sp.Expr, sp.Expr]:
+        """(torque on b [N·m], dissipated power [W]) in the modes other than stuck."""
+
+    def contribute(self, element: Element) -> Contribution:
+        ports = element.ports
+        cap = capacity(element.attrs)
+        w_rel = relative_speed(ports)
+        torque, dissipation = self.unlocked_torque(element.name, cap, w_rel)
+        hybrid = Hybrid(self.logic, w_rel, capacity=cap, peak=element.attr("peak"),
+                        dissipation=dissipation)
+        return Contribution(ports, constraints=(lock_row(element),),
+                            forces=torque_pair(ports, torque), hybrid=hybrid,
+                            torque=torque - constraint_force(element.name),
+                            dissipation=dissipation)

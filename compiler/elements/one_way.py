@@ -12,38 +12,21 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ..functions import constraint_force, mode_of
-from ..ir import Element
+from ..functions import mode_of
 from . import friction
-from .base import Contribution, ElementKind, Hybrid, lock_row, register, torque_pair
+from .base import register
 
 FREE = 0  # overrunning (runtime.modes.FREE)
 
 
 @register
-class OneWay(ElementKind):
+class OneWay(friction.FrictionKind):
     keyword = "one_way"
     summary = "freewheel: locks when w_b - w_a would go negative, optional parallel friction"
-    lockable = True
-    attributes = friction.CAPACITY_ATTRIBUTES
+    logic = "one_way"
+    capacity_required = False
 
-    def check_given(self, given):
-        return friction.capacity_problems(given, required=False)
-
-    def check(self, values):
-        return friction.peak_problems(values)
-
-    def contribute(self, element: Element) -> Contribution:
-        ports = element.ports
-        cap = friction.capacity(element.attrs)
-        w_rel = friction.relative_speed(ports)
-        overrunning = sp.Eq(mode_of(element.name), FREE)
-        drag = sp.Piecewise((-cap, overrunning), (0, True))
-        row = lock_row(element)
-        forces = torque_pair(ports, drag)
-        dissipation = sp.Piecewise((cap * w_rel, overrunning), (0, True))
-        hybrid = Hybrid("one_way", w_rel, capacity=cap, peak=element.attr("peak"),
-                        dissipation=dissipation)
-        return Contribution(ports, constraints=(row,), forces=forces, hybrid=hybrid,
-                            torque=drag - constraint_force(element.name),
-                            dissipation=dissipation)
+    def unlocked_torque(self, name, cap, w_rel):
+        overrunning = sp.Eq(mode_of(name), FREE)  # the parallel friction drags
+        return (sp.Piecewise((-cap, overrunning), (0, True)),
+                sp.Piecewise((cap * w_rel, overrunning), (0, True)))
