@@ -3,7 +3,7 @@
 Produced by :func:`ptmc.dsl.elaborate.elaborate`, consumed by assembly and everything after.
 All dataclasses are frozen; SymPy expressions are in the parameter symbols and in SI units.
 
-Sign convention (DESIGN §5): every coordinate is positive in its own drive direction; the
+Sign convention: every coordinate is positive in its own drive direction; the
 relative angle of a two-port element is θ_b − θ_a and its torque acts +τ on b, −τ on a.
 ``None`` as a port means ground.
 """

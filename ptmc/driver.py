@@ -1,4 +1,4 @@
-"""The whole pipeline on one screen (DESIGN §3). Each stage is a pure function.
+"""The whole pipeline on one screen. Each stage is a pure function.
 
     text ──parse──▶ AST ──elaborate──▶ System ──assemble──▶ Assembly ──reduce──▶ per state
 """

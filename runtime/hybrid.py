@@ -1,7 +1,7 @@
 """Discrete behaviour: the modes of hybrid elements, their events and transitions.
 
 One :class:`HybridEvents` drives one batch member (``PythonSystem`` of batch size 1). Rules
-(DESIGN §5; codes in :mod:`ptmc.runtime.modes`; ω_rel = ω_b − ω_a; τ the torque a stuck or
+(the classical event-driven stick-slip model; codes in :mod:`ptmc.runtime.modes`; ω_rel = ω_b − ω_a; τ the torque a stuck or
 engaged element passes to b, −λ of its row; cap its capacity; peak its static factor):
 
 friction (clutch, brake)

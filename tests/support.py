@@ -9,7 +9,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 STDLIB = REPO / "stdlib_models"
 GOLDEN = REPO / "tests" / "golden"
-SHARED = REPO.parent / "shared"
+DATA = REPO / "tests" / "data"  # reference results copied into the repository
 
 
 def run_ptmc(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:

@@ -14,7 +14,7 @@ import ptmc
 from ptmc.runtime.cbackend import compiler_command
 from ptmc.runtime.hybrid import ZenoError
 
-from support import SHARED, STDLIB, run_ptmc
+from support import DATA, STDLIB, run_ptmc
 
 TIGHT = {"rtol": 1e-10, "atol": 1e-12}
 
@@ -42,7 +42,7 @@ def backlash():
 
 
 def _reference_backlash():
-    with open(SHARED / "reference" / "Backlash.csv", newline="") as fh:
+    with open(DATA / "Backlash.csv", newline="") as fh:
         rows = list(csv.reader(fh))
     data = np.array(rows[1:], dtype=float)
     return {name: data[:, k] for k, name in enumerate(rows[0])}

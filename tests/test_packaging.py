@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
+import re
 
 import ptmc
 from ptmc.dsl.includes import stdlib_names
 
-from support import STDLIB
+from support import DATA, REPO, STDLIB
 
 
 def test_subpackages_are_under_ptmc_only():
@@ -24,3 +25,34 @@ def test_stdlib_models_are_package_data():
 def test_public_api():
     assert callable(ptmc.load)
     assert issubclass(ptmc.ModelError, Exception) and issubclass(ptmc.UsageError, Exception)
+
+
+def _tracked_text_files():
+    import subprocess
+    listed = subprocess.run(["git", "ls-files"], cwd=REPO, capture_output=True, text=True)
+    if listed.returncode != 0:  # not a git checkout (an sdist): every file under the repo
+        return [p for p in REPO.rglob("*") if p.is_file() and ".venv" not in p.parts]
+    return [REPO / name for name in listed.stdout.splitlines()]
+
+
+def test_repository_refers_to_nothing_outside_itself():
+    """A user's clone has nothing beside it: no code, test or doc may point there."""
+    outside = re.compile(r"\.\./shared|DESIGN(\.md| §)")
+    offenders = []
+    for path in _tracked_text_files():
+        if path.suffix not in (".py", ".md", ".c", ".h", ".ptm", ".lark", ".toml", ".txt", ""):
+            continue
+        try:
+            text = path.read_text(encoding="utf-8")
+        except (UnicodeDecodeError, OSError):
+            continue
+        if outside.search(text):
+            offenders.append(str(path.relative_to(REPO)))
+    assert offenders == []
+
+
+def test_reference_data_and_license_are_in_the_repository():
+    for name in ("First.csv", "Backlash.csv", "README.md"):
+        assert (DATA / name).is_file()
+    assert "Dymola" in (DATA / "README.md").read_text()
+    assert (REPO / "LICENSE").read_text().startswith("MIT License")

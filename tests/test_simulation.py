@@ -11,7 +11,7 @@ import scipy.linalg
 import ptmc
 from ptmc.runtime.results import read_csv
 
-from support import SHARED, STDLIB
+from support import DATA, STDLIB
 
 FIRST = str(STDLIB / "modelica_first.ptm")
 
@@ -48,7 +48,7 @@ def first_tight(request):
 
 
 def test_first_against_the_dymola_reference(first_tight):
-    ref = read_csv(SHARED / "reference" / "First.csv")
+    ref = read_csv(DATA / "First.csv")
     pairs = {"damper.phi_rel": "damper_phi_rel", "damper.w_rel": "damper_w_rel",
              "inertia3.phi": "inertia3.phi", "inertia3.w": "inertia3.w"}
     for theirs, ours in pairs.items():

@@ -4,7 +4,7 @@
     brake  B1 ring -- ground  capacity = 300 N*m * ramp(1 s, 1.2 s)
 
 Modes free / forward / backward / stuck follow the event-driven stick-slip model (Otter,
-Elmqvist & Mattsson 1999; DESIGN §5): while sliding the torque opposes ω_rel = ω_b − ω_a
+Elmqvist & Mattsson 1999, as in Modelica's friction elements): while sliding the torque opposes ω_rel = ω_b − ω_a
 with the capacity; the element sticks when ω_rel crosses 0 and the torque needed to stay
 stuck is within peak·capacity, and slips again when that torque exceeds peak·capacity; it
 is free while the capacity is not positive. Stuck, it is the rigid constraint θ_a = θ_b

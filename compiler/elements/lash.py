@@ -1,4 +1,4 @@
-"""The backlash law of shafts and meshes with ``lash = b`` (total backlash), DESIGN §5.
+"""The backlash law of shafts and meshes with ``lash = b`` (total backlash).
 
 With deflection δ (shaft: θ_a − θ_b [rad]; mesh: ra·θ_a − rb·θ_b [m]) and its rate δ̇, the
 element is in contact beyond ±b/2 and exerts nothing inside (the gap). In contact the

@@ -1,7 +1,7 @@
 /* ==== ptmc runtime, part 4 (runtime/c/ptmc_hybrid.c): modes, events, transitions ====
  *
  * runtime/hybrid.py for one parameter set, rule for rule (the rules are documented
- * there and in DESIGN §5). Two event functions per hybrid element are positive while its
+ * there). Two event functions per hybrid element are positive while its
  * mode is valid. At a located event, a stop or a schedule time the rules are applied one
  * element at a time until nothing changes; a switch that locks an element projects the
  * state momentum-consistently and books the kinetic energy lost to that element. More
