@@ -20,7 +20,7 @@ import sympy as sp
 from .equations import Equations
 from .functions import TIME, angle_of, constraint_force, mode_of, speed_of
 
-GENERATOR_VERSION = "1"  # bump when generated code changes for the same model
+GENERATOR_VERSION = "2"  # bump when generated code changes for the same model
 
 
 @dataclass(frozen=True)
@@ -119,12 +119,27 @@ def derived_parameters(eqs: Equations) -> list[tuple[int, sp.Expr]]:
             and not prm.overridden]
 
 
+# CSE temporaries are named ``cse.0``, ``cse.1``, …: a model name cannot contain a dot, so no
+# parameter, node or element symbol can ever be mistaken for one (a parameter called ``_x0``
+# once was). The printers spell them as locals (``_x0`` in Python, ``x0`` in C) that no
+# model name reaches either: model symbols are printed only as array elements (``p[3]``).
+TEMPORARY_PREFIX = "cse."
+
+
+def temporary_index(symbol: sp.Symbol) -> int | None:
+    """k for the CSE temporary ``cse.k``, else None."""
+    name = symbol.name
+    if name.startswith(TEMPORARY_PREFIX) and name[len(TEMPORARY_PREFIX):].isdigit():
+        return int(name[len(TEMPORARY_PREFIX):])
+    return None
+
+
 def common_subexpressions(exprs: list[sp.Expr]) -> tuple[list[tuple[sp.Symbol, sp.Expr]],
                                                           list[sp.Expr]]:
     """SymPy CSE over all results of one function, with deterministic temporaries."""
     if not exprs:
         return [], []
-    replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_x"),
+    replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols(TEMPORARY_PREFIX),
                                    order="canonical")
     return replacements, reduced
 

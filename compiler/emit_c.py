@@ -20,7 +20,6 @@ cannot close a comment, start a trigraph or splice a line. Same equations → sa
 from __future__ import annotations
 
 import math
-import re
 from importlib import resources
 
 import sympy as sp
@@ -33,6 +32,7 @@ from .codegen import (
     common_subexpressions,
     derived_parameters,
     functions,
+    temporary_index,
 )
 from .equations import Equations
 
@@ -49,7 +49,6 @@ ACTIONS = {"state": 0, "engage": 1, "disengage": 2}        # PTMC_SCHEDULE_*
 C_FUNCTIONS = ("mass_entries", "forces", "constraint_matrix", "constraint_motion", "powers",
                "potential", "outputs", "initial", "breakpoints", "hybrid_values",
                "schedule_times")
-_TEMPORARY = re.compile(r"_x(\d+)")
 _MAX_LITERAL = 4000  # bytes; C99 compilers need only accept 4095 (-pedantic warns beyond)
 
 
@@ -128,9 +127,9 @@ class ModelPrinter(C99CodePrinter):
         if expr in self.arguments:
             array, index = self.arguments[expr]
             return "t" if array == "t" else f"{array}[{index}]"
-        match = _TEMPORARY.fullmatch(expr.name)
-        if match:
-            return f"x{match.group(1)}"
+        k = temporary_index(expr)
+        if k is not None:
+            return f"x{k}"
         raise ValueError(f"symbol {expr} has no place in the generated code")
 
     def _table(self, k: sp.Expr, helper: str) -> int:

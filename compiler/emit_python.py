@@ -19,6 +19,7 @@ from .codegen import (
     common_subexpressions,
     derived_parameters,
     functions,
+    temporary_index,
 )
 from .equations import Equations
 
@@ -34,9 +35,16 @@ class ModulePrinter(NumPyPrinter):
         if expr in self.arguments:
             array, index = self.arguments[expr]
             return "t" if array == "t" else f"{array}[{index}]"
-        if expr.name.startswith("_x"):
-            return expr.name  # a CSE temporary
+        k = temporary_index(expr)
+        if k is not None:
+            return f"_x{k}"  # a CSE temporary
         raise ValueError(f"symbol {expr} has no place in the generated code")
+
+    def _print_Integer(self, expr) -> str:
+        # beyond 2**53 as a float: numpy cannot mix a Python int past int64 into float
+        # arithmetic (1e19 N*m would overflow), and a double is what the value becomes
+        value = int(expr)
+        return str(value) if abs(value) < 2**53 else repr(float(value))
 
     def _print_Min(self, expr) -> str:
         return self._nested("numpy.minimum", expr.args)
@@ -204,7 +212,7 @@ def _function(fn: Function, printer: ModulePrinter) -> str:
                          f"dtype=float).T)")
     lines.append(f"    out = numpy.zeros(({shape}, batch))")
     for symbol, expr in replacements:
-        lines.append(f"    {symbol.name} = {printer.doprint(expr)}")
+        lines.append(f"    {printer.doprint(symbol)} = {printer.doprint(expr)}")
     for target, expr in zip(targets, reduced, strict=True):
         index = ", ".join(str(i) for i in target)
         lines.append(f"    out[{index}] = {printer.doprint(expr)}")
