@@ -15,6 +15,7 @@ from pathlib import Path
 import sympy as sp
 
 from ..compiler.elements import AttributeSpec, element_kind, element_kinds
+from ..compiler.elements.base import NONNEGATIVE
 from ..compiler.functions import Interp1, Table
 from ..compiler.ir import (
     GROUND,
@@ -43,7 +44,7 @@ from .includes import Program
 from .parser import parse_expression
 from .syntax_errors import KEYWORDS
 from .tables import build_table
-from .units import ANGLE, ANGULAR_SPEED, INERTIA, TIME, TORSIONAL_DAMPING, Dim
+from .units import ANGLE, ANGULAR_SPEED, INERTIA, TIME, TORSIONAL_DAMPING, Dim, format_si
 
 RESERVED = (
     {GROUND, "t", "lock", "open"} | set(CONSTANTS) | set(FUNCTIONS) | set(KEYWORDS)
@@ -57,9 +58,11 @@ INITIAL_ATTRIBUTES = (
 )
 
 NODE_ATTRIBUTES = (
-    AttributeSpec("J", INERTIA, "inertia", "moment of inertia [kg*m^2]", default=sp.Integer(0)),
+    AttributeSpec("J", INERTIA, "inertia", "moment of inertia [kg*m^2]", default=sp.Integer(0),
+                  bound=NONNEGATIVE),
     AttributeSpec("c", TORSIONAL_DAMPING, "torsional damping",
-                  "viscous loss to ground [N*m*s/rad]", default=sp.Integer(0)),
+                  "viscous loss to ground [N*m*s/rad]", default=sp.Integer(0),
+                  bound=NONNEGATIVE),
 )
 
 Override = float | int | str
@@ -272,17 +275,29 @@ class _Elaborator:
             self.sink.error(attr.value.span, f"'{attr.name.name}' of {owner} takes a 1-D table "
                             f"of {describe_dim(spec.dim)}")
             return None
+        wrong = next((v for v in table.y if spec.out_of_bounds(v)), None)
+        if wrong is not None:
+            self.sink.error(attr.value.span, f"{owner}: {spec.described} "
+                            f"{spec.out_of_bounds(wrong)}, but table '{table.name}' holds "
+                            f"{format_si(wrong, spec.dim)}")
+            return None
         return Quantity(Interp1(sp.Integer(index), spec.table_argument(ports)), spec.dim)
 
     def _node(self, decl: ast.NodeDecl) -> Node | None:
         owner = f"inertia '{decl.name.name}'"
-        values, _ = self._attributes(decl.attrs, NODE_ATTRIBUTES, owner, decl.name.span)
+        values, spans = self._attributes(decl.attrs, NODE_ATTRIBUTES, owner, decl.name.span)
         if set(values) != {"J", "c"}:
             return None
-        if not _evaluates(values["J"], self.values) or evaluate(values["J"], self.values) < 0:
-            span = next((a.value.span for a in decl.attrs if a.name.name == "J"), decl.span)
-            self.sink.error(span, f"the inertia of '{decl.name.name}' must be a finite, "
-                                  "non-negative number")
+        bad = next((k for k in ("J", "c") if not _evaluates(values[k], self.values)), None)
+        if bad is not None:
+            self.sink.error(spans.get(bad, decl.span),
+                            f"'{bad}' of {owner} is not a finite number")
+            return None
+        numeric = {k: evaluate(v, self.values) for k, v in values.items()}
+        problems = _bound_problems(NODE_ATTRIBUTES, numeric, values)
+        for attr, message in problems:
+            self.sink.error(spans.get(attr, decl.span), f"{owner}: {message}")
+        if problems:
             return None
         return Node(decl.name.name, values["J"], values["c"], decl.doc, decl.span)
 
@@ -333,6 +348,7 @@ class _Elaborator:
             return None
         numeric = {k: evaluate(v, self.values) for k, v in constant.items()}
         problems = [(a, m) for a, m in kind.check_given(set(spans))]
+        problems += _bound_problems(kind.attributes, numeric, values) if not problems else []
         problems += kind.check(numeric) if not problems else []
         for attr, message in problems:
             self.sink.error(spans.get(attr, decl.name.span), f"{owner}: {message}")
@@ -531,6 +547,22 @@ class _Elaborator:
                 elif ident.name not in keep:
                     keep.append(ident.name)
         return tuple(keep)
+
+
+def _bound_problems(specs: tuple[AttributeSpec, ...], numeric: dict[str, float],
+                    exprs: Mapping[str, sp.Expr]) -> list[tuple[str, str]]:
+    """(attribute, message) for every known value outside its kind's bound: a negative
+    stiffness, inertia or damping, a radius or tooth count that is not positive."""
+    problems = []
+    for spec in specs:
+        if spec.name not in numeric or spec.out_of_bounds(numeric[spec.name]) is None:
+            continue
+        expr = exprs[spec.name]
+        where = " at the parameter values" if isinstance(expr, sp.Basic) and \
+            expr.free_symbols else ""
+        problems.append((spec.name, f"{spec.described} {spec.out_of_bounds(numeric[spec.name])}"
+                                    f" (it is {format_si(numeric[spec.name], spec.dim)}{where})"))
+    return problems
 
 
 def _evaluates(expr: sp.Expr, values: dict[sp.Symbol, float]) -> bool:

@@ -1,8 +1,9 @@
 """Discrete behaviour: the modes of hybrid elements, their events and transitions.
 
 One :class:`HybridEvents` drives one batch member (``PythonSystem`` of batch size 1). Rules
-(the classical event-driven stick-slip model; codes in :mod:`ptmc.runtime.modes`; ω_rel = ω_b − ω_a; τ the torque a stuck or
-engaged element passes to b, −λ of its row; cap its capacity; peak its static factor):
+(the classical event-driven stick-slip model; codes in :mod:`ptmc.runtime.modes`; ω_rel =
+ω_b − ω_a; τ the torque a stuck or engaged element passes to b, −λ of its row; cap its
+capacity; peak its static factor):
 
 friction (clutch, brake)
     free while cap ≤ 0; on becoming engaged it slides in the direction of ω_rel, or sticks

@@ -8,7 +8,6 @@ failures that said neither when nor where.
 
 from __future__ import annotations
 
-import re
 import shutil
 
 import numpy as np
@@ -82,3 +81,52 @@ def test_integers_beyond_int64_in_generated_code(write_model, backend):
                                       "torque d at a = 1e19 N*m * step(0.01 s)\n")))
     r = model.simulate(0.1, backend=backend, dt_out=0.05)
     assert r["a.w"][-1] == pytest.approx(1e19 * 0.09, rel=1e-12)
+
+
+NODES = "inertia a J = 1 kg*m^2\ninertia b J = 2 kg*m^2\ninertia c J = 1 kg*m^2\n"
+
+
+@pytest.mark.parametrize(("line", "attribute", "message"), [
+    ("shaft s a -- b k = -1500 N*m/rad", "k =",
+     "shaft 's': the torsional stiffness 'k' must not be negative (it is -1500 N*m/rad)"),
+    ("shaft s a -- b k = 1500 N*m/rad, c = -5 N*m*s/rad", "c =",
+     "shaft 's': the torsional damping 'c' must not be negative (it is -5 N*m*s/rad)"),
+    ("spring s a -- ground k = -1 N*m/deg", "k =", "must not be negative (it is -57.2958 N*m/rad)"),
+    ("damper d a -- b c = -0.1 N*m*s/rad", "c =", "the torsional damping 'c' must not be negative"),
+    ("inertia d J = 1 kg*m^2, c = -2 N*m*s/rad", "c =",
+     "inertia 'd': the torsional damping 'c' must not be negative (it is -2 N*m*s/rad)"),
+    ("inertia d J = -1 kg*m^2", "J =", "inertia 'd': the inertia 'J' must not be negative"),
+    ("gear g a -- b ratio = 2, Jb = -1 kg*m^2", "Jb", "the inertia 'Jb' must not be negative"),
+    ("mesh m a -- b ra = 30 mm, rb = 0 mm, k = 1e8 N/m", "rb",
+     "mesh 'm': the base radius 'rb' must be positive (it is 0 m)"),
+    ("mesh m a -- b ra = 30 mm, rb = 60 mm, k = -1e8 N/m", "k =",
+     "the mesh stiffness 'k' must not be negative"),
+    ("planetary p a -- b -- c zs = 0, zr = 60", "zs", "the tooth count 'zs' must be positive"),
+    ("clutch cl a -- b capacity = -3 N*m", "capacity",
+     "clutch 'cl': the friction capacity 'capacity' must not be negative (it is -3 N*m)"),
+    ("brake br a -- ground mu = 0.3, cgeo = 1 m, fn = -100 N", "fn",
+     "brake 'br': the normal force 'fn' must not be negative"),
+    ("table mu_t = [0 rad/s, 0.3; 1 rad/s, -0.1]\nclutch cl a -- b mu = mu_t, cgeo = 1 m, "
+     "fn = 1 N", "mu_t,", "the friction coefficient 'mu' must not be negative, but table "
+     "'mu_t' holds -0.1"),
+    ("param k1 = 1 N*m/rad\nparam k2 = 3 N*m/rad\nshaft s a -- b k = k1 - k2", "k =",
+     "must not be negative (it is -2 N*m/rad at the parameter values)"),
+], ids=lambda v: v.split("\n")[-1][:24] if isinstance(v, str) and " -- " in v else None)
+def test_impossible_physical_values_are_located_errors(write_model, line, attribute, message):
+    """A negative stiffness once ran to 1e68 with exit 0: constants and expressions of
+    parameters outside their physical range are errors at the attribute."""
+    with pytest.raises(ptmc.ModelError) as info:
+        ptmc.load(str(write_model(NODES + line + "\n")))
+    first = info.value.diagnostics[0]
+    assert first.span is not None and first.span.line == line.count("\n") + 4
+    assert first.span.col == line.split("\n")[-1].index(attribute) + 1, info.value.render()
+    assert message in first.message, info.value.render()
+
+
+def test_negative_value_from_an_override_is_a_located_error(write_model):
+    path = write_model(NODES + "param k = 100 N*m/rad\nshaft s a -- b k = k\n")
+    with pytest.raises(ptmc.ModelError, match="must not be negative .it is -5 N.m/rad at the "
+                                              "parameter values"):
+        ptmc.load(str(path), {"k": "-5 N*m/rad"})
+    result = run_ptmc("modes", path, "-p", "k=-5")
+    assert result.returncode == 1 and "model.ptm:5:16: error: shaft 's'" in result.stderr

@@ -23,6 +23,9 @@ from ..ir import Element
 
 LocalMatrix = tuple[tuple[sp.Expr, ...], ...]
 
+NONNEGATIVE = "non-negative"  # AttributeSpec.bound: >= 0 (inertias, stiffnesses, dampings)
+POSITIVE = "positive"         # > 0 (radii, tooth counts)
+
 
 @dataclass(frozen=True)
 class AttributeSpec:
@@ -32,7 +35,11 @@ class AttributeSpec:
     kind's ``check`` decides which combinations are complete). ``time``: the value may
     depend on time (``t``, the time helpers, tables of time), e.g. a clutch's normal force.
     ``table_argument``: the value may be a bare table name, meaning that table evaluated at
-    ``table_argument(ports)`` (a clutch's μ at |ω_rel|).
+    ``table_argument(ports)`` (a clutch's μ at |ω_rel|). ``bound``: :data:`NONNEGATIVE` or
+    :data:`POSITIVE`, checked by elaboration wherever the value is known (constants and
+    expressions of parameters, at the parameter values; a table's entries) and by the
+    runtime where it varies in time; ``noun`` names the attribute in those messages
+    ("the base radius 'ra'"; default: its quantity).
     """
 
     name: str
@@ -43,10 +50,25 @@ class AttributeSpec:
     optional: bool = False
     time: bool = False
     table_argument: Callable[[tuple[str | None, ...]], sp.Expr] | None = None
+    bound: str | None = None
+    noun: str | None = None
 
     @property
     def required(self) -> bool:
         return self.default is None and not self.optional
+
+    def out_of_bounds(self, value: float) -> str | None:
+        """What is wrong with ``value`` (SI), e.g. ``must not be negative``; None if fine."""
+        if self.bound == POSITIVE and not value > 0:
+            return "must be positive"
+        if self.bound == NONNEGATIVE and value < 0:
+            return "must not be negative"
+        return None
+
+    @property
+    def described(self) -> str:
+        """``the torsional stiffness 'k'``."""
+        return f"the {self.noun or self.quantity} '{self.name}'"
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from ...dsl.units import TORSIONAL_DAMPING
 from ..ir import Element
-from .base import AttributeSpec, Contribution, ElementKind, register, speed, two_port
+from .base import NONNEGATIVE, AttributeSpec, Contribution, ElementKind, register, speed, two_port
 
 
 @register
@@ -15,7 +15,8 @@ class Damper(ElementKind):
     keyword = "damper"
     summary = "viscous torsional damper between two nodes, or a node and ground"
     attributes = (
-        AttributeSpec("c", TORSIONAL_DAMPING, "torsional damping", "damping [N*m*s/rad]"),
+        AttributeSpec("c", TORSIONAL_DAMPING, "torsional damping", "damping [N*m*s/rad]",
+                      bound=NONNEGATIVE),
     )
 
     def contribute(self, element: Element) -> Contribution:

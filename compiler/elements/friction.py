@@ -20,7 +20,16 @@ import sympy as sp
 from ...dsl.units import DIMENSIONLESS, FORCE, LENGTH, TORQUE
 from ..functions import constraint_force, mode_of
 from ..ir import Element
-from .base import AttributeSpec, Contribution, ElementKind, Hybrid, lock_row, speed, torque_pair
+from .base import (
+    NONNEGATIVE,
+    AttributeSpec,
+    Contribution,
+    ElementKind,
+    Hybrid,
+    lock_row,
+    speed,
+    torque_pair,
+)
 
 FORWARD, BACKWARD = 1, 2  # mode codes (runtime.modes)
 
@@ -36,13 +45,14 @@ def _abs_relative_speed(ports) -> sp.Expr:
 
 CAPACITY_ATTRIBUTES = (
     AttributeSpec("capacity", TORQUE, "torque", "friction capacity [N*m]", optional=True,
-                  time=True),
+                  time=True, bound=NONNEGATIVE, noun="friction capacity"),
     AttributeSpec("mu", DIMENSIONLESS, "friction coefficient", "friction coefficient, or a "
                   "1-D table of |w_rel| [rad/s]", optional=True,
-                  table_argument=_abs_relative_speed),
+                  table_argument=_abs_relative_speed, bound=NONNEGATIVE),
     AttributeSpec("cgeo", LENGTH, "length", "geometry constant: capacity = mu*cgeo*fn [m]",
-                  optional=True),
-    AttributeSpec("fn", FORCE, "force", "normal force [N]", optional=True, time=True),
+                  optional=True, bound=NONNEGATIVE, noun="geometry constant"),
+    AttributeSpec("fn", FORCE, "force", "normal force [N]", optional=True, time=True,
+                  bound=NONNEGATIVE, noun="normal force"),
     AttributeSpec("peak", DIMENSIONLESS, "factor", "static friction factor (>= 1)",
                   default=sp.Integer(1)),
 )

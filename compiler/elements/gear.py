@@ -14,7 +14,15 @@ import sympy as sp
 from ...dsl.units import DIMENSIONLESS, INERTIA
 from ..functions import constraint_force
 from ..ir import Element
-from .base import AttributeSpec, ConstraintRow, Contribution, ElementKind, lumped, register
+from .base import (
+    NONNEGATIVE,
+    AttributeSpec,
+    ConstraintRow,
+    Contribution,
+    ElementKind,
+    lumped,
+    register,
+)
 
 ZERO = sp.Integer(0)
 
@@ -27,9 +35,9 @@ class Gear(ElementKind):
     attributes = (
         AttributeSpec("ratio", DIMENSIONLESS, "dimensionless ratio", "speed ratio ω_a/ω_b"),
         AttributeSpec("Ja", INERTIA, "inertia", "inertia of the gear on a [kg*m^2]",
-                      default=ZERO),
+                      default=ZERO, bound=NONNEGATIVE),
         AttributeSpec("Jb", INERTIA, "inertia", "inertia of the gear on b [kg*m^2]",
-                      default=ZERO),
+                      default=ZERO, bound=NONNEGATIVE),
     )
 
     def check(self, values: dict[str, float]) -> list[tuple[str, str]]:

@@ -19,6 +19,8 @@ import sympy as sp
 from ...dsl.units import ANGLE, INERTIA, LENGTH, LINEAR_DAMPING, LINEAR_STIFFNESS
 from ..ir import Element
 from .base import (
+    NONNEGATIVE,
+    POSITIVE,
     AttributeSpec,
     Contribution,
     ElementKind,
@@ -44,26 +46,22 @@ class Mesh(ElementKind):
     summary = "elastic gear mesh on the line of action (base radii, stiffness, damping)"
     allow_ground = False
     attributes = (
-        AttributeSpec("ra", LENGTH, "length", "base radius of the gear on a [m]"),
-        AttributeSpec("rb", LENGTH, "length", "base radius of the gear on b [m]"),
-        AttributeSpec("k", LINEAR_STIFFNESS, "mesh stiffness", "mesh stiffness [N/m]"),
+        AttributeSpec("ra", LENGTH, "length", "base radius of the gear on a [m]",
+                      bound=POSITIVE, noun="base radius"),
+        AttributeSpec("rb", LENGTH, "length", "base radius of the gear on b [m]",
+                      bound=POSITIVE, noun="base radius"),
+        AttributeSpec("k", LINEAR_STIFFNESS, "mesh stiffness", "mesh stiffness [N/m]",
+                      bound=NONNEGATIVE),
         AttributeSpec("c", LINEAR_DAMPING, "mesh damping", "mesh damping [N*s/m]",
-                      default=ZERO),
+                      default=ZERO, bound=NONNEGATIVE),
         AttributeSpec("helix", ANGLE, "angle", "base helix angle β [rad]", default=ZERO),
         AttributeSpec("Ja", INERTIA, "inertia", "inertia of the gear on a [kg*m^2]",
-                      default=ZERO),
+                      default=ZERO, bound=NONNEGATIVE),
         AttributeSpec("Jb", INERTIA, "inertia", "inertia of the gear on b [kg*m^2]",
-                      default=ZERO),
+                      default=ZERO, bound=NONNEGATIVE),
         AttributeSpec("lash", LENGTH, "length", "total backlash on the line of action [m] "
-                      "(0: none)", default=ZERO),
+                      "(0: none)", default=ZERO, bound=NONNEGATIVE, noun="backlash"),
     )
-
-    def check(self, values: dict[str, float]) -> list[tuple[str, str]]:
-        problems = [(r, f"the base radius '{r}' must be positive") for r in ("ra", "rb")
-                    if values[r] <= 0]
-        if values["lash"] < 0:
-            problems.append(("lash", "the backlash must not be negative"))
-        return problems
 
     def contribute(self, element: Element) -> Contribution:
         ra, rb = element.attr("ra"), element.attr("rb")

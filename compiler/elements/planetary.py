@@ -14,7 +14,15 @@ import sympy as sp
 from ...dsl.units import DIMENSIONLESS, INERTIA
 from ..functions import constraint_force
 from ..ir import Element
-from .base import AttributeSpec, ConstraintRow, Contribution, ElementKind, register
+from .base import (
+    NONNEGATIVE,
+    POSITIVE,
+    AttributeSpec,
+    ConstraintRow,
+    Contribution,
+    ElementKind,
+    register,
+)
 
 ZERO = sp.Integer(0)
 
@@ -26,19 +34,20 @@ class Planetary(ElementKind):
     allow_ground = False
     port_names = ("sun", "carrier", "ring")
     attributes = (
-        AttributeSpec("zs", DIMENSIONLESS, "tooth count", "sun tooth count"),
-        AttributeSpec("zr", DIMENSIONLESS, "tooth count", "ring tooth count"),
-        AttributeSpec("Js", INERTIA, "inertia", "sun inertia [kg*m^2]", default=ZERO),
-        AttributeSpec("Jc", INERTIA, "inertia", "carrier inertia [kg*m^2]", default=ZERO),
-        AttributeSpec("Jr", INERTIA, "inertia", "ring inertia [kg*m^2]", default=ZERO),
+        AttributeSpec("zs", DIMENSIONLESS, "tooth count", "sun tooth count", bound=POSITIVE),
+        AttributeSpec("zr", DIMENSIONLESS, "tooth count", "ring tooth count", bound=POSITIVE),
+        AttributeSpec("Js", INERTIA, "inertia", "sun inertia [kg*m^2]", default=ZERO,
+                      bound=NONNEGATIVE),
+        AttributeSpec("Jc", INERTIA, "inertia", "carrier inertia [kg*m^2]", default=ZERO,
+                      bound=NONNEGATIVE),
+        AttributeSpec("Jr", INERTIA, "inertia", "ring inertia [kg*m^2]", default=ZERO,
+                      bound=NONNEGATIVE),
     )
 
     def check(self, values: dict[str, float]) -> list[tuple[str, str]]:
-        problems = [(z, f"the tooth count '{z}' must be positive") for z in ("zs", "zr")
-                    if values[z] <= 0]
-        if not problems and values["zr"] <= values["zs"]:
-            problems.append(("zr", "the ring must have more teeth than the sun"))
-        return problems
+        if values["zr"] <= values["zs"]:
+            return [("zr", "the ring must have more teeth than the sun")]
+        return []
 
     def contribute(self, element: Element) -> Contribution:
         rho = element.attr("zr") / element.attr("zs")

@@ -13,6 +13,7 @@ import sympy as sp
 from ...dsl.units import ANGLE, INERTIA, TORSIONAL_DAMPING, TORSIONAL_STIFFNESS
 from ..ir import Element
 from .base import (
+    NONNEGATIVE,
     AttributeSpec,
     Contribution,
     ElementKind,
@@ -32,16 +33,15 @@ class Shaft(ElementKind):
     keyword = "shaft"
     summary = "shaft: torsional spring with parallel viscous damping and optional inertia"
     attributes = (
-        AttributeSpec("k", TORSIONAL_STIFFNESS, "torsional stiffness", "stiffness [N*m/rad]"),
+        AttributeSpec("k", TORSIONAL_STIFFNESS, "torsional stiffness", "stiffness [N*m/rad]",
+                      bound=NONNEGATIVE),
         AttributeSpec("c", TORSIONAL_DAMPING, "torsional damping", "damping [N*m*s/rad]",
-                      default=ZERO),
+                      default=ZERO, bound=NONNEGATIVE),
         AttributeSpec("J", INERTIA, "inertia", "shaft inertia, half lumped on each end "
-                      "[kg*m^2]", default=ZERO),
-        AttributeSpec("lash", ANGLE, "angle", "total backlash [rad] (0: none)", default=ZERO),
+                      "[kg*m^2]", default=ZERO, bound=NONNEGATIVE),
+        AttributeSpec("lash", ANGLE, "angle", "total backlash [rad] (0: none)", default=ZERO,
+                      bound=NONNEGATIVE, noun="backlash"),
     )
-
-    def check(self, values):
-        return [("lash", "the backlash must not be negative")] if values["lash"] < 0 else []
 
     def contribute(self, element: Element) -> Contribution:
         half = element.attr("J") / 2

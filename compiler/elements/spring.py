@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from ...dsl.units import TORSIONAL_STIFFNESS
 from ..ir import Element
-from .base import AttributeSpec, Contribution, ElementKind, angle, register, two_port
+from .base import NONNEGATIVE, AttributeSpec, Contribution, ElementKind, angle, register, two_port
 
 
 @register
@@ -16,7 +16,8 @@ class Spring(ElementKind):
     keyword = "spring"
     summary = "torsional spring between two nodes, or a node and ground"
     attributes = (
-        AttributeSpec("k", TORSIONAL_STIFFNESS, "torsional stiffness", "stiffness [N*m/rad]"),
+        AttributeSpec("k", TORSIONAL_STIFFNESS, "torsional stiffness", "stiffness [N*m/rad]",
+                      bound=NONNEGATIVE),
     )
 
     def contribute(self, element: Element) -> Contribution:
