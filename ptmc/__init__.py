@@ -17,12 +17,15 @@ if not (_here / "dsl").is_dir() and (_here.parent / "dsl" / "grammar.lark").is_f
 
 from .api import Model, StateMatrices, load  # noqa: E402
 from .dsl.diagnostics import ModelError, UsageError  # noqa: E402
-from .runtime.hybrid import ZenoError  # noqa: E402
-from .runtime.integrate import IntegrationError  # noqa: E402
+from .runtime.errors import (  # noqa: E402
+    ConstraintError,
+    IntegrationError,
+    SimulationError,
+    ZenoError,
+)
 from .runtime.modal import Mode  # noqa: E402
 from .runtime.results import Results  # noqa: E402
-from .runtime.simulate import SimulationError  # noqa: E402
 
 __version__ = "0.1.0"
-__all__ = ["IntegrationError", "Model", "ModelError", "Mode", "Results", "SimulationError",
-           "StateMatrices", "UsageError", "ZenoError", "load", "__version__"]
+__all__ = ["ConstraintError", "IntegrationError", "Model", "ModelError", "Mode", "Results",
+           "SimulationError", "StateMatrices", "UsageError", "ZenoError", "load", "__version__"]

@@ -6,6 +6,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg
 import sympy as sp
 
 from .compiler import printing
@@ -14,9 +15,14 @@ from .compiler.reduction import ReducedSystem
 from .driver import Compilation, compile_model
 from .dsl.diagnostics import UsageError
 from .dsl.elaborate import Override
+from .runtime.errors import IntegrationError
 from .runtime.modal import Mode, modal_analysis
 from .runtime.results import Results
 from .simulation import Compiled, run
+
+# RK4 is stable for an undamped mode ω while ω·dt < 2√2 (its stability region's extent on
+# the imaginary axis).
+RK4_LIMIT = 2 * np.sqrt(2)
 
 
 @dataclass(frozen=True)
@@ -121,9 +127,50 @@ class Model:
                  method: str = "dopri5", rtol: float = 1e-6, atol: float = 1e-9,
                  dt: float | None = None, state: str | None = None) -> Results:
         """Simulate from t = 0 to ``t_end`` [s]. ``params`` maps parameter names to SI
-        numbers or to arrays (a batch: one run per element, stacked results)."""
-        return run(self.compiled, t_end, backend=backend, params=params, dt_out=dt_out,
-                   method=method, rtol=rtol, atol=atol, dt=dt, state=state)
+        numbers or to arrays (a batch: one run per element, stacked results).
+
+        A run that cannot go on raises :class:`~ptmc.SimulationError` (an
+        :class:`~ptmc.IntegrationError` when the solution diverges or the equations stop
+        being finite), saying when, where and the likely cause; its ``results`` holds the
+        rows computed until then."""
+        try:
+            return run(self.compiled, t_end, backend=backend, params=params, dt_out=dt_out,
+                       method=method, rtol=rtol, atol=atol, dt=dt, state=state)
+        except IntegrationError as err:
+            err.reword(f"{err}; {self._likely_cause(err.reason, method, dt, state)}")
+            raise
+
+    def _likely_cause(self, reason: str, method: str, dt: float | None,
+                      state: str | None) -> str:
+        """Words for why an integration failed, for its message."""
+        if reason in ("diverged", "not finite"):
+            fastest = self._fastest_mode_hz(state)
+            if method == "rk4" and fastest and dt and dt * 2 * np.pi * fastest > RK4_LIMIT:
+                limit = RK4_LIMIT / (2 * np.pi * fastest)
+                return (f"likely cause: a step too large for RK4: the fastest mode of state "
+                        f"'{self.reduced(state).state}' is at {fastest:.6g} Hz, for which RK4 "
+                        f"needs dt < {limit:.3g} s (dt is {dt:g} s); take a smaller dt, or "
+                        "dopri5")
+            return ("likely cause: an unstable element (a negative stiffness or damping, "
+                    "perhaps from a parameter value) or a source that feeds energy in "
+                    "without bound")
+        if reason == "equations not finite":
+            return ("likely cause: an expression that is not finite there (a division by "
+                    "zero, the square root of a negative number, an overflow)")
+        return ("likely cause: a discontinuity that is not declared (a source that switches "
+                "with the motion: use a clutch, brake or lash element for that), or "
+                "tolerances too tight for the model")
+
+    def _fastest_mode_hz(self, state: str | None) -> float | None:
+        """The highest undamped frequency of a state [Hz] (None if it cannot be had)."""
+        try:
+            M, _, K = self.reduced(state).numeric(self.system.values())
+            if not M.size:
+                return None
+            top = float(np.max(scipy.linalg.eigh(K, M, eigvals_only=True)))
+        except (np.linalg.LinAlgError, ValueError, UsageError):
+            return None
+        return float(np.sqrt(top) / (2 * np.pi)) if top > 0 else None
 
     def with_params(self, params: Mapping[str, Override]) -> Model:
         """The same model file recompiled with these overrides on top of the current ones."""

@@ -17,9 +17,8 @@ from . import __version__
 from .api import Model, load
 from .compiler import printing
 from .dsl.diagnostics import Diagnostic, ModelError, Span, UsageError
-from .runtime.constraints import ConstraintError
-from .runtime.integrate import IntegrationError
-from .runtime.simulate import SimulationError
+from .runtime.errors import SimulationError
+from .simulation import check_options
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -36,9 +35,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as err:
         print(f"ptmc: error: {err}", file=sys.stderr)
         return 2
-    except (SimulationError, IntegrationError, ConstraintError) as err:
-        print(Diagnostic(_element_span(model, getattr(err, "element", None)),
-                         f"simulation failed: {err}").render(), file=sys.stderr)
+    except SimulationError as err:
+        print(Diagnostic(_failure_span(model, err), f"simulation failed: {err}").render(),
+              file=sys.stderr)
+        if getattr(err, "note", None):
+            print(f"ptmc: note: {err.note}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         return 130
@@ -117,11 +118,17 @@ def _parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _element_span(model: Model | None, name: str | None) -> Span | None:
-    """Where the element a runtime error names is declared (None: unlocated)."""
-    if model is None or name is None:
+def _failure_span(model: Model | None, err: SimulationError) -> Span | None:
+    """Where a runtime error points: the scheduled action that caused it, else the element
+    it names (None: unlocated)."""
+    if model is None:
         return None
-    return next((e.span for e in model.system.elements if e.name == name), None)
+    schedules = model.system.schedules
+    if err.schedule is not None and 0 <= err.schedule < len(schedules):
+        return schedules[err.schedule].span
+    if err.element is None:
+        return None
+    return next((e.span for e in model.system.elements if e.name == err.element), None)
 
 
 def _overrides(items: list[str]) -> dict[str, str]:
@@ -131,6 +138,9 @@ def _overrides(items: list[str]) -> dict[str, str]:
         name, value = name.strip(), value.strip()
         if not sep or not name or not value:
             raise UsageError(f"-p expects NAME=VALUE, got '{item}'")
+        if name in out:
+            raise UsageError(f"-p {name} is given twice ({name}={out[name]} and "
+                             f"{name}={value}): give each parameter once")
         out[name] = value
     return out
 
@@ -177,20 +187,28 @@ def _modes(model: Model, args: argparse.Namespace) -> int:
     return 0
 
 
+CLI_NAMES = {"t_end": "--t-end", "dt_out": "--dt-out", "rtol": "--rtol", "atol": "--atol",
+             "dt": "--dt", "method": "--method"}
+
+
 def _simulate(model: Model, args: argparse.Namespace) -> int:
-    if args.dt_out is not None and not args.dt_out > 0:
-        raise UsageError("--dt-out must be positive")
-    results = model.simulate(args.t_end, backend=args.backend, dt_out=args.dt_out,
-                             method=args.method, rtol=args.rtol, atol=args.atol, dt=args.dt,
-                             state=args.state)
-    if args.output is None:
-        sys.stdout.write(results.to_csv(energies=args.energies))
-    elif args.output.endswith(".npz"):
-        results.to_npz(args.output)
-    elif args.output.endswith(".csv"):
-        results.to_csv(args.output, energies=args.energies)
-    else:
+    check_options(args.t_end, args.dt_out, args.method, args.rtol, args.atol, args.dt,
+                  CLI_NAMES)
+    if args.output is not None and not args.output.endswith((".csv", ".npz")):
         raise UsageError(f"-o {args.output}: the results file ends in .csv or .npz")
+    try:
+        results = model.simulate(args.t_end, backend=args.backend, dt_out=args.dt_out,
+                                 method=args.method, rtol=args.rtol, atol=args.atol,
+                                 dt=args.dt, state=args.state)
+    except SimulationError as err:
+        if err.results is not None and len(err.results.time):
+            where = _write_results(err.results, args)
+            rows = len(err.results.time)
+            err.note = (f"the {_count(rows, 'row')} computed up to t = "
+                        f"{err.results.time[-1]:.9g} s {'was' if rows == 1 else 'were'} "
+                        f"written to {where}")
+        raise
+    _write_results(results, args)
     if args.events:
         results.events_csv(args.events)
     if args.plot:
@@ -200,6 +218,17 @@ def _simulate(model: Model, args: argparse.Namespace) -> int:
         except PlotUnavailable as err:
             raise UsageError(str(err)) from None
     return 0
+
+
+def _write_results(results, args: argparse.Namespace) -> str:
+    """Write results where -o says (CSV on stdout without it); returns where, in words."""
+    if args.output is None:
+        sys.stdout.write(results.to_csv(energies=args.energies))
+    elif args.output.endswith(".npz"):
+        results.to_npz(args.output)
+    else:
+        results.to_csv(args.output, energies=args.energies)
+    return "standard output" if args.output is None else args.output
 
 
 def _emit(model: Model, args: argparse.Namespace) -> int:

@@ -23,6 +23,11 @@ from .runtime.results import Results
 from .runtime.simulate import simulate as simulate_python
 
 BACKENDS = ("c", "python")
+METHODS = ("dopri5", "rk4")
+MIN_RTOL = 1e-14  # below this a relative tolerance cannot be met in double precision
+# Option names as the API spells them; the CLI passes its own (--t-end, …).
+API_NAMES = {"t_end": "t_end", "dt_out": "dt_out", "rtol": "rtol", "atol": "atol", "dt": "dt",
+             "method": "method"}
 
 
 class Compiled:
@@ -76,17 +81,53 @@ def parameter_matrix(compiled: Compiled, params: Mapping | None) -> tuple[np.nda
     return module.derive(p, fixed), batch
 
 
+def check_options(t_end: float, dt_out: float | None, method: str, rtol: float, atol: float,
+                  dt: float | None, names: Mapping[str, str] = API_NAMES) -> None:
+    """Refuse, before any work, options that cannot be honoured (UsageError; ``names``
+    spells the options in messages)."""
+    def number(key: str, value) -> float:
+        try:
+            return float(value)
+        except (TypeError, ValueError):
+            raise UsageError(f"{names[key]} must be a number, got {value!r}") from None
+
+    t_end = number("t_end", t_end)
+    if not (np.isfinite(t_end) and t_end > 0):
+        raise UsageError(f"{names['t_end']} must be a positive, finite time [s], not {t_end:g}")
+    if dt_out is not None:
+        dt_out = number("dt_out", dt_out)
+        if not (np.isfinite(dt_out) and dt_out > 0):
+            raise UsageError(f"{names['dt_out']} must be a positive, finite interval [s], "
+                             f"not {dt_out:g}")
+    if method not in METHODS:
+        raise UsageError(f"unknown {names['method']} '{method}' (dopri5 or rk4)")
+    if method == "rk4":
+        if dt is None:
+            raise UsageError(f"the rk4 method takes a fixed step: give {names['dt']}")
+        dt = number("dt", dt)
+        if not (np.isfinite(dt) and dt > 0):
+            raise UsageError(f"{names['dt']} must be a positive, finite step [s], not {dt:g}")
+        if dt > t_end:
+            raise UsageError(f"{names['dt']} ({dt:g} s) is longer than the whole run "
+                             f"({names['t_end']} {t_end:g} s)")
+        return
+    if dt is not None:
+        raise UsageError(f"{names['dt']} is the fixed step of the rk4 method; dopri5 chooses "
+                         f"its own steps from {names['rtol']} and {names['atol']}")
+    rtol, atol = number("rtol", rtol), number("atol", atol)
+    if not (np.isfinite(rtol) and MIN_RTOL <= rtol < 1):
+        raise UsageError(f"{names['rtol']} must be at least {MIN_RTOL:g} and below 1 "
+                         f"(a relative tolerance), not {rtol:g}")
+    if not (np.isfinite(atol) and atol > 0):
+        raise UsageError(f"{names['atol']} must be a positive, finite tolerance, not {atol:g}")
+
+
 def run(compiled: Compiled, t_end: float, *, backend: str = "c", params: Mapping | None = None,
         dt_out: float | None = None, method: str = "dopri5", rtol: float = 1e-6,
         atol: float = 1e-9, dt: float | None = None, state: str | None = None) -> Results:
     if backend not in BACKENDS:
         raise UsageError(f"unknown backend '{backend}' (backends: {', '.join(BACKENDS)})")
-    if method not in ("dopri5", "rk4"):
-        raise UsageError(f"unknown method '{method}' (dopri5 or rk4)")
-    if method == "rk4" and not dt:
-        raise UsageError("the rk4 method needs a fixed step: dt")
-    if not (t_end and t_end > 0):
-        raise UsageError("t_end must be positive")
+    check_options(t_end, dt_out, method, rtol, atol, dt)
     p, batch = parameter_matrix(compiled, params)
     options = Options(method=method, rtol=rtol, atol=atol, dt=dt)
     if state is not None and state not in dict(compiled.module.STATES):

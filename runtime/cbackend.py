@@ -15,7 +15,6 @@ from __future__ import annotations
 import ctypes
 import functools
 import os
-import re
 import shlex
 import subprocess
 import tempfile
@@ -43,8 +42,10 @@ LIBS = ("-lm",)
 COMPILE_TIMEOUT = 600  # s
 
 # Status codes of runtime/c/ptmc_model.h.
-OK, ARGUMENT, MEMORY, DEGENERATE, SINGULAR_MASS, INCONSISTENT, STEP_UNDERFLOW, TOO_MANY, ZENO = (
-    range(9))
+(OK, ARGUMENT, MEMORY, DEGENERATE, SINGULAR_MASS, INCONSISTENT, STEP_UNDERFLOW, TOO_MANY, ZENO,
+ DIVERGED, NOT_FINITE, EQUATIONS, TIE_UP, CAPACITY) = range(14)
+_REASONS = {DIVERGED: "diverged", NOT_FINITE: "not finite", EQUATIONS: "equations not finite",
+            STEP_UNDERFLOW: "step underflow", TOO_MANY: "too many steps"}
 METHODS = {"dopri5": 0, "rk4": 1}
 MESSAGE_SIZE = 512
 
@@ -65,7 +66,9 @@ class _Result(ctypes.Structure):
                 ("rejected", ctypes.c_long), ("evaluations", ctypes.c_long),
                 ("kinds", ctypes.POINTER(ctypes.c_int)), ("n_events", ctypes.c_long),
                 ("events", ctypes.POINTER(_Event)), ("grid_rows", ctypes.c_long),
-                ("grid_data", ctypes.POINTER(ctypes.c_double))]
+                ("grid_data", ctypes.POINTER(ctypes.c_double)),
+                ("fail_time", ctypes.c_double), ("fail_component", ctypes.c_int),
+                ("fail_element", ctypes.c_int), ("fail_schedule", ctypes.c_int)]
 
 
 _Names = ctypes.POINTER(ctypes.c_char_p)
@@ -218,7 +221,18 @@ class CLibrary:
             raise ValueError(f"unknown method '{options.method}' (dopri5 or rk4)")
         if options.method == "rk4" and not options.dt > 0:
             raise ValueError("rk4 needs a positive step dt")
-        runs = [self._run(row, t_end, dt_out or 0.0, options, index) for row in p]
+        try:
+            runs = [self._run(row, t_end, dt_out or 0.0, options, index) for row in p]
+        except SimulationError as err:
+            if not batch and hasattr(err, "run"):  # keep the rows computed before it
+                stats = Trajectory(grid, None, *(np.array([getattr(err.run, key)])
+                                                 for key in ("steps", "rejected",
+                                                             "evaluations")))
+                err.results = _assemble(module, p, grid, [_rows(module, err.run.data)], stats,
+                                        "c", False, options)
+                if hybrid:
+                    err.results.events = _event_log(module, err.run.events)
+            raise
         if any(not np.array_equal(run.grid[:, 0], grid) for run in runs):
             raise RuntimeError("the C runtime's output grid differs from the Python one")
         stats = Trajectory(grid, None, *(np.array([getattr(run, key) for run in runs])
@@ -244,13 +258,16 @@ class CLibrary:
             raise MemoryError("the C runtime could not allocate its result")
         try:
             r = result.contents
-            if status != OK:
-                raise _error(status, r.message.decode("utf-8", "replace"))
-            data = np.ctypeslib.as_array(r.data, shape=(r.rows, r.columns)).copy()
-            grid = np.ctypeslib.as_array(r.grid_data, shape=(r.grid_rows, r.columns)).copy()
+            data = _array(r.data, r.rows, self.info.n_columns)
+            grid = _array(r.grid_data, r.grid_rows, self.info.n_columns)
             events = [(r.events[k].time, r.events[k].element, r.events[k].from_,
                        r.events[k].to) for k in range(r.n_events)]
-            return _Run(data, grid, events, r.steps, r.rejected, r.evaluations)
+            run = _Run(data, grid, events, r.steps, r.rejected, r.evaluations)
+            if status != OK:
+                err = _error(status, r.message.decode("utf-8", "replace"), r, self.info)
+                err.run = run  # the rows computed before the failure
+                raise err
+            return run
         finally:
             self._free_result(result)
 
@@ -385,19 +402,47 @@ def _event_log(module: ModuleType, events) -> list[tuple[float, str, str, str]]:
     return log
 
 
+def _array(pointer, rows: int, columns: int) -> np.ndarray:
+    """A copy of a rows x columns C array (empty where there is none)."""
+    if not pointer or rows <= 0:
+        return np.zeros((0, columns))
+    return np.ctypeslib.as_array(pointer, shape=(rows, columns)).copy()
+
+
 def _pointer(a: np.ndarray):
     return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
 
 
-def _error(status: int, message: str) -> Exception:
-    """The exception the Python backend raises for the same failure."""
-    if status == DEGENERATE:
-        return ConstraintError(message)
-    if status == ZENO:  # the C runtime names the element as hybrid.py does
-        named = re.match(r"element '(\w+)'", message)
-        return ZenoError(message, named.group(1) if named else None)
-    if status in (STEP_UNDERFLOW, TOO_MANY):
-        return IntegrationError(message)
+def _error(status: int, message: str, result=None, info=None) -> Exception:
+    """The exception the Python backend raises for the same failure, with where and when
+    (from the result's fail_* fields) when there is a result."""
     if status == MEMORY:
         return MemoryError(message)
-    return SimulationError(message)
+    where: dict = {}
+    element = None
+    if result is not None:
+        if result.fail_time == result.fail_time:  # not NaN
+            where["time"] = float(result.fail_time)
+        if result.fail_schedule >= 0:
+            where["schedule"] = int(result.fail_schedule)
+        if result.fail_element >= 0:
+            element = info.hybrids[result.fail_element].decode()
+        if result.fail_component >= 0:
+            where["component"] = _component_label(info, int(result.fail_component))
+    if status in (DEGENERATE, TIE_UP):
+        return ConstraintError(message, element, **where)
+    if status == ZENO:
+        return ZenoError(message, element, **where)
+    if status in _REASONS:
+        return IntegrationError(message, _REASONS[status], **where)
+    return SimulationError(message, element, **where)
+
+
+def _component_label(info, i: int) -> str:
+    """runtime/system.py, state_labels, from the library's metadata."""
+    n = info.n_coordinates
+    if i < 2 * n:
+        return info.coordinates[i % n].decode() + (".phi" if i < n else ".w")
+    if i < 2 * n + 2:
+        return ("energy.input", "energy.dissipated")[i - 2 * n]
+    return "energy.dissipated." + info.hybrids[i - 2 * n - 2].decode()

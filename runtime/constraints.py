@@ -19,11 +19,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import ConstraintError
+
 PIVOT_TOLERANCE = 1e-12  # relative to the row's largest original coefficient
 
 
-class ConstraintError(ValueError):
-    """The constraints cannot be eliminated for some parameter set."""
 
 
 @dataclass(frozen=True)

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import ZenoError
 from .modes import (
     ARMED,
     BACKWARD,
@@ -50,7 +51,7 @@ from .modes import (
     STUCK,
     mode_name,
 )
-from .system import PythonSystem, SimulationError
+from .system import PythonSystem
 
 MAX_ITERATIONS = 50
 ZENO_EVENTS = 100
@@ -58,13 +59,6 @@ ZENO_WINDOW = 1e-6  # [s]
 X, X_RATE, CAP, PEAK, HALF, POWER = range(6)  # columns of hybrid_values()
 
 
-class ZenoError(SimulationError):
-    """Events of one element accumulate: chattering or a Zeno model. ``element``: its
-    name (the CLI points at its declaration)."""
-
-    def __init__(self, message: str, element: str | None = None):
-        super().__init__(message)
-        self.element = element
 
 
 class HybridEvents:

@@ -3,7 +3,8 @@
 ``dopri5``: Dormand–Prince 5(4), FSAL, with Hairer's error norm, step-size control
 (h ← h·min(10, max(0.2, 0.9·err^(−1/5))), no growth right after a rejection), starting step
 and 4th-order continuous extension for output between steps. ``rk4``: the classical
-fixed-step Runge–Kutta method; output times are step ends.
+Runge–Kutta method with steps of exactly ``dt`` (shortened only to end at a stop or an
+event); output between step ends from the step's cubic Hermite interpolant.
 
 Members advance together, one step attempt per iteration, but every member has its own
 step size and error test, so a member of a batch follows exactly the steps it would take
@@ -22,6 +23,8 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
+
+from .errors import IntegrationError, SimulationError
 
 # Dormand–Prince 5(4) tableau (Hairer, Nørsett & Wanner, Solving ODE I, table 5.2).
 C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
@@ -85,15 +88,29 @@ class Events(Protocol):
 
 
 LOCATE_TOLERANCE = 1e-12  # [s]: events are located to this in time
+# |angle| [rad] or |speed| [rad/s] beyond which a solution has diverged: 1e20 rad/s is 10^19
+# times any engine speed, so no powertrain gets there; an unstable model passes it quickly.
+DIVERGENCE_BOUND = 1e20
 
 
-class IntegrationError(RuntimeError):
-    """The integration could not continue (step size underflow, too many steps)."""
+@dataclass(frozen=True)
+class Watch:
+    """What the integrator checks after every step, and the words for its messages:
+    ``labels`` name the state components (``wheel.w``), ``bound`` is the largest |value|
+    each may take before the solution counts as diverged (inf: not checked)."""
+
+    labels: tuple[str, ...]
+    bound: np.ndarray
+
+    def label(self, component: int) -> str:
+        return self.labels[component] if component < len(self.labels) else f"y[{component}]"
+
+
 
 
 def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
               options: Options, on_stop: Callable | None = None,
-              events: Events | None = None) -> Trajectory:
+              events: Events | None = None, watch: Watch | None = None) -> Trajectory:
     """Integrate from t = grid[0] to stops[:, -1].
 
     ``y0``: (batch, N). ``grid``: output times, increasing, shared by all members.
@@ -102,25 +119,65 @@ def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
     ``events`` (a batch of one): after every accepted step its event functions are
     checked; the first crossing is located on the step's continuous extension to
     LOCATE_TOLERANCE, the step is cut there and ``events.handle`` gives the new state.
+    ``watch`` names the components and bounds them: a state that becomes non-finite or
+    passes its bound, or equations that give a non-finite rate, stop the integration with
+    an :class:`IntegrationError` that says when and where. RK4 takes steps of exactly
+    ``dt`` (shortened only to end at a stop or an event); output rows between step ends
+    come from the step's cubic Hermite interpolant. Any :class:`SimulationError` raised
+    here carries ``trajectory`` (the rows computed so far, NaN beyond) and ``filled`` (how
+    many grid rows of each member were reached).
     """
+    if watch is None:
+        watch = Watch((), np.full(y0.shape[1], np.inf))
+    state = _Progress(grid, y0.shape, events)
+    try:
+        return _integrate(rhs, y0, grid, stops, options, on_stop, events, watch, state)
+    except SimulationError as err:
+        err.trajectory = state.trajectory()
+        err.filled = state.g.copy()
+        raise
+
+
+class _Progress:
+    """The output of a run as far as it got (kept when an error interrupts it)."""
+
+    def __init__(self, grid, shape, events):
+        batch, size = shape
+        self.grid = grid
+        self.out = np.full((batch, len(grid), size), np.nan)
+        self.g = np.zeros(batch, dtype=int)  # next grid index per member
+        self.steps = np.zeros(batch, dtype=int)
+        self.rejected = np.zeros(batch, dtype=int)
+        self.evaluations = np.zeros(batch, dtype=int)
+        self.row_modes = None
+        self.event_rows: list = []
+        if events is not None:
+            self.row_modes = np.zeros((len(grid), len(events.modes)))
+
+    def trajectory(self) -> Trajectory:
+        return Trajectory(self.grid, self.out, self.steps, self.rejected, self.evaluations,
+                          self.row_modes, self.event_rows)
+
+
+def _integrate(rhs, y0, grid, stops, options, on_stop, events, watch, state):
     if events is not None and y0.shape[0] != 1:
         raise ValueError("events are handled one member at a time")
     if options.method not in ("dopri5", "rk4"):
         raise ValueError(f"unknown method '{options.method}' (dopri5 or rk4)")
     batch, size = y0.shape
     t_end = np.max(stops[np.isfinite(stops)], initial=grid[0])
-    out = np.full((batch, len(grid), size), np.nan)
+    out, g = state.out, state.g
+    steps, rejected, evaluations = state.steps, state.rejected, state.evaluations
     members = np.arange(batch)
     t = np.full(batch, float(grid[0]))
     y = y0.astype(float).copy()
-    evaluations = np.zeros(batch, dtype=int)
+    check = _Checks(watch, batch)
+    check.state(members, t, y)
     f = rhs(members, t, y)
     evaluations += 1
-    g = np.zeros(batch, dtype=int)  # next grid index per member
+    check.rates(members, t, f)
     _fill_at(out, grid, g, members, t, y)
     stop_k = np.zeros(batch, dtype=int)
-    steps = np.zeros(batch, dtype=int)
-    rejected = np.zeros(batch, dtype=int)
     done = np.zeros(batch, dtype=bool)
     rk4 = options.method == "rk4"
     if rk4:
@@ -132,35 +189,28 @@ def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
         evaluations += 1
     just_rejected = np.zeros(batch, dtype=bool)
     scale_t = max(abs(t_end), 1.0)
-    row_modes = event_rows = g_prev = None
+    row_modes, event_rows, g_prev = state.row_modes, state.event_rows, None
     if events is not None:
-        row_modes = np.zeros((len(grid), len(events.modes)))
         row_modes[: g[0]] = events.modes
-        event_rows = []
         g_prev = _restart_values(events, float(t[0]), y[0])
 
     while not done.all():
         idx = np.flatnonzero(~done)
-        if np.any(steps[idx] + rejected[idx] > options.max_steps):
-            raise IntegrationError(f"more than {options.max_steps} steps")
+        over = idx[steps[idx] + rejected[idx] > options.max_steps]
+        if over.size:
+            check.too_many(int(over[0]), t, h, options.max_steps, t_end)
         t_i, y_i, f_i = t[idx], y[idx], f[idx]
         t_stop = stops[idx, stop_k[idx]]
-        if rk4:
-            # land exactly on the next output time as well as on the next stop
-            t_next_grid = grid[np.minimum(g[idx], len(grid) - 1)]
-            t_next_grid = np.where(g[idx] < len(grid), t_next_grid, np.inf)
-            t_target = np.minimum(t_stop, np.where(t_next_grid > t_i, t_next_grid, np.inf))
-            # an output time within rounding of the stop is filled at the stop (no sliver)
-            near = np.abs(t_stop - t_target) <= 1e-12 * np.maximum(1.0, np.abs(t_stop))
-            t_target = np.where(near, t_stop, t_target)
-        else:
-            t_target = t_stop
+        # RK4 steps of exactly dt (options.dt), DOPRI5 its controlled steps, both shortened
+        # only to end at the next stop
+        t_target = t_stop
         h_i = np.minimum(h[idx], t_target - t_i)
         # a step that would leave a sliver before the target goes all the way to it
         hits = (t_target - t_i) - h_i <= 1e-8 * h_i
         h_i = np.where(hits, t_target - t_i, h_i)
-        if np.any(h_i <= 1e-14 * scale_t):
-            raise IntegrationError(f"step size underflow at t = {float(t_i[h_i.argmin()]):.17g}")
+        small = ~(h_i > 1e-14 * scale_t)
+        if np.any(small):
+            check.underflow(int(idx[np.flatnonzero(small)[0]]), t, h_i[small][0])
         # a step that ends at a stop sees the equations just before it
         t_limit = np.where(hits & (t_target == t_stop), np.nextafter(t_stop, -np.inf), np.inf)
         if rk4:
@@ -169,11 +219,16 @@ def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
             accept = np.ones(len(idx), dtype=bool)
             dense = None
         else:
-            y_new, f_new, err, dense = _dopri_step(rhs, idx, t_i, y_i, f_i, h_i, options,
-                                                   t_limit)
+            y_new, f_new, err, dense, worst = _dopri_step(rhs, idx, t_i, y_i, f_i, h_i,
+                                                          options, t_limit)
             evaluations[idx] += 6
-            accept = err <= 1.0
+            finite = np.isfinite(err)
+            check.limiting[idx] = worst
+            check.nonfinite_step[idx] = ~finite
+            # a step whose stages are not finite is rejected and shortened the most
+            accept = finite & (err <= 1.0)
             fac = np.clip(SAFETY * np.where(err > 0, err, 1e-10) ** -0.2, FAC_MIN, FAC_MAX)
+            fac = np.where(finite, fac, FAC_MIN)
             fac = np.where(accept & just_rejected[idx], np.minimum(fac, 1.0), fac)
             h[idx] = h_i * fac
             just_rejected[idx] = ~accept
@@ -183,6 +238,8 @@ def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
         acc = idx[accept]
         t_new = t_i[accept] + h_i[accept]
         t_new = np.where(hits[accept], t_target[accept], t_new)
+        check.state(acc, t_new, y_new[accept])
+        check.rates(acc, t_new, f_new[accept])
         if events is not None:
             # like the stages, a step that ends at a stop sees the equations just before it
             t_end_step = float(min(t_new[0], t_limit[accept][0]))
@@ -218,6 +275,9 @@ def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
         if dense is not None:
             _fill_dense(out, grid, g, acc, t_i[accept], h_i[accept], t_new,
                         [d[accept] for d in dense])
+        else:
+            _fill_hermite(out, grid, g, acc, t_i[accept], h_i[accept], t_new, y_i[accept],
+                          f_i[accept], y_new[accept], f_new[accept])
         t[acc], y[acc], f[acc] = t_new, y_new[accept], f_new[accept]
         steps[acc] += 1
         at_stop = acc[hits[accept] & (t_target[accept] == t_stop[accept])]
@@ -239,13 +299,68 @@ def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
             if events is not None or on_stop is not None:
                 f[middle] = rhs(middle, t[middle], y[middle])
                 evaluations[middle] += 1
+                check.rates(middle, t[middle], f[middle])
             stop_k[middle] += 1
         _fill_at(out, grid, g, acc, t[acc], y[acc])
         if events is not None:
             row_modes[first: g[0]] = events.modes
         done[finished] = True
-    return Trajectory(grid, out, steps, rejected, evaluations, row_modes,
-                      event_rows or [])
+    return state.trajectory()
+
+
+class _Checks:
+    """The integrator's checks of a batch and its failure messages (see :class:`Watch`)."""
+
+    def __init__(self, watch: Watch, batch: int):
+        self.watch = watch
+        self.batch = batch
+        self.limiting = np.zeros(batch, dtype=int)      # component with the largest error
+        self.nonfinite_step = np.zeros(batch, dtype=bool)  # last attempt had NaN/inf stages
+
+    def _member(self, b: int) -> str:
+        return f" (parameter set {b})" if self.batch > 1 else ""
+
+    def _fail(self, message: str, reason: str, b: int, t: float, component: int):
+        raise IntegrationError(message + self._member(b), reason, time=float(t),
+                               component=self.watch.label(component))
+
+    def state(self, members, t, y) -> None:
+        bad = ~np.isfinite(y) | (np.abs(y) > self.watch.bound)
+        if not bad.any():
+            return
+        r, i = (int(v[0]) for v in np.nonzero(bad))
+        value, label = y[r, i], self.watch.label(i)
+        if np.isfinite(value):
+            self._fail(f"the solution diverges: {label} reached {value:.3g} at "
+                       f"t = {t[r]:.9g} s (beyond {DIVERGENCE_BOUND:g}, which no powertrain "
+                       "reaches)", "diverged", int(members[r]), t[r], i)
+        self._fail(f"the state became non-finite at t = {t[r]:.9g} s ({label} is {value})",
+                   "not finite", int(members[r]), t[r], i)
+
+    def rates(self, members, t, f) -> None:
+        bad = ~np.isfinite(f)
+        if not bad.any():
+            return
+        r, i = (int(v[0]) for v in np.nonzero(bad))
+        self._fail(f"the equations are not finite at t = {t[r]:.9g} s: the rate of "
+                   f"{self.watch.label(i)} is {f[r, i]}", "equations not finite",
+                   int(members[r]), t[r], i)
+
+    def underflow(self, b: int, t, h: float) -> None:
+        label = self.watch.label(int(self.limiting[b]))
+        if self.nonfinite_step[b]:
+            self._fail(f"the equations are not finite near t = {t[b]:.9g} s (every step "
+                       f"tried gave non-finite values, down to {h:.3g} s)",
+                       "equations not finite", b, t[b], int(self.limiting[b]))
+        self._fail(f"the step size fell to {h:.3g} s at t = {t[b]:.9g} s: the error of "
+                   f"{label} cannot be controlled there", "step underflow", b, t[b],
+                   int(self.limiting[b]))
+
+    def too_many(self, b: int, t, h, max_steps: int, t_end: float) -> None:
+        label = self.watch.label(int(self.limiting[b]))
+        self._fail(f"more than {max_steps} steps: stopped at t = {t[b]:.9g} s of "
+                   f"{t_end:g} s with steps of {h[b]:.3g} s (limited by {label})",
+                   "too many steps", b, t[b], int(self.limiting[b]))
 
 
 def _restart_values(events: Events, t: float, y: np.ndarray) -> np.ndarray:
@@ -314,6 +429,26 @@ def _fill_interp(out, grid, g, t1, interp):
     while g[0] < len(grid) and grid[g[0]] < t1 - 1e-12 * max(1.0, abs(t1)):
         out[0, g[0]] = interp(grid[g[0]])
         g[0] += 1
+
+
+def _fill_hermite(out, grid, g, members, t0, h, t1, y0, f0, y1, f1):
+    """Rows for grid times strictly inside (t0, t1) of an RK4 step, from the cubic Hermite
+    polynomial through the step's ends (the interpolant that locates RK4's events)."""
+    for _ in range(len(grid)):
+        pending = g[members] < len(grid)
+        k = np.minimum(g[members], len(grid) - 1)
+        inside = pending & (grid[k] < t1 - 1e-12 * np.maximum(1.0, np.abs(t1)))
+        if not inside.any():
+            return
+        th = ((grid[k] - t0) / h)[inside][:, None]
+        hh = h[inside][:, None]
+        h00, h10 = (1 + 2 * th) * (1 - th) ** 2, th * (1 - th) ** 2
+        h01, h11 = th**2 * (3 - 2 * th), th**2 * (th - 1)
+        row = (h00 * y0[inside] + h10 * hh * f0[inside] + h01 * y1[inside]
+               + h11 * hh * f1[inside])
+        sel = members[inside]
+        out[sel, g[sel]] = row
+        g[sel] += 1
 
 
 def _next_stop(stops: np.ndarray, stop_k: np.ndarray, members: np.ndarray) -> np.ndarray:
@@ -392,11 +527,15 @@ def _dopri_step(rhs, idx, t, y, f, h, options, t_limit):
     y_new = y + hh * _combine(A[6], k)
     err_vec = hh * _combine(E, k)
     scale = options.atol + options.rtol * np.maximum(np.abs(y), np.abs(y_new))
-    err = _norm(err_vec, scale)
+    with np.errstate(invalid="ignore", over="ignore"):
+        ratio = np.abs(err_vec / scale)
+        err = _norm(err_vec, scale)
+    # the component that limits the step (the first non-finite one, if any)
+    worst = np.argmax(np.where(np.isfinite(ratio), ratio, np.inf), axis=1)
     ydiff = y_new - y
     bspl = hh * k[0] - ydiff
     dense = (y, ydiff, bspl, ydiff - hh * k[6] - bspl, hh * _combine(D, k))
-    return y_new, k[6], err, dense
+    return y_new, k[6], err, dense, worst
 
 
 def _rk4_step(rhs, idx, t, y, f, h, t_limit):

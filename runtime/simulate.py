@@ -18,10 +18,11 @@ from types import ModuleType
 
 import numpy as np
 
+from .errors import SimulationError
 from .hybrid import HybridEvents
-from .integrate import Options, Trajectory, integrate
+from .integrate import DIVERGENCE_BOUND, Options, Trajectory, Watch, integrate
 from .results import Results
-from .system import PythonSystem, SimulationError, initial_state
+from .system import PythonSystem, initial_state
 
 __all__ = ["PythonSystem", "SimulationError", "simulate"]
 
@@ -34,6 +35,16 @@ def is_hybrid(module: ModuleType) -> bool:
 
 def simulate(module: ModuleType, params: np.ndarray, t_end: float, *, dt_out: float | None,
              options: Options, state: str | None = None, batch: bool = False) -> Results:
+    """Run the generated module's equations for every row of ``params`` (see
+    :func:`_simulate`). numpy's floating-point warnings are off: the integrator checks the
+    state and the equations for non-finite values itself and says where they arise."""
+    with np.errstate(all="ignore"):
+        return _simulate(module, params, t_end, dt_out=dt_out, options=options, state=state,
+                         batch=batch)
+
+
+def _simulate(module: ModuleType, params: np.ndarray, t_end: float, *, dt_out: float | None,
+              options: Options, state: str | None = None, batch: bool = False) -> Results:
     """Run the generated module's equations for every row of ``params``.
 
     Models without events run as one vectorised batch. Hybrid models run one member at a
@@ -51,7 +62,17 @@ def simulate(module: ModuleType, params: np.ndarray, t_end: float, *, dt_out: fl
         system = PythonSystem(module, p, state)
         y0 = initial_state(system)
         stops = stop_times(module.breakpoints(p), t_end)
-        trajectory = integrate(system.rhs, y0, grid, stops, options, on_stop=system.project)
+        try:
+            trajectory = integrate(system.rhs, y0, grid, stops, options,
+                                   on_stop=system.project, watch=watch(module))
+        except SimulationError as err:
+            if not batch and hasattr(err, "trajectory"):  # keep the rows reached
+                reached = int(err.filled[0])
+                rows = _member_rows(system, 0, grid[:reached], err.trajectory.y[0][:reached],
+                                    None)
+                err.results = _assemble(module, p, grid, [rows], err.trajectory, "python",
+                                        False, options)
+            raise
         rows = [_member_rows(system, b, grid, trajectory.y[b], None) for b in range(len(p))]
         return _assemble(module, system.p, grid, rows, trajectory, "python", batch, options)
     runs = [_hybrid_member(module, p[b:b + 1], state, grid, t_end, options, batch)
@@ -83,28 +104,67 @@ def _hybrid_member(module: ModuleType, p: np.ndarray, state: str, grid: np.ndarr
         start = [(0.0, before, modes, y0, events.modes.copy())] if changed else []
     stops = stop_times(np.concatenate([module.breakpoints(p), module.schedule_times(p)],
                                       axis=1), t_end)
-    trajectory = integrate(system.rhs, y0[None], grid, stops, options, events=events)
+    try:
+        trajectory = integrate(system.rhs, y0[None], grid, stops, options, events=events,
+                               watch=watch(module))
+    except SimulationError as err:
+        if not grid_only and hasattr(err, "trajectory"):  # keep the rows reached
+            reached = int(err.filled[0])
+            partial = err.trajectory
+            rows = _merged_rows(system, grid[:reached], partial.y[0][:reached],
+                                partial.modes[:reached], start + partial.event_rows)
+            err.results = _assemble(module, p, grid, [rows], partial, "python", False,
+                                    options)
+            err.results.events = list(events.log)
+        raise
     if grid_only:
         return (_member_rows(system, 0, grid, trajectory.y[0], trajectory.modes), trajectory,
                 list(events.log))
-    # a grid row at an event time is replaced by the event's two rows (before, after)
-    event_rows = start + trajectory.event_rows
+    rows = _merged_rows(system, grid, trajectory.y[0], trajectory.modes,
+                        start + trajectory.event_rows)
+    return rows, trajectory, list(events.log)
+
+
+def _merged_rows(system: PythonSystem, grid: np.ndarray, y: np.ndarray, modes: np.ndarray,
+                 event_rows: list) -> dict:
+    """One member's rows: the grid's and two at every event (before, after), in order of
+    time; a grid row at an event time gives way to the event's two rows."""
     event_times = [row[0] for row in event_rows]
     keep = [k for k, t in enumerate(grid)
             if not any(abs(t - te) <= 1e-12 * max(1.0, abs(te)) for te in event_times)]
     times = [grid[k] for k in keep]
-    states = [trajectory.y[0][k] for k in keep]
-    modes = [trajectory.modes[k] for k in keep]
+    states = [y[k] for k in keep]
+    mode_rows = [modes[k] for k in keep]
     order = [2] * len(keep)
     for t, y_before, m_before, y_after, m_after in event_rows:
         times += [t, t]
         states += [y_before, y_after]
-        modes += [m_before, m_after]
+        mode_rows += [m_before, m_after]
         order += [0, 1]
+    if not times:
+        empty = np.zeros((0, system.size))
+        return _member_rows(system, 0, np.zeros(0), empty, np.zeros((0, len(system.modes))))
     rank = np.lexsort((np.array(order), np.array(times)))
-    rows = _member_rows(system, 0, np.array(times)[rank], np.array(states)[rank],
-                        np.array(modes)[rank])
-    return rows, trajectory, list(events.log)
+    return _member_rows(system, 0, np.array(times)[rank], np.array(states)[rank],
+                        np.array(mode_rows)[rank])
+
+
+def state_labels(module: ModuleType) -> tuple[str, ...]:
+    """The names of the integrator's state components in messages: NODE.phi, NODE.w,
+    energy.input, energy.dissipated, energy.dissipated.ELEMENT (as the C runtime's
+    ptmc_component_label)."""
+    coords = module.COORDINATES
+    return (tuple(f"{c}.phi" for c in coords) + tuple(f"{c}.w" for c in coords)
+            + ("energy.input", "energy.dissipated")
+            + tuple(f"energy.dissipated.{name}" for name, _, _ in module.HYBRIDS))
+
+
+def watch(module: ModuleType) -> Watch:
+    """Angles and speeds bounded by DIVERGENCE_BOUND; energies only checked for finiteness."""
+    labels = state_labels(module)
+    bound = np.full(len(labels), np.inf)
+    bound[:2 * module.N] = DIVERGENCE_BOUND
+    return Watch(labels, bound)
 
 
 def _member_rows(system: PythonSystem, b: int, times: np.ndarray, y: np.ndarray,
@@ -123,7 +183,7 @@ def _member_rows(system: PythonSystem, b: int, times: np.ndarray, y: np.ndarray,
                   for key in dict.fromkeys(keys)]
     saved = system.modes.copy()
     member = np.array([b])  # broadcasts over the rows
-    for group_modes, idx in groups:
+    for group_modes, idx in groups if R else ():
         system.set_modes(group_modes)
         q, w = y[idx, :n], y[idx, n:2 * n]
         p = np.broadcast_to(system.p[b], (len(idx), system.p.shape[1]))
@@ -193,7 +253,11 @@ def _assemble(module: ModuleType, p: np.ndarray, grid: np.ndarray, rows: list[di
     pick = (lambda a: np.asarray(a)) if batch else (lambda a: int(np.asarray(a)[0]))
     meta = {"steps": pick(trajectory.steps), "rejected": pick(trajectory.rejected),
             "evaluations": pick(trajectory.evaluations),
-            "method": options.method, "rtol": options.rtol, "atol": options.atol}
+            "method": options.method}
+    if options.method == "rk4":  # the step taken (shortened only to end at stops, events)
+        meta["dt"] = options.dt
+    else:
+        meta.update(rtol=options.rtol, atol=options.atol)
     return Results(mod.MODEL, backend, time, columns, units, energies, params,
                    tuple(mod.COORDINATES), elements, probes, batch, meta)
 

@@ -24,11 +24,8 @@ from types import ModuleType
 import numpy as np
 
 from .constraints import eliminate
+from .errors import SimulationError
 from .modes import ENGAGED, locks_row
-
-
-class SimulationError(RuntimeError):
-    """A simulation could not be set up or run (message names the node or element)."""
 
 
 def shared(a: np.ndarray) -> np.ndarray:

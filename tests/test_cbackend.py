@@ -967,10 +967,13 @@ def test_errors_match_the_python_backend(write_model):
     assert "(coordinates engine, gearbox, wheel): a massless node" in message
 
     first = load(str(STDLIB / "modelica_first.ptm"))
-    for backend in ("python", "c"):  # where it underflows depends on rounding noise
-        with pytest.raises(IntegrationError, match=r"^step size underflow at t = \d"):
-            first.simulate(0.1, backend=backend, rtol=1e-40, atol=1e-40)
-    with pytest.raises(SimulationError, match="dt_out must be positive"):
+    compiled, p = first.compiled, np.array([first.compiled.module.DEFAULTS], dtype=float)
+    # (the API refuses such tolerances up front; the runtimes must still fail clearly)
+    for run in (simulate_python, compiled.c_library.simulate):
+        # where it underflows depends on rounding noise
+        with pytest.raises(IntegrationError, match=r"^the step size fell to \S+ s at t = \d"):
+            run(compiled.module, p, 0.1, dt_out=None, options=Options(rtol=1e-40, atol=1e-40))
+    with pytest.raises(UsageError, match="dt_out must be a positive, finite interval"):
         first.simulate(0.1, backend="c", dt_out=-1.0)
 
 
@@ -996,7 +999,13 @@ def test_too_many_steps_is_an_integration_error():
         with pytest.raises(IntegrationError) as info:
             run(compiled.module, p, 1.0, dt_out=None, options=options)
         messages.append(str(info.value))
-    assert messages == ["more than 20 steps"] * 2
+        # when, where, and the rows computed until then
+        assert info.value.time == pytest.approx(0.066, abs=1e-3)
+        assert info.value.component == "inertia3.w" and info.value.reason == "too many steps"
+        assert len(info.value.results.time) == 34
+    assert messages[0] == messages[1]
+    assert re.fullmatch(r"more than 20 steps: stopped at t = 0\.066\d* s of 1 s with steps "
+                        r"of 0\.0054 s \(limited by inertia3\.w\)", messages[0])
 
 
 def test_missing_compiler_is_a_clear_usage_error(monkeypatch, tmp_path):

@@ -8,6 +8,7 @@ failures that said neither when nor where.
 
 from __future__ import annotations
 
+import re
 import shutil
 
 import numpy as np
@@ -130,3 +131,108 @@ def test_negative_value_from_an_override_is_a_located_error(write_model):
         ptmc.load(str(path), {"k": "-5 N*m/rad"})
     result = run_ptmc("modes", path, "-p", "k=-5")
     assert result.returncode == 1 and "model.ptm:5:16: error: shaft 's'" in result.stderr
+
+
+# --- divergence, non-finite equations, options ---------------------------------------------
+
+FEEDBACK = """\
+inertia a J = 1 kg*m^2
+inertia b J = 1 kg*m^2
+shaft s a -- b k = 100 N*m/rad, c = 1 N*m*s/rad
+torque push at a = 5 N*m*s/rad * a.w
+initial a w = 1 rad/s
+"""
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_diverging_solution_is_an_error_that_keeps_its_rows(write_model, backend):
+    """A torque that feeds the speed back grows without bound: once the run wrote values
+    near 1e68 with exit status 0."""
+    model = ptmc.load(str(write_model(FEEDBACK)))
+    with pytest.raises(ptmc.IntegrationError) as info:
+        model.simulate(60.0, backend=backend, dt_out=0.5)
+    err = info.value
+    assert err.reason == "diverged" and err.component in ("a.phi", "b.phi", "a.w", "b.w")
+    assert 5 < err.time < 60 and f"at t = {err.time:.9g} s" in str(err)
+    assert "likely cause: an unstable element" in str(err)
+    rows = err.results
+    assert rows is not None and 0 < len(rows.time) < 121 and rows.time[-1] <= err.time
+    assert np.all(np.isfinite(rows["a.w"])) and np.max(np.abs(rows["a.w"])) > 1e3
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_non_finite_equations_fail_at_once_and_say_where(write_model, backend):
+    """A NaN source once made the adaptive integrator reject steps until 'more than
+    10000000 steps'; now the first evaluation names the coordinate."""
+    model = ptmc.load(str(write_model("inertia a J = 1 kg*m^2\ninertia b J = 1 kg*m^2\n"
+                                      "spring s a -- b k = 1 N*m/rad\n"
+                                      "torque d at b = 1 N*m * sqrt(-1 - t * 1 Hz)\n")))
+    with pytest.raises(ptmc.IntegrationError) as info:
+        model.simulate(1.0, backend=backend)
+    assert info.value.reason == "equations not finite" and info.value.time == 0.0
+    assert str(info.value).startswith("the equations are not finite at t = 0 s: the rate of "
+                                      "b.w is nan; likely cause: an expression")
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_rk4_takes_exactly_the_step_it_is_given(write_model, backend):
+    """--dt 0.01 was silently capped at the output interval: it is honoured now, rows
+    between steps come from the step's interpolant, and the step is in the metadata."""
+    model = ptmc.load(str(write_model(FEEDBACK.replace("5 N*m*s/rad", "-5 N*m*s/rad"))))
+    fine = model.simulate(1.0, backend=backend, method="rk4", dt=0.01, dt_out=0.001)
+    coarse = model.simulate(1.0, backend=backend, method="rk4", dt=0.01, dt_out=0.01)
+    assert fine.metadata["steps"] == coarse.metadata["steps"] == 100
+    assert fine.metadata["dt"] == 0.01 and "rtol" not in fine.metadata
+    np.testing.assert_allclose(fine["a.w"][::10], coarse["a.w"], rtol=1e-12, atol=1e-15)
+    # in between: the cubic Hermite interpolant, within RK4's own error of a tight run
+    tight = model.simulate(1.0, backend=backend, dt_out=0.001, rtol=1e-12, atol=1e-14)
+    assert np.max(np.abs(fine["a.w"] - tight["a.w"])) < 1e-5
+
+
+def test_rk4_beyond_its_stability_limit_says_so(write_model):
+    model = ptmc.load(str(write_model(FEEDBACK.replace("torque push at a = 5 N*m*s/rad * a.w\n",
+                                                       "").replace("100 N*m/rad", "1e6 N*m/rad"))))
+    with pytest.raises(ptmc.IntegrationError) as info:
+        model.simulate(1.0, backend="python", method="rk4", dt=0.01, dt_out=0.05)
+    message = str(info.value)
+    assert info.value.reason == "diverged"
+    assert re.search(r"likely cause: a step too large for RK4: the fastest mode of state "
+                     r"'default' is at 225\.079 Hz, for which RK4 needs dt < 0\.002 s "
+                     r"\(dt is 0\.01 s\)", message), message
+
+
+@pytest.mark.parametrize(("options", "message"), [
+    (["--rtol", "0"], "--rtol must be at least 1e-14 and below 1"),
+    (["--rtol", "-1"], "--rtol must be at least 1e-14"),
+    (["--rtol", "10"], "(a relative tolerance), not 10"),
+    (["--rtol", "nan"], "not nan"),
+    (["--atol", "0"], "--atol must be a positive, finite tolerance, not 0"),
+    (["--atol=-1e-9"], "--atol must be a positive"),
+    (["--t-end", "inf"], "--t-end must be a positive, finite time [s], not inf"),
+    (["--t-end", "-1"], "--t-end must be a positive"),
+    (["--dt-out", "nan"], "--dt-out must be a positive, finite interval [s], not nan"),
+    (["--method", "rk4"], "the rk4 method takes a fixed step: give --dt"),
+    (["--method", "rk4", "--dt", "nan"], "--dt must be a positive, finite step [s], not nan"),
+    (["--method", "rk4", "--dt", "5"], "--dt (5 s) is longer than the whole run (--t-end 1 s)"),
+    (["--dt", "0.01"], "--dt is the fixed step of the rk4 method"),
+    (["-p", "k=1", "-p", "k=2"], "-p k is given twice (k=1 and k=2)"),
+])
+def test_options_that_cannot_be_honoured_are_usage_errors(write_model, options, message):
+    path = write_model("param k = 1 N*m/rad\n" + FEEDBACK)
+    result = run_ptmc("simulate", path, "--t-end", "1", *options)
+    assert result.returncode == 2 and "Traceback" not in result.stderr
+    assert result.stderr.startswith("ptmc: error: ") and message in result.stderr, result.stderr
+
+
+def test_the_cli_writes_the_rows_computed_before_a_failure(write_model, tmp_path):
+    path = write_model(FEEDBACK)
+    out = tmp_path / "out.csv"
+    result = run_ptmc("simulate", path, "--t-end", "60", "--dt-out", "0.5", "-o", out,
+                      "--backend", "python")
+    assert result.returncode == 1
+    lines = result.stderr.splitlines()
+    assert lines[0].startswith("ptmc: error: simulation failed: the solution diverges: ")
+    rows = out.read_text().splitlines()
+    assert rows[0].startswith("time,a.phi,a.w") and len(rows) > 10
+    assert lines[-1] == (f"ptmc: note: the {len(rows) - 1} rows computed up to t = "
+                         f"{float(rows[-1].split(',')[0]):.9g} s were written to {out}")

@@ -440,6 +440,8 @@ static int ptmc_setup(ptmc_model_system *s, const double *p, int state, int memb
         s->p[k] = p[k];
     s->state = state;
     s->member = member;
+    s->failure.time = NAN;
+    s->failure.component = s->failure.element = s->failure.schedule = -1;
     s->G_all = ptmc_doubles((size_t)PTMC_NR * PTMC_N);
     if (s->G_all == NULL)
         return ptmc_fail(message, size, PTMC_ERROR_MEMORY, "out of memory");

@@ -162,7 +162,8 @@ static int ptmc_log_event(ptmc_hybrid *h, double t, int k, int from, int to, cha
 }
 
 /* Record a mode change of element k at t; too many within the window is a Zeno error. */
-static int ptmc_count(ptmc_hybrid *h, int k, double t, char *message, size_t size)
+static int ptmc_count(ptmc_model_system *s, ptmc_hybrid *h, int k, double t, char *message,
+                      size_t size)
 {
     const int capacity = PTMC_ZENO_EVENTS + 1;
     double *recent = h->recent[k];
@@ -174,10 +175,13 @@ static int ptmc_count(ptmc_hybrid *h, int k, double t, char *message, size_t siz
         h->recent_first[k] = (h->recent_first[k] + 1) % capacity;
         h->recent_count[k] -= 1;
     }
-    if (h->recent_count[k] > PTMC_ZENO_EVENTS)
+    if (h->recent_count[k] > PTMC_ZENO_EVENTS) {
+        s->failure.time = t;
+        s->failure.element = k;
         return ptmc_fail(message, size, PTMC_ERROR_ZENO, "element '%s' chatters: %d mode "
                          "changes within %g s up to t = %.9g s (Zeno behaviour)",
                          model_hybrid_names[k], h->recent_count[k], PTMC_ZENO_WINDOW, t);
+    }
     return PTMC_OK;
 }
 
@@ -224,7 +228,7 @@ static int ptmc_apply(ptmc_model_system *s, ptmc_hybrid *h, double t, double *y,
         if (strcmp(ptmc_mode_name(logic, from), ptmc_mode_name(logic, to)) != 0
             && (status = ptmc_log_event(h, t, k, from, to, message, size)) != PTMC_OK)
             return status;
-        if ((status = ptmc_count(h, k, t, message, size)) != PTMC_OK)
+        if ((status = ptmc_count(s, h, k, t, message, size)) != PTMC_OK)
             return status;
     }
     return PTMC_OK;
@@ -369,6 +373,8 @@ static int ptmc_settle(ptmc_model_system *s, ptmc_hybrid *h, double t, double *y
         if (!changed)
             return PTMC_OK;
     }
+    s->failure.time = t;
+    s->failure.element = ptmc_busiest(h);
     return ptmc_fail(message, size, PTMC_ERROR_ZENO, "element '%s' keeps switching modes at "
                      "t = %.9g s (more than %d changes at one instant)",
                      model_hybrid_names[ptmc_busiest(h)], t, PTMC_MAX_ITERATIONS);

@@ -47,6 +47,8 @@ typedef struct {
     double row_state[PTMC_NY];
     double g_prev[PTMC_NG], g_new[PTMC_NG], g_trial[PTMC_NG];   /* event functions */
     double row_before[PTMC_NC], row_after[PTMC_NC];             /* an event's rows */
+    int limiting;        /* the component with the largest error in the last attempt */
+    int nonfinite_step;  /* the last attempt's stages were not finite */
 } ptmc_work;
 
 /* The output of one run: rows on the grid, event rows, step statistics. */
@@ -186,6 +188,19 @@ static double ptmc_dopri_step(ptmc_model_system *s, ptmc_work *w, double t, doub
     for (i = 0; i < PTMC_NY; ++i) {
         err[i] = h * err[i];
         w->scale[i] = o->atol + o->rtol * ptmc_maximum(fabs(w->y[i]), fabs(w->y_new[i]));
+    }
+    w->limiting = 0;
+    {   /* the component that limits the step (the first non-finite one, if any) */
+        double top = -1.0;
+        for (i = 0; i < PTMC_NY; ++i) {
+            double ratio = fabs(err[i] / w->scale[i]);
+            if (!(ratio <= HUGE_VAL))
+                ratio = HUGE_VAL;
+            if (ratio > top) {
+                top = ratio;
+                w->limiting = i;
+            }
+        }
     }
     ptmc_weighted_sum(ptmc_dp_d, 7, (const double (*)[PTMC_NY])w->k, w->dense[4]);
     for (i = 0; i < PTMC_NY; ++i) {
@@ -408,6 +423,68 @@ static int ptmc_any_crossed(const ptmc_work *w)
     return 0;
 }
 
+/* ---- checks ------------------------------------------------------------------------ */
+
+/* A state that is not finite or has passed its bound (angles and speeds beyond
+ * PTMC_DIVERGENCE_BOUND): the error that says when and where (runtime/integrate.py,
+ * _Checks.state). */
+static int ptmc_check_state(ptmc_model_system *s, double t, const double *y, char *message,
+                            size_t size)
+{
+    char label[160];
+    int i;
+    for (i = 0; i < PTMC_NY; ++i) {
+        double bound = i < 2 * PTMC_N ? PTMC_DIVERGENCE_BOUND : HUGE_VAL;
+        if (y[i] - y[i] == 0.0 && fabs(y[i]) <= bound)
+            continue;
+        s->failure.time = t;
+        s->failure.component = i;
+        ptmc_component_label(i, label, sizeof label);
+        if (y[i] - y[i] == 0.0)   /* finite */
+            return ptmc_fail(message, size, PTMC_ERROR_DIVERGED, "the solution diverges: %s "
+                             "reached %.3g at t = %.9g s (beyond %g, which no powertrain "
+                             "reaches)", label, y[i], t, PTMC_DIVERGENCE_BOUND);
+        return ptmc_fail(message, size, PTMC_ERROR_NOT_FINITE, "the state became non-finite "
+                         "at t = %.9g s (%s is %s)", t, label, ptmc_nonfinite_name(y[i]));
+    }
+    return PTMC_OK;
+}
+
+/* Rates (dy/dt) that are not finite: the equations give NaN or inf there. */
+static int ptmc_check_rates(ptmc_model_system *s, double t, const double *f, char *message,
+                            size_t size)
+{
+    char label[160];
+    int i;
+    for (i = 0; i < PTMC_NY; ++i) {
+        if (f[i] - f[i] == 0.0)
+            continue;
+        s->failure.time = t;
+        s->failure.component = i;
+        ptmc_component_label(i, label, sizeof label);
+        return ptmc_fail(message, size, PTMC_ERROR_EQUATIONS, "the equations are not finite "
+                         "at t = %.9g s: the rate of %s is %s", t, label,
+                         ptmc_nonfinite_name(f[i]));
+    }
+    return PTMC_OK;
+}
+
+/* The step size fell below rounding: why, in words (runtime/integrate.py, underflow). */
+static int ptmc_underflow(ptmc_model_system *s, const ptmc_work *w, double t, double h,
+                          char *message, size_t size)
+{
+    char label[160];
+    s->failure.time = t;
+    s->failure.component = w->limiting;
+    ptmc_component_label(w->limiting, label, sizeof label);
+    if (w->nonfinite_step)
+        return ptmc_fail(message, size, PTMC_ERROR_EQUATIONS, "the equations are not finite "
+                         "near t = %.9g s (every step tried gave non-finite values, down to "
+                         "%.3g s)", t, h);
+    return ptmc_fail(message, size, PTMC_ERROR_STEP_UNDERFLOW, "the step size fell to %.3g s "
+                     "at t = %.9g s: the error of %s cannot be controlled there", h, t, label);
+}
+
 /* ---- the integration loop ------------------------------------------------------------- */
 
 /*
@@ -424,8 +501,12 @@ static int ptmc_integrate(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
     double scale_t = fabs(t_end) > 1.0 ? fabs(t_end) : 1.0;
     int stop_k = 0, done = 0, just_rejected = 0, rk4 = o->method == PTMC_RK4, status;
 
+    if ((status = ptmc_check_state(s, t, w->y, message, size)) != PTMC_OK)
+        return status;
     ptmc_model_rhs(s, t, w->y, w->f);
     out->evaluations += 1;
+    if ((status = ptmc_check_rates(s, t, w->f, message, size)) != PTMC_OK)
+        return status;
     ptmc_fill_at(s, out, t, w->y);
     if (rk4) {
         h = o->dt;
@@ -438,24 +519,24 @@ static int ptmc_integrate(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
     while (!done) {
         double t_stop = stops[stop_k], t_target = t_stop, t_limit = HUGE_VAL, h_i, t_new;
         int hits, accept = 1;
-        if (out->steps + out->rejected > o->max_steps)
-            return ptmc_fail(message, size, PTMC_ERROR_TOO_MANY_STEPS, "more than %ld steps",
-                             o->max_steps);
-        if (rk4 && out->next < out->n_grid && out->grid[out->next] > t
-            && out->grid[out->next] < t_target
-            && !(fabs(t_stop - out->grid[out->next])
-                 <= 1e-12 * (fabs(t_stop) > 1.0 ? fabs(t_stop) : 1.0)))
-            t_target = out->grid[out->next];   /* rk4 lands on the output times too (one
-                                                * within rounding of the stop is filled
-                                                * at the stop) */
+        if (out->steps + out->rejected > o->max_steps) {
+            char label[160];
+            s->failure.time = t;
+            s->failure.component = w->limiting;
+            ptmc_component_label(w->limiting, label, sizeof label);
+            return ptmc_fail(message, size, PTMC_ERROR_TOO_MANY_STEPS, "more than %ld steps: "
+                             "stopped at t = %.9g s of %g s with steps of %.3g s (limited by "
+                             "%s)", o->max_steps, t, t_end, h, label);
+        }
+        /* rk4: steps of exactly dt, dopri5: its controlled steps; both shortened only to
+         * end at the next stop */
         h_i = ptmc_minimum(h, t_target - t);
         /* a step that would leave a sliver before the target goes all the way to it */
         hits = (t_target - t) - h_i <= 1e-8 * h_i;
         if (hits)
             h_i = t_target - t;
-        if (h_i <= 1e-14 * scale_t)
-            return ptmc_fail(message, size, PTMC_ERROR_STEP_UNDERFLOW,
-                             "step size underflow at t = %.17g", t);
+        if (!(h_i > 1e-14 * scale_t))
+            return ptmc_underflow(s, w, t, h_i, message, size);
         if (hits && t_target == t_stop)
             t_limit = nextafter(t_stop, -HUGE_VAL);   /* see the equations before the stop */
         if (rk4) {
@@ -463,10 +544,15 @@ static int ptmc_integrate(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
             out->evaluations += 4;
         } else {
             double err = ptmc_dopri_step(s, w, t, h_i, t_limit, o), fac;
+            int finite = err - err == 0.0;
             out->evaluations += 6;
-            accept = err <= 1.0;
+            w->nonfinite_step = !finite;
+            /* a step whose stages are not finite is rejected and shortened the most */
+            accept = finite && err <= 1.0;
             fac = PTMC_SAFETY * pow(err > 0 ? err : 1e-10, -0.2);
             fac = ptmc_minimum(ptmc_maximum(fac, PTMC_FAC_MIN), PTMC_FAC_MAX);
+            if (!finite)
+                fac = PTMC_FAC_MIN;
             if (accept && just_rejected)
                 fac = ptmc_minimum(fac, 1.0);   /* no growth right after a rejection */
             h = h_i * fac;
@@ -477,6 +563,9 @@ static int ptmc_integrate(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
             continue;
         }
         t_new = hits ? t_target : t + h_i;
+        if ((status = ptmc_check_state(s, t_new, w->y_new, message, size)) != PTMC_OK
+            || (status = ptmc_check_rates(s, t_new, w->k[6], message, size)) != PTMC_OK)
+            return status;
         if (hy != NULL) {   /* like the stages, a step ending at a stop sees the equations
                              * just before it */
             double t_checked = t_limit < t_new ? t_limit : t_new;
@@ -490,8 +579,7 @@ static int ptmc_integrate(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
             }
             memcpy(w->g_prev, w->g_new, sizeof w->g_prev);
         }
-        if (!rk4)
-            ptmc_fill_between(s, w, out, 0, t, h_i, t_new);
+        ptmc_fill_between(s, w, out, rk4, t, h_i, t_new);
         t = t_new;
         memcpy(w->y, w->y_new, sizeof w->y);
         memcpy(w->f, w->k[6], sizeof w->f);
@@ -506,6 +594,8 @@ static int ptmc_integrate(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
                     return status;
                 ptmc_model_rhs(s, t, w->y, w->f);
                 out->evaluations += 1;
+                if ((status = ptmc_check_rates(s, t, w->f, message, size)) != PTMC_OK)
+                    return status;
                 stop_k += 1;
             }
         }

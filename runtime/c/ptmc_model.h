@@ -44,6 +44,11 @@ extern "C" {
 #define PTMC_ERROR_STEP_UNDERFLOW 6   /* the step size became too small */
 #define PTMC_ERROR_TOO_MANY_STEPS 7   /* more steps than max_steps */
 #define PTMC_ERROR_ZENO 8             /* a hybrid element chatters (Zeno behaviour) */
+#define PTMC_ERROR_DIVERGED 9         /* an angle or speed passed 1e20: the solution diverges */
+#define PTMC_ERROR_NOT_FINITE 10      /* the state became NaN or infinite */
+#define PTMC_ERROR_EQUATIONS 11       /* the equations gave a non-finite rate */
+#define PTMC_ERROR_TIE_UP 12          /* conflicting rigid constraints hold nodes still */
+#define PTMC_ERROR_CAPACITY 13        /* a friction capacity became negative */
 
 /* Integration methods. */
 #define PTMC_DOPRI5 0                 /* adaptive Dormand-Prince 5(4), dense output */
@@ -75,6 +80,12 @@ typedef struct ptmc_model_result {
     long grid_rows;                    /* the rows on the output grid alone (at an event */
     double *grid_data;                 /* time: after it), grid_rows x columns; the same
                                         * array as data when there are no events */
+    /* when status != PTMC_OK: data holds the rows computed before the failure, and where
+     * and when it failed (-1 or NAN where it does not apply) */
+    double fail_time;                  /* [s] */
+    int fail_component;                /* state component: q (n), w (n), energies */
+    int fail_element;                  /* index into ptmc_model_info()->hybrids */
+    int fail_schedule;                 /* index of the scheduled action that caused it */
 } ptmc_model_result;
 
 /* Static description of the model: names, units, defaults. */

@@ -30,6 +30,9 @@
 #define PTMC_PIVOT_TOLERANCE 1e-12  /* relative to the row's largest coefficient */
 #define PTMC_DEFAULT_MAX_STEPS 10000000L
 #define PTMC_CACHE_SIZE 16          /* reduced configurations kept per system */
+/* |angle| [rad] or |speed| [rad/s] beyond which a solution has diverged (no powertrain gets
+ * there; runtime/integrate.py, DIVERGENCE_BOUND) */
+#define PTMC_DIVERGENCE_BOUND 1e20
 
 /* Mode codes (runtime/modes.py) and the mode logics of hybrid elements. */
 #define PTMC_FREE 0       /* friction: capacity <= 0; one-way: overrunning; dog: off; lash: gap */
@@ -53,6 +56,28 @@ static int ptmc_fail(char *message, size_t size, int status, const char *format,
         va_end(args);
     }
     return status;
+}
+
+/* The name of state component i in messages: NODE.phi, NODE.w, energy.input,
+ * energy.dissipated, energy.dissipated.ELEMENT (runtime/system.py, state_labels). */
+static void ptmc_component_label(int i, char *label, size_t size)
+{
+    if (i < PTMC_N)
+        snprintf(label, size, "%s.phi", model_coordinates[i]);
+    else if (i < 2 * PTMC_N)
+        snprintf(label, size, "%s.w", model_coordinates[i - PTMC_N]);
+    else if (i == 2 * PTMC_N)
+        snprintf(label, size, "energy.input");
+    else if (i == 2 * PTMC_N + 1)
+        snprintf(label, size, "energy.dissipated");
+    else
+        snprintf(label, size, "energy.dissipated.%s", model_hybrid_names[i - 2 * PTMC_N - 2]);
+}
+
+/* "nan", "inf" or "-inf", as Python prints them. */
+static const char *ptmc_nonfinite_name(double x)
+{
+    return x != x ? "nan" : (x > 0 ? "inf" : "-inf");
 }
 
 /* Append text to message (bounded; the message stays terminated). */
@@ -90,8 +115,17 @@ typedef struct {
     double *lam;                       /* m x n: pinv(G') */
 } ptmc_config;
 
+/* Where and when a run failed (the result's fail_* fields; -1 or NAN where unknown). */
+typedef struct {
+    double time;       /* [s] */
+    int component;     /* state component (ptmc_component_label) */
+    int element;       /* hybrid element */
+    int schedule;      /* scheduled action */
+} ptmc_failure;
+
 struct ptmc_model_system {
     double p[PTMC_DIM(PTMC_NP)];
+    ptmc_failure failure;              /* set where a run fails */
     int state;                         /* the gear state it started in (messages) */
     int member;                        /* the parameter set that messages name */
     double mode[PTMC_DIM(PTMC_NH)];    /* modes of the hybrid elements (codes) */

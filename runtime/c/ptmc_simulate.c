@@ -182,7 +182,7 @@ static int ptmc_run(const double *p, double t_end, double dt_out, const ptmc_set
     ptmc_hybrid *hy = NULL;
     ptmc_output out;
     double *grid = NULL, stops[PTMC_NB + PTMC_NSCH + 1];
-    int status, n_stops;
+    int status, n_stops, merged;
     long k;
     size_t size = sizeof r->message;
 
@@ -225,8 +225,11 @@ static int ptmc_run(const double *p, double t_end, double dt_out, const ptmc_set
     r->rejected = out.rejected;
     r->evaluations = out.evaluations;
     r->columns = PTMC_NC;
+    if (status != PTMC_OK)
+        out.n_grid = out.next;   /* a failed run keeps the rows it reached */
+    merged = ptmc_merge_rows(&out, r);
     if (status == PTMC_OK)
-        status = ptmc_merge_rows(&out, r);
+        status = merged;
     r->grid_rows = out.n_grid;   /* the grid rows and the event log move to the result */
     r->grid_data = out.data;
     out.data = NULL;
@@ -236,6 +239,12 @@ static int ptmc_run(const double *p, double t_end, double dt_out, const ptmc_set
         hy->log = NULL;
     }
 done:
+    if (s != NULL) {
+        r->fail_time = s->failure.time;
+        r->fail_component = s->failure.component;
+        r->fail_element = s->failure.element;
+        r->fail_schedule = s->failure.schedule;
+    }
     free(grid);
     free(out.data);
     free(out.event_rows);
@@ -256,6 +265,8 @@ int ptmc_model_simulate(const double *p, double t_end, double dt_out, int method
     *result = r;
     if (r == NULL)
         return PTMC_ERROR_MEMORY;
+    r->fail_time = NAN;
+    r->fail_component = r->fail_element = r->fail_schedule = -1;
     o.method = method;
     o.rtol = rtol;
     o.atol = atol;
