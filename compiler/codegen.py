@@ -105,6 +105,10 @@ def functions(eqs: Equations) -> tuple[Function, ...]:
         Function("schedule_times", ("p",), (len(eqs.schedules),),
                  tuple(((k,), s.time) for k, s in enumerate(eqs.schedules)),
                  "times of the scheduled actions [s]"),
+        Function("bounded_values", ("p",), (len(eqs.bounds),),
+                 tuple(((k,), b.expr) for k, b in enumerate(eqs.bounds)),
+                 "values that must stay in range (BOUNDS), for parameter sets given at run "
+                 "time"),
     )
 
 

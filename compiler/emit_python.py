@@ -154,6 +154,7 @@ def _metadata(eqs: Equations) -> str:
         f"SYNC = {tuple(h.sync for h in eqs.hybrids)!r}",
         f"SCHEDULE = {tuple((s.action, s.target) for s in eqs.schedules)!r}",
         f"N_HYBRID = {len(eqs.hybrids)}",
+        f"BOUNDS = {tuple((b.what, b.bound, b.unit) for b in eqs.bounds)!r}",
         f"_TABLES = ({tables}{',' if len(eqs.tables) == 1 else ''})",
     ]
     return "\n".join(lines) + "\n"

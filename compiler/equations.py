@@ -18,7 +18,8 @@ from dataclasses import dataclass
 import sympy as sp
 
 from .assembly import Assembly
-from .functions import Table, angle_of, speed_of, torque_of
+from .elements import NODE_ATTRIBUTES, element_kind
+from .functions import Interp1, Interp2, Table, angle_of, speed_of, torque_of
 from .ir import Parameter, System, evaluate
 
 
@@ -68,6 +69,19 @@ class Output:
 
 
 @dataclass(frozen=True)
+class Bound:
+    """A value that must stay in range (an inertia, stiffness, radius): what it is in words
+    (``the torsional stiffness 'k' of shaft 's'``), its expression in the parameters, its
+    bound (``non-negative`` or ``positive``) and SI unit. Checked for parameter sets given
+    at run time (elaboration checks the model's own values)."""
+
+    what: str
+    expr: sp.Expr
+    bound: str
+    unit: str
+
+
+@dataclass(frozen=True)
 class Equations:
     model: str
     description: str | None
@@ -88,6 +102,7 @@ class Equations:
     breakpoints: tuple[sp.Expr, ...]
     hybrids: tuple[HybridSpec, ...] = ()
     schedules: tuple[ScheduleSpec, ...] = ()
+    bounds: tuple[Bound, ...] = ()
 
     @property
     def n(self) -> int:
@@ -134,6 +149,7 @@ def build_equations(system: System, assembly: Assembly) -> Equations:
                      state_index[s.target] if s.action == "state" else hybrid_index[s.target])
         for s in system.schedules)
 
+    bounds = tuple(_bounds(system))
     given = {ic.node: ic for ic in system.initial}
     initial_phi = tuple(given[c].phi if c in given else None for c in coords)
     initial_w = tuple(given[c].w if c in given else None for c in coords)
@@ -142,4 +158,20 @@ def build_equations(system: System, assembly: Assembly) -> Equations:
         tuple(sorted(assembly.M.items())), tuple(forces), rows,
         tuple(index[c] for c in assembly.elimination_order), states, tuple(outputs),
         assembly.power_in, assembly.dissipation, assembly.potential, initial_phi, initial_w,
-        system.breakpoints, hybrids, schedules)
+        system.breakpoints, hybrids, schedules, bounds)
+
+
+def _bounds(system: System):
+    """Every attribute with a bound whose value depends on parameters (and nothing else)."""
+    parameters = {p.symbol for p in system.parameters}
+    owners = [(f"inertia '{n.name}'", NODE_ATTRIBUTES, {"J": n.inertia, "c": n.damping})
+              for n in system.nodes]
+    owners += [(f"{e.kind} '{e.name}'", element_kind(e.kind).attributes, e.attrs)
+               for e in system.elements]
+    for owner, specs, values in owners:
+        for spec in specs:
+            expr = values.get(spec.name)
+            if (spec.bound is None or not isinstance(expr, sp.Basic) or not expr.free_symbols
+                    or not expr.free_symbols <= parameters or expr.has(Interp1, Interp2)):
+                continue
+            yield Bound(f"{spec.described} of {owner}", expr, spec.bound, spec.dim.si_unit())

@@ -14,8 +14,7 @@ from pathlib import Path
 
 import sympy as sp
 
-from ..compiler.elements import AttributeSpec, element_kind, element_kinds
-from ..compiler.elements.base import NONNEGATIVE
+from ..compiler.elements import NODE_ATTRIBUTES, AttributeSpec, element_kind, element_kinds
 from ..compiler.functions import Interp1, Table
 from ..compiler.ir import (
     GROUND,
@@ -44,7 +43,7 @@ from .includes import Program
 from .parser import parse_expression
 from .syntax_errors import KEYWORDS
 from .tables import build_table
-from .units import ANGLE, ANGULAR_SPEED, INERTIA, TIME, TORSIONAL_DAMPING, Dim, format_si
+from .units import ANGLE, ANGULAR_SPEED, TIME, Dim, format_si
 
 RESERVED = (
     {GROUND, "t", "lock", "open"} | set(CONSTANTS) | set(FUNCTIONS) | set(KEYWORDS)
@@ -57,13 +56,6 @@ INITIAL_ATTRIBUTES = (
     AttributeSpec("w", ANGULAR_SPEED, "speed", "initial speed [rad/s]", default=sp.Integer(0)),
 )
 
-NODE_ATTRIBUTES = (
-    AttributeSpec("J", INERTIA, "inertia", "moment of inertia [kg*m^2]", default=sp.Integer(0),
-                  bound=NONNEGATIVE),
-    AttributeSpec("c", TORSIONAL_DAMPING, "torsional damping",
-                  "viscous loss to ground [N*m*s/rad]", default=sp.Integer(0),
-                  bound=NONNEGATIVE),
-)
 
 Override = float | int | str
 

@@ -78,7 +78,24 @@ def parameter_matrix(compiled: Compiled, params: Mapping | None) -> tuple[np.nda
         k = names.index(name)
         p[:, k] = column
         fixed[k] = True
-    return module.derive(p, fixed), batch
+    p = module.derive(p, fixed)
+    if params:
+        _check_bounds(module, p, batch)
+    return p, batch
+
+
+def _check_bounds(module, p: np.ndarray, batch: bool) -> None:
+    """Parameter sets given at run time bypass elaboration's checks: an inertia, stiffness
+    or damping that they make negative (a radius not positive) is a usage error."""
+    values = module.bounded_values(p)
+    for k, (what, bound, unit) in enumerate(module.BOUNDS):
+        column = values[:, k]
+        wrong = np.flatnonzero(column <= 0 if bound == "positive" else column < 0)
+        if wrong.size:
+            b = int(wrong[0])
+            member = f"parameter set {b}: " if batch else ""
+            rule = "must be positive" if bound == "positive" else "must not be negative"
+            raise UsageError(f"{member}{what} {rule} (it is {column[b]:g} {unit})")
 
 
 def check_options(t_end: float, dt_out: float | None, method: str, rtol: float, atol: float,

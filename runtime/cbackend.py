@@ -43,7 +43,7 @@ COMPILE_TIMEOUT = 600  # s
 
 # Status codes of runtime/c/ptmc_model.h.
 (OK, ARGUMENT, MEMORY, DEGENERATE, SINGULAR_MASS, INCONSISTENT, STEP_UNDERFLOW, TOO_MANY, ZENO,
- DIVERGED, NOT_FINITE, EQUATIONS, TIE_UP, CAPACITY) = range(14)
+ DIVERGED, NOT_FINITE, EQUATIONS, TIE_UP) = range(13)
 _REASONS = {DIVERGED: "diverged", NOT_FINITE: "not finite", EQUATIONS: "equations not finite",
             STEP_UNDERFLOW: "step underflow", TOO_MANY: "too many steps"}
 METHODS = {"dopri5": 0, "rk4": 1}

@@ -236,3 +236,33 @@ def test_the_cli_writes_the_rows_computed_before_a_failure(write_model, tmp_path
     assert rows[0].startswith("time,a.phi,a.w") and len(rows) > 10
     assert lines[-1] == (f"ptmc: note: the {len(rows) - 1} rows computed up to t = "
                          f"{float(rows[-1].split(',')[0]):.9g} s were written to {out}")
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_parameter_sets_given_at_run_time_are_checked_too(write_model, backend):
+    path = write_model("param k = 100 N*m/rad\nparam J = 1 kg*m^2\n"
+                       "inertia a J = J\ninertia b J = 2 * J\nshaft s a -- b k = k\n")
+    model = ptmc.load(str(path))
+    with pytest.raises(ptmc.UsageError, match=r"^parameter set 1: the torsional stiffness 'k' "
+                                              r"of shaft 's' must not be negative \(it is -5 "
+                                              r"N\*m/rad\)$"):
+        model.simulate(0.1, backend=backend, params={"k": np.array([5.0, -5.0])})
+    with pytest.raises(ptmc.UsageError, match=r"^the inertia 'J' of inertia 'a' must not be "
+                                              r"negative \(it is -1 kg\*m\^2\)$"):
+        model.simulate(0.1, backend=backend, params={"J": -1.0})
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_time_varying_normal_force_below_zero_frees_the_element(write_model, backend):
+    """Constant negative capacities are errors; one that varies in time may pass through
+    zero, and then the element is free (as Modelica's clutches with fn <= 0): never a
+    torque that pushes the wrong way."""
+    model = ptmc.load(str(write_model(
+        "inertia a J = 1 kg*m^2\ninitial a w = 10 rad/s\n"
+        "brake b a -- ground mu = 0.3, cgeo = 0.1 m, fn = 100 N * cos(2*pi*1 Hz * t)\n")))
+    r = model.simulate(0.7, backend=backend, dt_out=0.01)
+    negative = (r.time > 0.26) & (r.time < 0.74)
+    assert np.all(r["b.tau"][negative] == 0.0)
+    assert [e[1:] for e in r.events] == [("b", "backward", "free")]
+    assert r.events[0][0] == pytest.approx(0.25, abs=1e-9)
+    assert r["a.w"][-1] == pytest.approx(r["a.w"][np.searchsorted(r.time, 0.3)], rel=1e-12)

@@ -19,6 +19,7 @@ from . import (  # noqa: F401  (registration)
     spring,
 )
 from .base import (
+    NODE_ATTRIBUTES,
     AttributeSpec,
     ConstraintRow,
     Contribution,
@@ -28,6 +29,7 @@ from .base import (
 )
 
 __all__ = [
+    "NODE_ATTRIBUTES",
     "AttributeSpec",
     "ConstraintRow",
     "Contribution",

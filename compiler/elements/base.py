@@ -17,7 +17,7 @@ from typing import ClassVar
 
 import sympy as sp
 
-from ...dsl.units import Dim
+from ...dsl.units import INERTIA, TORSIONAL_DAMPING, Dim
 from ..functions import angle_of, speed_of
 from ..ir import Element
 
@@ -175,6 +175,15 @@ class ElementKind(ABC):
     def attribute(cls, name: str) -> AttributeSpec | None:
         return next((a for a in cls.attributes if a.name == name), None)
 
+
+# The attributes of a node (``inertia NAME J = …, c = …``).
+NODE_ATTRIBUTES = (
+    AttributeSpec("J", INERTIA, "inertia", "moment of inertia [kg*m^2]", default=sp.Integer(0),
+                  bound=NONNEGATIVE),
+    AttributeSpec("c", TORSIONAL_DAMPING, "torsional damping",
+                  "viscous loss to ground [N*m*s/rad]", default=sp.Integer(0),
+                  bound=NONNEGATIVE),
+)
 
 _REGISTRY: dict[str, ElementKind] = {}
 

@@ -48,7 +48,6 @@ extern "C" {
 #define PTMC_ERROR_NOT_FINITE 10      /* the state became NaN or infinite */
 #define PTMC_ERROR_EQUATIONS 11       /* the equations gave a non-finite rate */
 #define PTMC_ERROR_TIE_UP 12          /* conflicting rigid constraints hold nodes still */
-#define PTMC_ERROR_CAPACITY 13        /* a friction capacity became negative */
 
 /* Integration methods. */
 #define PTMC_DOPRI5 0                 /* adaptive Dormand-Prince 5(4), dense output */
