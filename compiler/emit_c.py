@@ -317,6 +317,8 @@ def _metadata(eqs: Equations) -> str:
         "/* per constraint row: 0 rigid, 1 lockable, 2 prescribed; whether r is an angle */",
         _array("int ", "model_row_kinds", [str(ROW_KINDS[r.kind]) for r in eqs.rows]),
         _array("int ", "model_row_has_angle", [str(int(r.angle is not None)) for r in eqs.rows]),
+        "/* the element of each constraint row (messages) */",
+        _array("char *const ", "model_row_elements", [c_string(r.element) for r in eqs.rows]),
         "/* positions (row, column) of the entries of M, by rows */",
         _array("int ", "model_mass_rows", [str(i) for (i, _), _ in eqs.mass]),
         _array("int ", "model_mass_columns", [str(j) for (_, j), _ in eqs.mass]),

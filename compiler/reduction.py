@@ -56,7 +56,12 @@ def reduce_state(system: System, assembly: Assembly, state: GearState) -> Reduce
     """Eliminate the constraints active in ``state`` and reduce M, C, K."""
     rows = [r for r in assembly.constraints if not r.lockable or r.element in state.locked]
     values = system.values()
-    eliminated = _eliminate(system, assembly, rows, values)
+    try:
+        eliminated = _eliminate(system, assembly, rows, values)
+    except ModelError as err:  # a jam: say which declared state has it
+        first = err.first
+        raise ModelError.at(first.span, f"in state '{state.name}': {first.message}",
+                            *first.notes) from None
     survivors = tuple(q for q in assembly.coordinates if q not in eliminated)
     T: dict[str, Combination] = {}
     for q in assembly.coordinates:

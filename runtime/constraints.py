@@ -31,6 +31,7 @@ class Elimination:
     survivors: np.ndarray  # indices of the reduced coordinates, in coordinate order
     T: np.ndarray          # (batch, n, n_r)
     U: np.ndarray          # (batch, n, m)
+    fixing: tuple[int, ...] = ()  # rows that, reduced, held their pivot coordinate alone
 
     @property
     def identity(self) -> bool:
@@ -48,6 +49,7 @@ def eliminate(G: np.ndarray, priority: tuple[int, ...] | list[int]) -> Eliminati
     A = G.astype(float).copy()
     B = np.broadcast_to(np.eye(m), (batch, m, m)).copy()
     pivots: list[tuple[int, int]] = []  # (row, column)
+    fixing: list[int] = []
     for i in range(m):
         for r, c in pivots:
             factor = A[:, i, c].copy()
@@ -58,6 +60,8 @@ def eliminate(G: np.ndarray, priority: tuple[int, ...] | list[int]) -> Eliminati
         if live.size == 0:
             continue  # redundant row
         c = int(live[np.argmin(rank[live])])
+        if live.size == 1:
+            fixing.append(i)
         head = A[:, i, c].copy()
         small = np.abs(head) <= PIVOT_TOLERANCE * np.max(np.abs(G[:, i, :]), axis=1)
         if np.any(small):
@@ -79,4 +83,37 @@ def eliminate(G: np.ndarray, priority: tuple[int, ...] | list[int]) -> Eliminati
     for c, r in eliminated.items():
         T[:, c, :] = -A[:, r, survivors]
         U[:, c, :] = B[:, r, :]
-    return Elimination(survivors, T, U)
+    return Elimination(survivors, T, U, tuple(fixing))
+
+
+def tie_up(G: np.ndarray, fixing: tuple[int, ...]) -> tuple[list[int], list[int]] | None:
+    """(rows, coordinates) of a tie-up among the rows of G (m, n), or None.
+
+    A row that, reduced by the rows before it, holds a coordinate alone fixes it. That is
+    right when its group of rows (rows that share coordinates) reaches ground: a row with a
+    single coordinate (a locked brake, a prescribed motion). Otherwise the group's rigid
+    constraints conflict (different ratios around a loop, two gears engaged at once) and
+    hold its nodes still: a tie-up. Mirrors ``ptmc_tie_up`` in ``runtime/c/ptmc_config.c``.
+    """
+    m, n = G.shape
+    parent = list(range(n))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    members = [np.flatnonzero(G[r] != 0) for r in range(m)]
+    for cols in members:
+        for j in cols[1:]:
+            parent[root(int(j))] = root(int(cols[0]))
+    grounded = {root(int(cols[0])) for cols in members if len(cols) == 1}
+    for r in fixing:
+        group = root(int(members[r][0]))
+        if group not in grounded:
+            rows = [k for k, cols in enumerate(members)
+                    if len(cols) and root(int(cols[0])) == group]
+            nodes = [j for j in range(n) if root(j) == group]
+            return rows, nodes
+    return None

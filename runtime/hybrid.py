@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import ZenoError
+from .errors import ConstraintError, ZenoError
 from .modes import (
     ARMED,
     BACKWARD,
@@ -140,11 +140,13 @@ class HybridEvents:
     def _schedule(self, index: int, t: float, y: np.ndarray) -> np.ndarray:
         action, target = self.module.SCHEDULE[index]
         new = self.modes.copy()
-        if action == "state":
+        if action == "state":  # engages the dogs it locks (a synchronising one waits)
             locked = set(dict(self.module.STATES)[self.module.STATES[target][0]])
             for k, logic in enumerate(self.logic):
-                if logic == "dog":
-                    new[k] = ENGAGED if self.rows[k] in locked else DISENGAGED
+                if logic == "dog" and self.rows[k] not in locked:
+                    new[k] = DISENGAGED
+                elif logic == "dog" and int(self.modes[k]) == DISENGAGED:
+                    new[k] = ARMED if self.sync[k] else ENGAGED
         elif action == "engage":
             new[target] = ARMED if self.sync[target] else ENGAGED
         else:
@@ -157,7 +159,13 @@ class HybridEvents:
                     new[k] = ENGAGED  # already synchronous
                 else:
                     self.arm_sign[k] = 1.0 if x > 0 else -1.0
-        return self._apply(t, y, new)
+        try:
+            return self._apply(t, y, new)
+        except ConstraintError as err:  # a tie-up: located at the schedule line
+            words = self.module.STATES[target][0] if action == "state" else self.names[target]
+            err.schedule, err.time = index, t
+            err.reword(f"at t = {t:.9g} s the scheduled '{action} {words}' makes {err}")
+            raise
 
     def settle(self, t: float, y: np.ndarray, initial_modes: np.ndarray | None = None,
                log: bool = True) -> np.ndarray:
@@ -174,7 +182,13 @@ class HybridEvents:
                     switched.add(k)
                     modes = self.modes.copy()
                     modes[k] = new
-                    y = self._apply(t, y, modes, log=log)
+                    try:
+                        y = self._apply(t, y, modes, log=log)
+                    except ConstraintError as err:  # a tie-up: located at the element
+                        err.element, err.time = self.names[k], t
+                        err.reword(f"at t = {t:.9g} s '{self.names[k]}' turning "
+                                   f"{mode_name(self.logic[k], new)} makes {err}")
+                        raise
                     changed = True
                     break
             if not changed:

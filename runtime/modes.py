@@ -22,7 +22,7 @@ def mode_name(logic: str, mode: int) -> str:
     if logic == "lash":
         return "gap" if mode == GAP else "contact"
     if logic == "dog":
-        return "engaged" if mode == ENGAGED else "disengaged"
+        return {ENGAGED: "engaged", ARMED: "armed"}.get(mode, "disengaged")
     if logic == "one_way":
         return "stuck" if mode == STUCK else "free"
     return {FREE: "free", FORWARD: "forward", BACKWARD: "backward", STUCK: "stuck"}[mode]

@@ -23,8 +23,8 @@ from types import ModuleType
 
 import numpy as np
 
-from .constraints import eliminate
-from .errors import SimulationError
+from .constraints import eliminate, tie_up
+from .errors import ConstraintError, SimulationError
 from .modes import ENGAGED, locks_row
 
 
@@ -121,6 +121,11 @@ def configure(module: ModuleType, p: np.ndarray, rows: tuple[int, ...],
                              reduce, None, prescribed, has_angle)
     G = shared(module.constraint_matrix(p)[:, active, :])
     elim = eliminate(G, module.ELIMINATION_PRIORITY)
+    jam = tie_up(G[0], elim.fixing)
+    if jam is not None:
+        rows, nodes = jam
+        raise ConstraintError(tie_up_message(module, [int(active[r]) for r in rows], nodes),
+                              rows=tuple(int(active[r]) for r in rows))
     T, U = elim.T, elim.U
     Tt = np.swapaxes(T, 1, 2)
     Mr = Tt @ M @ T
@@ -129,6 +134,15 @@ def configure(module: ModuleType, p: np.ndarray, rows: tuple[int, ...],
     lam = np.linalg.pinv(np.swapaxes(G, 1, 2))
     return Configuration(active, elim.survivors, kinds, M, None, T, U, M @ U, reduce, lam,
                          prescribed, has_angle)
+
+
+def tie_up_message(module: ModuleType, rows: list[int], nodes: list[int]) -> str:
+    """Words for a tie-up (as the C runtime's ptmc_tie_up): the elements of its rows in
+    row order, the nodes it holds in coordinate order."""
+    elements = list(dict.fromkeys(module.ROW_ELEMENTS[r] for r in rows))
+    held = [module.COORDINATES[i] for i in nodes]
+    return (f"a tie-up: the rigid constraints of {', '.join(elements)} conflict and hold "
+            f"{', '.join(held)} still")
 
 
 def _check_mass(module, Mr, survivors, state):
@@ -164,12 +178,14 @@ class PythonSystem:
         return 2 * self.n + 2 + self.module.N_HYBRID
 
     def set_modes(self, modes: np.ndarray) -> None:
-        """Switch the modes and the configuration they imply (reductions are cached)."""
-        self.modes = np.asarray(modes, dtype=float).copy()
-        self._mode_rows: dict[int, np.ndarray] = {}
-        rows = active_rows(self.module, self.modes)
+        """Switch the modes and the configuration they imply (reductions are cached). When
+        the configuration cannot be reduced (a tie-up) nothing changes."""
+        modes = np.asarray(modes, dtype=float).copy()
+        rows = active_rows(self.module, modes)
         if rows not in self._configs:
             self._configs[rows] = configure(self.module, self.p, rows, self.state)
+        self.modes = modes
+        self._mode_rows: dict[int, np.ndarray] = {}
         self.config = self._configs[rows]
 
     def mode_matrix(self, count: int) -> np.ndarray:

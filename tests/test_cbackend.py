@@ -552,7 +552,7 @@ def test_hybrid_elements_agree_with_python(model_dir, name):
                       ("B", "stuck", "backward")},
             "one_way": {("F", "stuck", "free"), ("F", "free", "stuck")},
             "dog": {("D", "disengaged", "engaged"), ("D", "engaged", "disengaged")},
-            "sync_dog": {("D", "disengaged", "engaged")},
+            "sync_dog": {("D", "disengaged", "armed"), ("D", "armed", "engaged")},
             "lash": {("s", "gap", "contact"), ("s", "contact", "gap")}}[name]
     assert transitions == want
     # the energy balance holds in C: input = kinetic + potential + dissipated (from 0),
@@ -600,7 +600,8 @@ def test_dog_engagement_is_impulsive_and_momentum_conserving(model_dir):
 @needs_cc
 def test_synchronising_dog_locks_without_loss(model_dir):
     _, b = hybrid_pair(model_dir, "sync_dog")
-    (event,) = b.events
+    armed, event = b.events
+    assert armed[0] == 0.1 and armed[2:] == ("disengaged", "armed")
     assert event[0] == pytest.approx(0.5, rel=1e-9)  # a: 20 rad/s − 40 rad/s² · t
     assert abs(b.energies["dissipated.D"][-1]) <= 1e-9
 

@@ -266,3 +266,73 @@ def test_a_time_varying_normal_force_below_zero_frees_the_element(write_model, b
     assert [e[1:] for e in r.events] == [("b", "backward", "free")]
     assert r.events[0][0] == pytest.approx(0.25, abs=1e-9)
     assert r["a.w"][-1] == pytest.approx(r["a.w"][np.searchsorted(r.time, 0.3)], rel=1e-12)
+
+
+# --- hybrid behaviour that silently did the wrong thing ------------------------------------
+
+SYNC_BY_STATE = """\
+inertia a J = 1 kg*m^2
+inertia b J = 1 kg*m^2
+dog D a -- b  sync = 1
+torque brake_b at b = 2 N*m
+initial a w = 1 rad/s
+state apart: open D
+state joined: lock D
+at 0.1 s: state joined
+"""
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_state_schedule_engages_a_synchronising_dog_at_equal_speeds(write_model, backend):
+    """'at T: state S' once engaged a sync dog impulsively (as a plain coupling)."""
+    r = ptmc.load(str(write_model(SYNC_BY_STATE))).simulate(1.0, backend=backend,
+                                                             dt_out=0.05)
+    assert [e[1:] for e in r.events] == [("D", "disengaged", "armed"),
+                                          ("D", "armed", "engaged")]
+    assert r.events[0][0] == 0.1 and r.events[1][0] == pytest.approx(0.5, rel=1e-9)
+    assert abs(r.energies["dissipated.D"][-1]) <= 1e-9  # no impulsive loss
+
+
+TIE_UP = """\
+model tieup
+inertia engine J = 0.2 kg*m^2
+inertia input J = 0.01 kg*m^2
+inertia out1 J = 0.01 kg*m^2
+inertia out2 J = 0.01 kg*m^2
+inertia output J = 1 kg*m^2
+shaft clutch engine -- input k = 1000 N*m/rad
+gear g1 input -- out1 ratio = 3
+gear g2 input -- out2 ratio = 2
+coupling s1 out1 -- output
+coupling s2 out2 -- output
+torque drive at engine = 10 N*m
+state first: lock s1
+at 0.5 s: engage s2
+"""
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_tie_up_through_a_schedule_stops_at_the_schedule_line(write_model, backend):
+    """Engaging a second gear through a schedule once ran on with the nodes held still
+    (wrong physics, exit 0)."""
+    path = write_model(TIE_UP)
+    with pytest.raises(ptmc.ConstraintError) as info:
+        ptmc.load(str(path)).simulate(1.0, backend=backend)
+    err = info.value
+    assert err.schedule == 0 and err.time == 0.5
+    assert str(err) == ("at t = 0.5 s the scheduled 'engage s2' makes a tie-up: the rigid "
+                        "constraints of g1, g2, s1, s2 conflict and hold input, out1, out2, "
+                        "output still")
+    assert err.results is not None and err.results.time[-1] == pytest.approx(0.498)
+    result = run_ptmc("simulate", path, "--t-end", "1", "--backend", backend, "-o",
+                      path.parent / "out.csv")
+    assert result.returncode == 1
+    assert result.stderr.startswith(f"{path}:14:1: error: simulation failed: at t = 0.5 s the "
+                                    "scheduled 'engage s2' makes a tie-up")
+
+
+def test_a_declared_tie_up_names_its_state(write_model):
+    path = write_model(TIE_UP + "state both: lock s1, s2\n")
+    with pytest.raises(ptmc.ModelError) as info:
+        ptmc.load(str(path))
+    assert "in state 'both'" in str(info.value)

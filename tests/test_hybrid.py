@@ -240,8 +240,9 @@ def test_synchronising_dog_waits_for_equal_speeds(write_model):
     at 0.1 s: engage D
     """.replace("\n    ", "\n")
     r = sim(write_model, text, 1.0, dt_out=0.05)
-    (event,) = r.events
-    assert event[1:] == ("D", "disengaged", "engaged")
+    armed, event = r.events  # armed when the command arrives, engaged at equal speeds
+    assert armed == (0.1, "D", "disengaged", "armed")
+    assert event[1:] == ("D", "armed", "engaged")
     assert event[0] == pytest.approx(0.5, rel=1e-9)  # b reaches a's 1 rad/s at 2 rad/s²
     assert r.energies["dissipated.D"][-1] == pytest.approx(0.0, abs=1e-9)
     assert at(r, "a.w", 1.0) == pytest.approx(1.0 + 0.5 * 1.0, rel=1e-9)

@@ -44,6 +44,80 @@ static int ptmc_select_rows(const ptmc_model_system *s, ptmc_config *c, char *me
     return PTMC_OK;
 }
 
+static int ptmc_root(int *parent, int i)
+{
+    while (parent[i] != i) {
+        parent[i] = parent[parent[i]];
+        i = parent[i];
+    }
+    return i;
+}
+
+/*
+ * A tie-up among the active rows (runtime/constraints.py, tie_up): a row that, reduced by
+ * the rows before it, held a coordinate alone (fixing) is right when its group of rows
+ * (rows that share coordinates) reaches ground through a row with a single coordinate;
+ * otherwise the group's rigid constraints conflict and hold its nodes still. The message
+ * names the elements of the group's rows and the nodes (runtime/system.py,
+ * tie_up_message).
+ */
+static int ptmc_tie_up(const ptmc_config *c, const int *fixing, int n_fixing, char *message,
+                       size_t size)
+{
+    int parent[PTMC_N], first[PTMC_DIM(PTMC_NR)], count[PTMC_DIM(PTMC_NR)];
+    int grounded[PTMC_N], r, j, k, i, group = -1;
+    for (j = 0; j < PTMC_N; ++j) {
+        parent[j] = j;
+        grounded[j] = 0;
+    }
+    for (r = 0; r < c->m; ++r) {
+        first[r] = -1;
+        count[r] = 0;
+        for (j = 0; j < PTMC_N; ++j)
+            if (c->G[r * PTMC_N + j] != 0.0) {
+                if (first[r] < 0)
+                    first[r] = j;
+                else
+                    parent[ptmc_root(parent, j)] = ptmc_root(parent, first[r]);
+                count[r] += 1;
+            }
+    }
+    for (r = 0; r < c->m; ++r)
+        if (count[r] == 1)
+            grounded[ptmc_root(parent, first[r])] = 1;
+    for (k = 0; k < n_fixing && group < 0; ++k) {
+        int g = ptmc_root(parent, first[fixing[k]]);
+        if (!grounded[g])
+            group = g;
+    }
+    if (group < 0)
+        return PTMC_OK;
+    ptmc_fail(message, size, PTMC_ERROR_TIE_UP, "a tie-up: the rigid constraints of ");
+    for (r = 0, i = 0; r < c->m && message != NULL; ++r) {
+        const char *name = model_row_elements[c->active[r]];
+        int seen = 0, q;
+        if (first[r] < 0 || ptmc_root(parent, first[r]) != group)
+            continue;
+        for (q = 0; q < r && !seen; ++q)   /* each element once, in row order */
+            seen = first[q] >= 0 && ptmc_root(parent, first[q]) == group
+                   && strcmp(model_row_elements[c->active[q]], name) == 0;
+        if (seen)
+            continue;
+        if (i++ > 0)
+            ptmc_append(message, size, ", ");
+        ptmc_append(message, size, name);
+    }
+    ptmc_append(message, size, " conflict and hold ");
+    for (j = 0, i = 0; j < PTMC_N && message != NULL; ++j)
+        if (ptmc_root(parent, j) == group && (parent[j] != j || j == group)) {
+            if (i++ > 0)
+                ptmc_append(message, size, ", ");
+            ptmc_append(message, size, model_coordinates[j]);
+        }
+    ptmc_append(message, size, " still");
+    return PTMC_ERROR_TIE_UP;
+}
+
 /*
  * Gauss-Jordan elimination of the active rows in row order (runtime/constraints.py): each
  * row eliminates, among the coordinates it still involves, the one that comes first in the
@@ -52,9 +126,10 @@ static int ptmc_select_rows(const ptmc_model_system *s, ptmc_config *c, char *me
 static int ptmc_eliminate(const ptmc_model_system *s, ptmc_config *c, char *message,
                           size_t size)
 {
-    int m = c->m, n = PTMC_N, i, j, k, r, nnz;
+    int m = c->m, n = PTMC_N, i, j, k, r, nnz, live;
     int rank[PTMC_N], pivot_row[PTMC_N], row_pivot[PTMC_DIM(PTMC_NR)];
     int n_pivots = 0, pivots[PTMC_DIM(PTMC_NR)] = {0};
+    int n_fixing = 0, fixing[PTMC_DIM(PTMC_NR)];
     double *A = ptmc_doubles((size_t)m * n), *B = ptmc_doubles((size_t)m * m);
     int status = PTMC_OK;
 
@@ -86,12 +161,16 @@ static int ptmc_eliminate(const ptmc_model_system *s, ptmc_config *c, char *mess
                 scale = fabs(c->G[i * n + j]);
         if (scale == 0.0)
             scale = 1.0;
-        for (j = 0; j < n; ++j)
-            if (fabs(A[i * n + j]) > PTMC_PIVOT_TOLERANCE * scale
-                && (col < 0 || rank[j] < rank[col]))
-                col = j;
+        for (j = 0, live = 0; j < n; ++j)
+            if (fabs(A[i * n + j]) > PTMC_PIVOT_TOLERANCE * scale) {
+                live += 1;
+                if (col < 0 || rank[j] < rank[col])
+                    col = j;
+            }
         if (col < 0)
             continue;   /* redundant row */
+        if (live == 1)
+            fixing[n_fixing++] = i;   /* it holds its pivot coordinate alone */
         head = A[i * n + col];
         if (fabs(head) <= PTMC_PIVOT_TOLERANCE * scale) {
             status = ptmc_fail(message, size, PTMC_ERROR_DEGENERATE, "for parameter set %d the "
@@ -155,6 +234,7 @@ static int ptmc_eliminate(const ptmc_model_system *s, ptmc_config *c, char *mess
         }
     }
     c->t_start[n] = nnz;
+    status = ptmc_tie_up(c, fixing, n_fixing, message, size);
 done:
     free(A);
     free(B);
@@ -395,9 +475,7 @@ static int ptmc_set_modes(ptmc_model_system *s, const double *mode, char *messag
 {
     unsigned char key[PTMC_DIM(PTMC_NR)];
     int k, status;
-    for (k = 0; k < PTMC_NH; ++k)
-        s->mode[k] = mode[k];
-    ptmc_active_rows(s->mode, key);
+    ptmc_active_rows(mode, key);   /* (nothing changes when the configuration fails) */
     if (PTMC_NR == 0)
         key[0] = 0;
     s->clock += 1;
@@ -408,6 +486,8 @@ static int ptmc_set_modes(ptmc_model_system *s, const double *mode, char *messag
         else if ((status = ptmc_new_config(s, key, message, size)) != PTMC_OK)
             return status;
     }
+    for (k = 0; k < PTMC_NH; ++k)
+        s->mode[k] = mode[k];
     s->c->used = s->clock;
     return PTMC_OK;
 }

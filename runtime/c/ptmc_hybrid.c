@@ -57,7 +57,7 @@ static const char *ptmc_mode_name(int logic, int mode)
     if (logic == PTMC_LOGIC_LASH)
         return mode == PTMC_FREE ? "gap" : "contact";
     if (logic == PTMC_LOGIC_DOG)
-        return mode == PTMC_STUCK ? "engaged" : "disengaged";
+        return mode == PTMC_STUCK ? "engaged" : (mode == PTMC_ARMED ? "armed" : "disengaged");
     if (logic == PTMC_LOGIC_ONE_WAY)
         return mode == PTMC_STUCK ? "stuck" : "free";
     return mode >= 0 && mode < 5 ? friction[mode] : "unknown";
@@ -366,8 +366,18 @@ static int ptmc_settle(ptmc_model_system *s, ptmc_hybrid *h, double t, double *y
             switched[k] = 1;
             memcpy(h->modes, s->mode, sizeof h->modes);
             h->modes[k] = result;
-            if ((status = ptmc_apply(s, h, t, y, h->modes, log, message, size)) != PTMC_OK)
+            if ((status = ptmc_apply(s, h, t, y, h->modes, log, message, size)) != PTMC_OK) {
+                if (status == PTMC_ERROR_TIE_UP) {   /* located at the element */
+                    char prefix[PTMC_MESSAGE_SIZE];
+                    snprintf(prefix, sizeof prefix, "at t = %.9g s '%s' turning %s makes ", t,
+                             model_hybrid_names[k],
+                             ptmc_mode_name(model_hybrid_logic[k], result));
+                    ptmc_prepend(message, size, prefix);
+                    s->failure.time = t;
+                    s->failure.element = k;
+                }
                 return status;
+            }
             changed = 1;
         }
         if (!changed)
@@ -396,14 +406,19 @@ static int ptmc_schedule(ptmc_model_system *s, ptmc_hybrid *h, int index, double
                          char *message, size_t size)
 {
     int action = model_schedule_actions[index], target = model_schedule_targets[index], k;
-    int evaluated = 0;
+    int evaluated = 0, status;
     double *modes = h->modes;
     memcpy(modes, s->mode, sizeof h->modes);
-    if (action == PTMC_SCHEDULE_STATE) {
-        for (k = 0; k < PTMC_NH; ++k)
-            if (model_hybrid_logic[k] == PTMC_LOGIC_DOG)
-                modes[k] = ptmc_state_locks(target, model_hybrid_rows[k]) ? PTMC_STUCK
-                                                                           : PTMC_FREE;
+    if (action == PTMC_SCHEDULE_STATE) {   /* engages the dogs it locks (a synchronising
+                                             * one waits) */
+        for (k = 0; k < PTMC_NH; ++k) {
+            if (model_hybrid_logic[k] != PTMC_LOGIC_DOG)
+                continue;
+            if (!ptmc_state_locks(target, model_hybrid_rows[k]))
+                modes[k] = PTMC_FREE;
+            else if ((int)s->mode[k] == PTMC_FREE)
+                modes[k] = model_hybrid_sync[k] ? PTMC_ARMED : PTMC_STUCK;
+        }
     } else if (action == PTMC_SCHEDULE_ENGAGE) {
         modes[target] = model_hybrid_sync[target] ? PTMC_ARMED : PTMC_STUCK;
     } else {
@@ -423,7 +438,19 @@ static int ptmc_schedule(ptmc_model_system *s, ptmc_hybrid *h, int index, double
         else
             h->arm_sign[k] = x > 0 ? 1.0 : -1.0;
     }
-    return ptmc_apply(s, h, t, y, modes, 1, message, size);
+    status = ptmc_apply(s, h, t, y, modes, 1, message, size);
+    if (status == PTMC_ERROR_TIE_UP) {   /* located at the schedule line */
+        char prefix[PTMC_MESSAGE_SIZE];
+        snprintf(prefix, sizeof prefix, "at t = %.9g s the scheduled '%s %s' makes ", t,
+                 action == PTMC_SCHEDULE_STATE ? "state" : (action == PTMC_SCHEDULE_ENGAGE
+                                                            ? "engage" : "disengage"),
+                 action == PTMC_SCHEDULE_STATE ? model_states[target]
+                                               : model_hybrid_names[target]);
+        ptmc_prepend(message, size, prefix);
+        s->failure.time = t;
+        s->failure.schedule = index;
+    }
+    return status;
 }
 
 /* At a stop before the end: the actions scheduled at t, the rules, re-projection.

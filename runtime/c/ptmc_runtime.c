@@ -80,6 +80,16 @@ static const char *ptmc_nonfinite_name(double x)
     return x != x ? "nan" : (x > 0 ? "inf" : "-inf");
 }
 
+/* Put prefix before the message (bounded; the message stays terminated). */
+static void ptmc_prepend(char *message, size_t size, const char *prefix)
+{
+    char tail[PTMC_MESSAGE_SIZE];
+    if (message == NULL || size == 0)
+        return;
+    snprintf(tail, sizeof tail, "%s", message);
+    snprintf(message, size, "%s%s", prefix, tail);
+}
+
 /* Append text to message (bounded; the message stays terminated). */
 static void ptmc_append(char *message, size_t size, const char *text)
 {
