@@ -70,9 +70,10 @@ static int ptmc_tie_up(const ptmc_config *c, const int *fixing, int n_fixing, ch
         parent[j] = j;
         grounded[j] = 0;
     }
+    for (r = 0; r < PTMC_DIM(PTMC_NR); ++r)
+        first[r] = count[r] = 0;
     for (r = 0; r < c->m; ++r) {
         first[r] = -1;
-        count[r] = 0;
         for (j = 0; j < PTMC_N; ++j)
             if (c->G[r * PTMC_N + j] != 0.0) {
                 if (first[r] < 0)
@@ -86,8 +87,8 @@ static int ptmc_tie_up(const ptmc_config *c, const int *fixing, int n_fixing, ch
         if (count[r] == 1)
             grounded[ptmc_root(parent, first[r])] = 1;
     for (k = 0; k < n_fixing && group < 0; ++k) {
-        int g = ptmc_root(parent, first[fixing[k]]);
-        if (!grounded[g])
+        int g = first[fixing[k]] >= 0 ? ptmc_root(parent, first[fixing[k]]) : -1;
+        if (g >= 0 && !grounded[g])
             group = g;
     }
     if (group < 0)

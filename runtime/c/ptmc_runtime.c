@@ -83,11 +83,16 @@ static const char *ptmc_nonfinite_name(double x)
 /* Put prefix before the message (bounded; the message stays terminated). */
 static void ptmc_prepend(char *message, size_t size, const char *prefix)
 {
-    char tail[PTMC_MESSAGE_SIZE];
+    size_t head, tail;
     if (message == NULL || size == 0)
         return;
-    snprintf(tail, sizeof tail, "%s", message);
-    snprintf(message, size, "%s%s", prefix, tail);
+    head = strlen(prefix);
+    head = head < size ? head : size - 1;
+    tail = strlen(message);
+    tail = head + tail < size ? tail : size - 1 - head;
+    memmove(message + head, message, tail);
+    memcpy(message, prefix, head);
+    message[head + tail] = '\0';
 }
 
 /* Append text to message (bounded; the message stays terminated). */
