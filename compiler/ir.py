@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
-from ..dsl.diagnostics import SourceFile, Span
+from ..dsl.diagnostics import Diagnostic, SourceFile, Span
 from ..dsl.units import Dim
 from .functions import Table
 
@@ -132,6 +132,7 @@ class System:
     probes: tuple[Probe, ...] = ()
     breakpoints: tuple[sp.Expr, ...] = ()  # constant times where sources are not smooth
     schedules: tuple[Schedule, ...] = ()
+    warnings: tuple[Diagnostic, ...] = ()  # located remarks on a valid model
 
     def parameter(self, name: str) -> Parameter:
         return next(p for p in self.parameters if p.name == name)

@@ -228,8 +228,16 @@ class ScheduleDecl:
     span: Span
 
 
+@dataclass(frozen=True)
+class FreeDecl:
+    """``free a, b``: the subsystems of these nodes are free bodies on purpose."""
+
+    names: tuple[Ident, ...]
+    span: Span
+
+
 Statement = (ModelDecl | IncludeDecl | ParamDecl | NodeDecl | ElementDecl | StateDecl | KeepDecl
-             | SourceDecl | InitialDecl | ProbeDecl | TableDecl | ScheduleDecl)
+             | FreeDecl | SourceDecl | InitialDecl | ProbeDecl | TableDecl | ScheduleDecl)
 
 
 @dataclass(frozen=True)

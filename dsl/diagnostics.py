@@ -115,10 +115,16 @@ class UsageError(Exception):
 
 
 class DiagnosticSink:
-    """Collects errors during a stage so that one run reports as many as it can."""
+    """Collects errors during a stage so that one run reports as many as it can, and the
+    warnings: located remarks about a model that is valid but probably not what was meant
+    (a node connected to nothing, a parameter never used)."""
 
     def __init__(self) -> None:
         self.diagnostics: list[Diagnostic] = []
+        self.warnings: list[Diagnostic] = []
+
+    def warn(self, span: Span | None, message: str, *notes: tuple[Span, str]) -> None:
+        self.warnings.append(Diagnostic(span, message, tuple(notes), severity="warning"))
 
     def error(self, span: Span | None, message: str, *notes: tuple[Span, str]) -> None:
         self.diagnostics.append(Diagnostic(span, message, tuple(notes)))

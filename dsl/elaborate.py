@@ -40,6 +40,7 @@ from .expressions import (
     describe_dim,
 )
 from .includes import Program
+from .lint import lint
 from .parser import parse_expression
 from .syntax_errors import KEYWORDS
 from .tables import build_table
@@ -83,6 +84,7 @@ class _Elaborator:
         self.failed: set[str] = set()  # parameters whose value had an error
         self.tables: dict[str, tuple[int, Table]] = {}
         self.breakpoints: list[sp.Expr] = []
+        self.ramps: list = []  # ramp(t0, t1) calls, for the reversed-times warning
 
     def run(self) -> System:
         stmts = self.program.statements
@@ -95,21 +97,28 @@ class _Elaborator:
         elements = [self._element(s) if isinstance(s, ast.ElementDecl) else self._source(s)
                     for s in stmts if isinstance(s, ast.ElementDecl | ast.SourceDecl)]
         elements = [e for e in elements if e]
+        self._one_prescribed_motion_per_node(elements)
         initial = self._initial([s for s in stmts if isinstance(s, ast.InitialDecl)], elements)
         probes = [self._probe(s) for s in stmts if isinstance(s, ast.ProbeDecl)]
         states = [self._state(s) for s in stmts if isinstance(s, ast.StateDecl)]
         schedules = [self._schedule(s, elements) for s in stmts
                      if isinstance(s, ast.ScheduleDecl)]
         keep = self._keep([s for s in stmts if isinstance(s, ast.KeepDecl)])
+        free = self._free([s for s in stmts if isinstance(s, ast.FreeDecl)])
         name, description = self._header()
         self.sink.raise_if_any()
         if not states:
             states = [GearState("default", frozenset(), None, "the only state")]
-        return System(name, description, tuple(parameters), tuple(n for n in nodes if n),
+        nodes = [n for n in nodes if n]
+        headers = [s for s in self.program.main.statements if isinstance(s, ast.ModelDecl)]
+        warnings = lint(stmts, nodes, elements, parameters, free, self.ramps, self.values,
+                        headers[0].span if headers else None)
+        return System(name, description, tuple(parameters), tuple(nodes),
                       tuple(elements), tuple(s for s in states if s),
                       keep, self.program.files, tuple(t for _, t in self.tables.values()),
                       tuple(initial), tuple(p for p in probes if p),
-                      tuple(_unique(self.breakpoints)), tuple(s for s in schedules if s))
+                      tuple(_unique(self.breakpoints)), tuple(s for s in schedules if s),
+                      tuple(warnings))
 
     # --- names -----------------------------------------------------------------------------
 
@@ -394,6 +403,7 @@ class _Elaborator:
             self.sink.add(err)
             return None
         self.breakpoints.extend(builder.breakpoints)
+        self.ramps.extend(builder.ramps)
         return q
 
     def _engageable(self) -> frozenset[str]:
@@ -527,6 +537,35 @@ class _Elaborator:
                                 + (_a(what) if what else "not declared"))
                 return None
         return Schedule(q.expr, action, target, decl.span)
+
+    def _free(self, decls: list[ast.FreeDecl]) -> dict[str, Span]:
+        """``free a, b``: nodes whose subsystems are free bodies on purpose."""
+        free: dict[str, Span] = {}
+        for decl in decls:
+            for ident in decl.names:
+                if self._what(ident.name) != "node":
+                    self.sink.error(ident.span, f"'free' lists nodes; '{ident.name}' is "
+                                    + (_a(self._what(ident.name)) if self._what(ident.name)
+                                       else "not declared"))
+                else:
+                    free.setdefault(ident.name, ident.span)
+        return free
+
+    def _one_prescribed_motion_per_node(self, elements: list[Element]) -> None:
+        """A node takes at most one prescribed speed or angle: a second one would be
+        ignored, or contradict the first."""
+        first: dict[str, Element] = {}
+        for e in elements:
+            if e.kind not in ("speed", "angle"):
+                continue
+            node = e.ports[1]
+            if node in first:
+                other = first[node]
+                self.sink.error(e.span, f"node '{node}' already has a prescribed {other.kind}, "
+                                f"'{other.name}': a node takes at most one prescribed motion",
+                                (other.span, "first prescribed here"))
+            else:
+                first[node] = e
 
     def _keep(self, decls: list[ast.KeepDecl]) -> tuple[str, ...]:
         keep: list[str] = []

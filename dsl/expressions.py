@@ -118,6 +118,7 @@ class ExpressionBuilder:
         self.failed = failed  # names whose own declaration had an error: no second report
         self.scope = scope
         self.breakpoints: list[sp.Expr] = []
+        self.ramps: list[tuple[ast.Call, sp.Expr, sp.Expr]] = []  # (call, t0, t1): checked later
 
     def build(self, node: ast.Expr) -> Quantity:
         method = getattr(self, f"_{type(node).__name__.lower()}")
@@ -287,6 +288,8 @@ class ExpressionBuilder:
             args.append(q.expr)
         expr, edges = time_helper(name, args)
         self.breakpoints.extend(edges)
+        if name == "ramp":
+            self.ramps.append((node, args[0], args[1]))
         return Quantity(expr, DIMENSIONLESS)
 
 

@@ -143,6 +143,11 @@ class _Builder(Transformer):
         return ast.KeepDecl(tuple(map(self._ident, names)), self._span(meta))
 
     @v_args(meta=True)
+    def free_decl(self, meta, children):
+        names = [c for c in children if isinstance(c, Token) and c.type == "NAME"]
+        return ast.FreeDecl(tuple(map(self._ident, names)), self._span(meta))
+
+    @v_args(meta=True)
     def source_decl(self, meta, children):
         rest, _, doc = self._split(children)
         names = [c for c in rest if isinstance(c, Token) and c.type == "NAME"]

@@ -11,9 +11,10 @@ import sympy as sp
 
 from .compiler import printing
 from .compiler.equations import Equations, build_equations
+from .compiler.ir import evaluate
 from .compiler.reduction import ReducedSystem
 from .driver import Compilation, compile_model
-from .dsl.diagnostics import UsageError
+from .dsl.diagnostics import Diagnostic, Span, UsageError
 from .dsl.elaborate import Override
 from .runtime.errors import IntegrationError
 from .runtime.modal import Mode, modal_analysis
@@ -66,6 +67,12 @@ class Model:
     @property
     def states(self) -> tuple[str, ...]:
         return self.system.state_names
+
+    @property
+    def warnings(self) -> tuple[Diagnostic, ...]:
+        """Located warnings about the model (a node connected to nothing, a parameter
+        never used, …); ``render()`` words each one."""
+        return self.system.warnings
 
     @property
     def parameters(self) -> dict[str, tuple[float, str]]:
@@ -134,11 +141,48 @@ class Model:
         being finite), saying when, where and the likely cause; its ``results`` holds the
         rows computed until then."""
         try:
-            return run(self.compiled, t_end, backend=backend, params=params, dt_out=dt_out,
-                       method=method, rtol=rtol, atol=atol, dt=dt, state=state)
+            results = run(self.compiled, t_end, backend=backend, params=params,
+                          dt_out=dt_out, method=method, rtol=rtol, atol=atol, dt=dt,
+                          state=state)
         except IntegrationError as err:
             err.reword(f"{err}; {self._likely_cause(err.reason, method, dt, state)}")
             raise
+        results.warnings = self._pending_commands(results)
+        return results
+
+    def _pending_commands(self, results: Results) -> list[Diagnostic]:
+        """A warning, at its schedule line, for every engage command still waiting for
+        synchronisation when the run ended."""
+        logs = results.metadata.get("events") if results.batch else [results.events]
+        found = []
+        for member, log in enumerate(logs or []):
+            last = {element: (t, new) for t, element, _, new in log}
+            for element, (t, mode) in last.items():
+                if mode != "armed":
+                    continue
+                a, b = self.system.element(element).ports
+                speeds = [results.speed(p) if p is not None else None for p in (a, b)]
+                end = [0.0 if s is None else float(np.asarray(s)[member][-1] if results.batch
+                                                   else s[-1]) for s in speeds]
+                prefix = f"parameter set {member}: " if results.batch else ""
+                found.append(Diagnostic(
+                    self._arming_schedule(element, t), f"{prefix}the command to engage "
+                    f"'{element}' at t = {t:.9g} s never completed: it was still waiting for "
+                    f"equal speeds when the run ended (w_rel = {end[1] - end[0]:.6g} rad/s at "
+                    f"t = {float(results.time[-1]):.9g} s)", severity="warning"))
+        return found
+
+    def _arming_schedule(self, element: str, t: float) -> Span | None:
+        """The schedule line whose action at t armed the element."""
+        values = self.system.values()
+        for s in self.system.schedules:
+            if s.action == "engage" and s.target != element:
+                continue
+            if s.action == "state" and element not in self.system.state(s.target).locked:
+                continue
+            if s.action != "disengage" and abs(evaluate(s.time, values) - t) <= 1e-9:
+                return s.span
+        return None
 
     def _likely_cause(self, reason: str, method: str, dt: float | None,
                       state: str | None) -> str:

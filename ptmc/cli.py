@@ -28,7 +28,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         overrides = _overrides(args.param)
         model = load(args.file, overrides)
-        return args.run(model, args)
+        if _report(model.warnings, args):
+            return 1
+        status = args.run(model, args)
+        return 1 if _report(getattr(args, "run_warnings", ()), args) else status
     except ModelError as err:
         print(err.render(), file=sys.stderr)
         return 1
@@ -67,6 +70,8 @@ def _parser() -> argparse.ArgumentParser:
     common.add_argument("-p", "--param", action="append", default=[], metavar="NAME=VALUE",
                         help="override a parameter; VALUE may carry a unit "
                         "('k2=1500 N*m/deg'); without a unit it is taken in SI units")
+    common.add_argument("--warnings-as-errors", action="store_true",
+                        help="fail (exit 1) when the model or the run has warnings")
 
     check = sub.add_parser("check", parents=[common], help="check a model",
                            description="Check a model; print a one-line summary.")
@@ -116,6 +121,17 @@ def _parser() -> argparse.ArgumentParser:
     emit.add_argument("-o", "--output", metavar="DIR", required=True, help="output folder")
     emit.set_defaults(run=_emit)
     return parser
+
+
+def _report(warnings, args: argparse.Namespace) -> bool:
+    """Print warnings on stderr; True when --warnings-as-errors makes them fail the run."""
+    for warning in warnings:
+        print(warning.render(), file=sys.stderr)
+    if warnings and args.warnings_as_errors:
+        print(f"ptmc: error: {_count(len(warnings), 'warning')}, treated as errors "
+              "(--warnings-as-errors)", file=sys.stderr)
+        return True
+    return False
 
 
 def _failure_span(model: Model | None, err: SimulationError) -> Span | None:
@@ -209,6 +225,7 @@ def _simulate(model: Model, args: argparse.Namespace) -> int:
                         f"written to {where}")
         raise
     _write_results(results, args)
+    args.run_warnings = results.warnings  # printed by main once the command is done
     if args.events:
         results.events_csv(args.events)
     if args.plot:

@@ -36,6 +36,7 @@ class Results:
     batch: bool = False
     metadata: dict[str, Any] = field(default_factory=dict)
     events: list[tuple[float, str, str, str]] = field(default_factory=list)
+    warnings: list = field(default_factory=list)  # located Diagnostics about the run
 
     # --- access ------------------------------------------------------------------------
 

@@ -218,7 +218,7 @@ def test_rk4_beyond_its_stability_limit_says_so(write_model):
     (["-p", "k=1", "-p", "k=2"], "-p k is given twice (k=1 and k=2)"),
 ])
 def test_options_that_cannot_be_honoured_are_usage_errors(write_model, options, message):
-    path = write_model("param k = 1 N*m/rad\n" + FEEDBACK)
+    path = write_model("param k = 100 N*m/rad\n" + FEEDBACK.replace("k = 100 N*m/rad", "k = k"))
     result = run_ptmc("simulate", path, "--t-end", "1", *options)
     assert result.returncode == 2 and "Traceback" not in result.stderr
     assert result.stderr.startswith("ptmc: error: ") and message in result.stderr, result.stderr

@@ -22,6 +22,7 @@ def test_readme_example_output_is_what_ptmc_prints(tmp_path):
         assert args[0] == "ptmc"
         result = run_ptmc(*args[1:], cwd=tmp_path)
         assert result.returncode == 0, result.stderr
+        assert result.stderr == ""  # no warnings either
         assert result.stdout == expected
 
 
