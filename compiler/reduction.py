@@ -19,6 +19,7 @@ import numpy as np
 import sympy as sp
 
 from ..dsl.diagnostics import ModelError
+from ..runtime.system import MASS_PIVOT_TOLERANCE, mass_pivots
 from .assembly import Assembly, SparseMatrix
 from .elements import ConstraintRow
 from .ir import GearState, System, evaluate
@@ -159,34 +160,60 @@ def _numeric(matrix: sp.MatrixBase, values: dict[sp.Symbol, float]) -> np.ndarra
 
 def _check_mass_matrix(system: System, assembly: Assembly, reduced: ReducedSystem,
                        values: dict[sp.Symbol, float]) -> None:
+    """The reduced M must factor by the scale-invariant rule of the runtimes
+    (runtime/system.py, ``mass_pivots``: every Cholesky pivot above MASS_PIVOT_TOLERANCE
+    times its coordinate's own diagonal entry), so that inertias of very different sizes are
+    no error. A matrix that fails is singular or indefinite; the error names the nodes that
+    move in its directions of zero or negative kinetic energy, located at the first."""
     n = len(reduced.coordinates)
     if n == 0:
         return
     M = _numeric(reduced.M, values)
-    eigenvalues, vectors = np.linalg.eigh((M + M.T) / 2)
-    scale = max(float(np.max(np.abs(np.diag(M)))), 1e-300)
-    singular = eigenvalues <= 1e-12 * scale
-    if not singular.any():
+    M = M / 2 + M.T / 2
+    if not np.all(np.isfinite(M)):
+        names = [q for i, q in enumerate(reduced.coordinates) if not np.all(np.isfinite(M[i]))]
+        raise _mass_error(system, names, f"in state '{reduced.state}' the mass matrix of "
+                          f"{_listed(names)} is not finite")
+    if mass_pivots(M[None])[0] < 0:
         return
-    # Full-coordinate motion of the null vectors: which massless nodes move in them.
+    # directions of (near-)zero or negative kinetic energy, in the scaled matrix
+    diagonal = np.abs(np.diag(M))
+    scale = 1 / np.sqrt(np.where(diagonal > 0, diagonal, 1.0))
+    eigenvalues, vectors = np.linalg.eigh(M * scale[:, None] * scale[None, :])
+    weak = eigenvalues <= MASS_PIVOT_TOLERANCE
+    weak[0] = True
+    index = {s: i for i, s in enumerate(reduced.coordinates)}
     moving: set[str] = set()
-    for k in np.flatnonzero(singular):
-        v = vectors[:, k]
-        for q, combo in reduced.T.items():
-            amplitude = sum(evaluate(c, values) * v[reduced.coordinates.index(s)]
-                            for s, c in combo.items())
-            if abs(amplitude) > 1e-9 and q in assembly.massless:
-                moving.add(q)
-    names = [q for q in assembly.coordinates if q in moving] or sorted(assembly.massless)
-    if not names:
-        raise ModelError.at(None, f"in state '{reduced.state}' the mass matrix is not positive "
-                                  "definite")
-    node = system.node(names[0])
-    listed = ", ".join(f"'{q}'" for q in names)
-    raise ModelError.at(
-        node.span,
-        f"in state '{reduced.state}' the mass matrix is singular: massless node"
-        f"{'s' if len(names) > 1 else ''} {listed} "
-        f"{'are' if len(names) > 1 else 'is'} not removed by any rigid constraint "
-        f"(give {'them' if len(names) > 1 else 'it'} an inertia J, or tie "
-        f"{'them' if len(names) > 1 else 'it'} rigidly to a node that has one)")
+    for k in np.flatnonzero(weak):
+        v = vectors[:, k] * scale
+        amplitude = {q: abs(sum(evaluate(c, values) * v[index[s]] for s, c in combo.items()))
+                     for q, combo in reduced.T.items()}
+        peak = max(amplitude.values())
+        moving |= {q for q, x in amplitude.items() if x > 1e-6 * peak}
+    massless = [q for q in assembly.coordinates if q in moving and q in assembly.massless]
+    if massless:
+        many = len(massless) > 1
+        raise _mass_error(
+            system, massless,
+            f"in state '{reduced.state}' the mass matrix is singular: massless node"
+            f"{'s' if many else ''} {_listed(massless)} {'are' if many else 'is'} not removed "
+            f"by any rigid constraint (give {'them' if many else 'it'} an inertia J, or tie "
+            f"{'them' if many else 'it'} rigidly to a node that has one)")
+    names = [q for q in assembly.coordinates if q in moving]
+    raise _mass_error(
+        system, names,
+        f"in state '{reduced.state}' the mass matrix is singular or too ill-conditioned for "
+        f"double precision: a motion of {_listed(names)} carries less than "
+        f"{MASS_PIVOT_TOLERANCE:g} of their inertia in the coordinates "
+        f"{', '.join(reduced.coordinates)} (other coordinates, chosen with 'keep', may "
+        "resolve it)")
+
+
+def _listed(names: list[str]) -> str:
+    return ", ".join(f"'{q}'" for q in names)
+
+
+def _mass_error(system: System, names: list[str], message: str) -> ModelError:
+    nodes = {node.name: node for node in system.nodes}
+    where = next((nodes[q].span for q in names if q in nodes), None)
+    return ModelError.at(where, message)

@@ -134,14 +134,42 @@ def configure(module: ModuleType, p: np.ndarray, rows: tuple[int, ...],
                          prescribed, has_angle)
 
 
+MASS_PIVOT_TOLERANCE = 1e-12
+"""A reduced mass matrix is singular or indefinite when a Cholesky pivot is at or below this
+times the coordinate's own diagonal entry, i.e. a pivot of the diagonally scaled matrix
+D^-1/2 M D^-1/2 (unit diagonal) at or below it. Scale-invariant: inertias of very different
+sizes (ill-conditioning) are no error. The same rule in compiler/reduction.py (the symbolic
+check) and runtime/c/ptmc_config.c (PTMC_MASS_PIVOT_TOLERANCE)."""
+
+
+def mass_pivots(M: np.ndarray) -> np.ndarray:
+    """For a batch of symmetric matrices (·, n, n): the index of the first coordinate whose
+    Cholesky pivot fails the MASS_PIVOT_TOLERANCE test, or −1 where M factors."""
+    M = np.asarray(M, dtype=float)
+    L = np.zeros_like(M)
+    bad = np.full(M.shape[0], -1)
+    with np.errstate(all="ignore"):
+        for a in range(M.shape[1]):
+            for b in range(a + 1):
+                acc = M[:, a, b] - np.sum(L[:, a, :b] * L[:, b, :b], axis=1)
+                if b < a:
+                    L[:, a, b] = acc / L[:, b, b]
+                    continue
+                fails = ~(acc > MASS_PIVOT_TOLERANCE * M[:, a, a]) & (bad < 0)
+                bad[fails] = a
+                L[:, a, a] = np.sqrt(np.where(acc > 0, acc, 1.0))  # (failed: keep finite)
+    return bad
+
+
 def _check_mass(module, Mr, survivors, state):
-    for b in range(Mr.shape[0]):
-        eig = np.linalg.eigvalsh(Mr[b]) if Mr.shape[1] else np.array([1.0])
-        if eig.min() <= 1e-12 * max(eig.max(), 1e-300):
-            names = [module.COORDINATES[i] for i in survivors]
-            raise SimulationError(f"in state '{state}' the mass matrix of parameter set {b} is "
-                                  f"singular (coordinates {', '.join(names)}): a massless node "
-                                  "is not removed by a constraint")
+    if not Mr.shape[1]:
+        return
+    failed = np.flatnonzero(mass_pivots(Mr) >= 0)
+    if failed.size:
+        names = [module.COORDINATES[i] for i in survivors]
+        raise SimulationError(f"in state '{state}' the mass matrix of parameter set "
+                              f"{int(failed[0])} is singular (coordinates {', '.join(names)}): "
+                              "a massless node is not removed by a constraint")
 
 
 class PythonSystem:

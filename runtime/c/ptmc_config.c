@@ -206,17 +206,18 @@ static int ptmc_singular(const ptmc_model_system *s, const ptmc_config *c, char 
     return PTMC_ERROR_SINGULAR_MASS;
 }
 
-/*
- * T'MT and its Cholesky factor over its profile (rows start at their first nonzero). A
- * pivot at or below 1e-12 of the largest diagonal entry means a singular matrix (the
- * Python runtime tests the eigenvalues against the same bound; a pivot is never smaller
- * than the smallest eigenvalue).
- */
+/* A Cholesky pivot of T'MT at or below this times its own diagonal entry (a pivot of the
+ * diagonally scaled D^-1/2 T'MT D^-1/2 at or below it) means a singular or indefinite mass
+ * matrix; scale-invariant, so inertias of very different sizes are no error
+ * (runtime/system.py, MASS_PIVOT_TOLERANCE and mass_pivots: the same rule). */
+#define PTMC_MASS_PIVOT_TOLERANCE 1e-12
+
+/* T'MT and its Cholesky factor over its profile (rows start at their first nonzero). */
 static int ptmc_reduced_mass(const ptmc_model_system *s, ptmc_config *c, char *message,
                              size_t size)
 {
     int nr = c->nr, i, j, a, b, k, ka, kb;
-    double *R, biggest = 0.0;
+    double *R;
     c->L = ptmc_doubles((size_t)nr * nr);
     c->first = ptmc_ints((size_t)nr);
     if (c->L == NULL || c->first == NULL)
@@ -231,8 +232,6 @@ static int ptmc_reduced_mass(const ptmc_model_system *s, ptmc_config *c, char *m
                                                            * c->t_val[kb];
         }
     for (a = 0; a < nr; ++a) {
-        if (!(R[a * nr + a] <= biggest))
-            biggest = R[a * nr + a];   /* (NaN propagates into the test below) */
         for (c->first[a] = 0; c->first[a] < a && R[a * nr + c->first[a]] == 0.0;)
             c->first[a] += 1;
     }
@@ -245,7 +244,8 @@ static int ptmc_reduced_mass(const ptmc_model_system *s, ptmc_config *c, char *m
             if (b < a) {
                 R[a * nr + b] = acc / R[b * nr + b];
             } else {
-                if (!(acc > 1e-12 * (biggest > 1e-300 ? biggest : 1e-300)))
+                /* R[a][a] is still T'MT's diagonal entry here (NaN fails the test) */
+                if (!(acc > PTMC_MASS_PIVOT_TOLERANCE * R[a * nr + a]))
                     return ptmc_singular(s, c, message, size);
                 R[a * nr + a] = sqrt(acc);
             }
