@@ -12,9 +12,9 @@ from .compiler import printing
 from .compiler.equations import Equations, build_equations
 from .compiler.reduction import ReducedSystem
 from .driver import Compilation, compile_model
-from .dsl.diagnostics import UsageError
+from .dsl.diagnostics import ModelError, UsageError
 from .dsl.elaborate import Override
-from .runtime.modal import Mode, modal_analysis
+from .runtime.modal import ModalError, Mode, modal_analysis
 from .runtime.results import Results
 from .simulation import Compiled, run
 
@@ -83,16 +83,31 @@ class Model:
                              self.parameters)
 
     def modes(self, state: str | None = None) -> list[Mode]:
+        """The modes of ``state``. An unstable state does not raise: its unstable modes are
+        flagged (``Mode.unstable``, ``Mode.growth_rate_per_s``; see ``runtime/modal.py``).
+        Modes that double precision cannot resolve raise ModelError, located at the node of
+        the coordinate most involved."""
         r = self.reduced(state)
         M, C, K = r.numeric(self.system.values())
-        return modal_analysis(M, C, K, r.coordinates)
+        try:
+            return modal_analysis(M, C, K, r.coordinates)
+        except ModalError as err:
+            nodes = {n.name: n for n in self.system.nodes}
+            where = next((nodes[q].span for q in err.coordinates if q in nodes), None)
+            involved = f" (coordinates {', '.join(err.coordinates)})" if err.coordinates else ""
+            raise ModelError.at(where, f"cannot compute the modes of state '{r.state}': "
+                                       f"{err}{involved}") from None
 
     def matrices_json(self, state: str | None = None, numeric: bool = False) -> dict:
         return printing.json_document(self.system, self.reduced(state), numeric)
 
     def modes_json(self, state: str | None = None) -> dict:
+        """``{"model", "state", "stable", "modes": [Mode.as_dict()]}``; ``stable`` is false
+        when any mode is unstable."""
+        modes = self.modes(state)
         return {"model": self.name, "state": self.reduced(state).state,
-                "modes": [m.as_dict() for m in self.modes(state)]}
+                "stable": not any(m.unstable for m in modes),
+                "modes": [m.as_dict() for m in modes]}
 
     @property
     def equations(self) -> Equations:

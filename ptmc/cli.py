@@ -19,6 +19,7 @@ from .compiler import printing
 from .dsl.diagnostics import Diagnostic, ModelError, Span, UsageError
 from .runtime.constraints import ConstraintError
 from .runtime.integrate import IntegrationError
+from .runtime.modal import describe_instability
 from .runtime.simulate import SimulationError
 
 
@@ -161,19 +162,28 @@ def _matrices(model: Model, args: argparse.Namespace) -> int:
 
 
 def _modes(model: Model, args: argparse.Namespace) -> int:
-    if args.json:
-        print(json.dumps(model.modes_json(args.state), indent=2))
-        return 0
     reduced = model.reduced(args.state)
     modes = model.modes(args.state)
-    print(f"model {model.name}, state {reduced.state} ({len(reduced.coordinates)} DOF)")
-    print(f"{'mode':>4}  {'f [Hz]':>12}  {'f_d [Hz]':>12}  {'zeta':>8}  shape "
-          f"({', '.join(reduced.coordinates)})")
-    for m in modes:
-        fd = "-" if m.damped_frequency_hz is None else f"{m.damped_frequency_hz:.6g}"
-        zeta = "-" if m.damping_ratio is None else f"{m.damping_ratio:.4g}"
-        shape = " ".join(f"{v:+.4f}" for v in m.shape.values())
-        print(f"{m.index:>4}  {m.frequency_hz:>12.6g}  {fd:>12}  {zeta:>8}  {shape}")
+    if args.json:
+        print(json.dumps(model.modes_json(args.state), indent=2))
+    else:
+        print(f"model {model.name}, state {reduced.state} ({len(reduced.coordinates)} DOF)")
+        print(f"{'mode':>4}  {'f [Hz]':>12}  {'f_d [Hz]':>12}  {'zeta':>8}  shape "
+              f"({', '.join(reduced.coordinates)})")
+        for m in modes:
+            f = "-" if m.frequency_hz is None else f"{m.frequency_hz:.6g}"
+            fd = "-" if m.damped_frequency_hz is None else f"{m.damped_frequency_hz:.6g}"
+            zeta = "-" if m.damping_ratio is None else f"{m.damping_ratio:.4g}"
+            shape = " ".join(f"{v:+.4f}" for v in m.shape.values())
+            mark = (f"  unstable: σ = {m.growth_rate_per_s:.6g} 1/s ({m.instability})"
+                    if m.unstable else "")
+            print(f"{m.index:>4}  {f:>12}  {fd:>12}  {zeta:>8}  {shape}{mark}")
+    problem = describe_instability(modes)
+    if problem is not None:
+        sys.stdout.flush()
+        print(Diagnostic(None, f"state '{reduced.state}' is unstable: {problem}").render(),
+              file=sys.stderr)
+        return 1
     return 0
 
 
