@@ -14,18 +14,36 @@ Lines and columns are 1-based.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
+
+# Characters that str.splitlines() takes as line ends but lark does not (lark counts only
+# '\n'). Inside a quoted source line they are shown as spaces, so the quote stays one line.
+_OTHER_LINE_BREAKS = dict.fromkeys(map(ord, "\r\v\f\x1c\x1d\x1e\x85\u2028\u2029"), " ")
 
 
 @dataclass(frozen=True)
 class SourceFile:
-    """A model text and the name it is reported under (a path or ``stdlib:NAME``)."""
+    """A model text and the name it is reported under (a path or ``stdlib:NAME``).
+
+    Lines end at ``\n`` only (a ``\r`` before it belongs to the line break), the rule of
+    the lexer, so that a line number and the quoted line always agree.
+    """
 
     name: str
     text: str = field(repr=False)
 
+    @cached_property
+    def lines(self) -> tuple[str, ...]:
+        """The lines of the text, without their line breaks (like ``str.splitlines()`` but
+        split at ``\n`` only: a final line break does not start another line)."""
+        lines = self.text.split("\n")
+        if lines[-1] == "":
+            lines.pop()
+        return tuple(line[:-1] if line.endswith("\r") else line for line in lines)
+
     def line(self, number: int) -> str:
-        lines = self.text.splitlines()
-        return lines[number - 1] if 1 <= number <= len(lines) else ""
+        """Line ``number`` (1-based), or ``''`` past the end."""
+        return self.lines[number - 1] if 1 <= number <= len(self.lines) else ""
 
 
 @dataclass(frozen=True)
@@ -78,7 +96,7 @@ def _render_one(span: Span | None, severity: str, message: str) -> str:
     if span is None:
         return f"ptmc: {severity}: {message}"
     head = f"{span.location}: {severity}: {message}"
-    text = span.source.line(span.line)
+    text = span.source.line(span.line).translate(_OTHER_LINE_BREAKS)
     if not text:
         return head
     width = span.end_col - span.col if span.end_line == span.line else len(text) - span.col + 1

@@ -38,7 +38,7 @@ def syntax_error(source: SourceFile, err: UnexpectedInput, parser: Lark) -> Mode
                              _unexpected_character(source.line(line), col))
     if isinstance(err, UnexpectedEOF) or (isinstance(err, UnexpectedToken)
                                           and (err.token.type == "$END" or not err.token.line)):
-        lines = source.text.splitlines() or [""]
+        lines = source.lines or ("",)
         line, col = len(lines), len(lines[-1]) + 1
         tok = Token("$END", "", line=line, column=col)
     else:
