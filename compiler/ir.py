@@ -10,9 +10,12 @@ relative angle of a two-port element is θ_b − θ_a and its torque acts +τ on
 
 from __future__ import annotations
 
+import cmath
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
+import numpy as np
 import sympy as sp
 
 from ..dsl.diagnostics import SourceFile, Span
@@ -155,13 +158,71 @@ class System:
 
 
 def evaluate(expr: sp.Expr, values: Mapping[sp.Symbol, float]) -> float:
-    """The float value of ``expr`` with parameters replaced by ``values``."""
+    """The float value of ``expr`` with parameters replaced by ``values``.
+
+    Computed by SymPy to 15 digits. Where that fails on huge intermediate values (SymPy's
+    arbitrary-precision floats give up on, e.g., sin(exp(1e300))), the expression is
+    evaluated in IEEE doubles instead, so the result may be ±inf or nan: callers check
+    finiteness. Raises ValueError if the value is complex or still symbolic.
+    """
     if not isinstance(expr, sp.Basic):
         return float(expr)
-    result = expr.xreplace(values)
-    if not isinstance(result, sp.Basic):
-        return float(result)
+    if expr.is_Rational or expr.is_Float:
+        return float(expr)
     try:
-        return float(result.evalf())
-    except TypeError:  # complex, infinite or still symbolic
-        raise ValueError(f"{result} is not a finite real number") from None
+        result = expr.xreplace(values)
+        number = complex(result.evalf() if isinstance(result, sp.Basic) else result)
+    except TypeError:  # still symbolic
+        raise ValueError(f"{_short(expr)} is not a finite real number") from None
+    except (ArithmeticError, RecursionError, ValueError):
+        return _ieee(expr, values)
+    if cmath.isnan(number):
+        return math.nan
+    if number.imag != 0:
+        raise ValueError(f"{_short(expr)} is not a finite real number")
+    return number.real
+
+
+_IEEE_FUNCTIONS = {sp.exp: math.exp, sp.sin: math.sin, sp.cos: math.cos, sp.tan: math.tan}
+
+
+def _ieee(expr: sp.Expr, values: Mapping[sp.Symbol, float]) -> float:
+    """``expr`` in IEEE double arithmetic: overflow gives ±inf, an undefined value nan."""
+    if expr.is_Number or expr.is_NumberSymbol:
+        return float(expr)
+    if expr.is_Symbol:
+        if expr not in values:
+            raise ValueError(f"{expr} is not a finite real number")
+        return float(values[expr])
+    args = [_ieee(a, values) for a in expr.args]
+    with np.errstate(all="ignore"):
+        if expr.is_Add:
+            return float(np.sum(args))
+        if expr.is_Mul:
+            return float(np.prod(args))
+        if expr.is_Pow:
+            base, exponent = args
+            if base < 0 and exponent != int(exponent):
+                raise ValueError(f"{_short(expr)} is not a finite real number")
+            return float(np.power(base, exponent))
+        if expr.func in _IEEE_FUNCTIONS:
+            try:
+                return _IEEE_FUNCTIONS[expr.func](args[0])
+            except OverflowError:
+                return math.inf
+            except ValueError:  # sin(inf)
+                return math.nan
+        if isinstance(expr, sp.Abs):
+            return abs(args[0])
+        if isinstance(expr, sp.atan2):
+            return math.atan2(*args)
+        if isinstance(expr, sp.Min | sp.Max):
+            if any(math.isnan(a) for a in args):
+                return math.nan
+            return (min if isinstance(expr, sp.Min) else max)(args)
+    raise ValueError(f"{_short(expr)} cannot be evaluated")
+
+
+def _short(expr: sp.Expr) -> str:
+    text = str(expr)
+    return text if len(text) <= 60 else text[:59] + "…"

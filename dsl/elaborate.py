@@ -201,9 +201,13 @@ class _Elaborator:
     def _override(self, name: str, dim: Dim) -> Quantity:
         raw = self.overrides[name]
         if not isinstance(raw, str):
-            if not _finite(float(raw)):
+            try:
+                number = float(raw)
+            except (TypeError, ValueError, OverflowError):  # 10**400, None, a list
+                raise UsageError(f"-p {name}=…: the value is not a finite number") from None
+            if not _finite(number):
                 raise UsageError(f"-p {name}={raw}: the value is not a finite number")
-            return Quantity(sp.Float(float(raw)), dim)
+            return Quantity(sp.Float(number), dim)
         try:
             q = ExpressionBuilder({}).build(parse_expression(raw))
         except ModelError as err:

@@ -3,6 +3,11 @@
 The AST is walked node by node; model text is never evaluated or ``sympify``-ed. Literals
 become exact SymPy rationals times the exact SI factor of their unit, parameter references
 become the parameter's SymPy symbol.
+
+Work is bounded (see :mod:`ptmc.dsl.limits` and :mod:`ptmc.dsl.folding`): every constant an
+expression folds to must be a finite real within the range of a double, powers are checked
+before they are computed, and chains of ``+ -`` and ``* /`` are built in one step each, not
+recursively, so a sum of thousands of terms is fine.
 """
 
 from __future__ import annotations
@@ -24,8 +29,9 @@ from ..compiler.functions import (
     time_helper,
     torque_of,
 )
-from . import ast
-from .diagnostics import ModelError, did_you_mean
+from . import ast, folding
+from .diagnostics import ModelError, Span, did_you_mean
+from .folding import OutOfRange
 from .units import (
     ANGLE,
     ANGULAR_SPEED,
@@ -34,6 +40,7 @@ from .units import (
     TORQUE,
     UNITS,
     Dim,
+    dim_out_of_range,
     parse_unit,
 )
 from .units import TIME as TIME_DIM
@@ -121,14 +128,32 @@ class ExpressionBuilder:
 
     def build(self, node: ast.Expr) -> Quantity:
         method = getattr(self, f"_{type(node).__name__.lower()}")
-        return method(node)
+        q = method(node)
+        expr = q.expr
+        if isinstance(node, ast.Number) and expr.is_Rational:
+            return q  # checked by _number
+        if expr.is_Number or not (expr.free_symbols or expr.has(Interp1, Interp2)):
+            try:  # a constant: it must be a finite real double
+                folding.check(expr)
+            except OutOfRange as err:
+                raise ModelError.at(node.span, f"{_quote(node.span)} is {err}") from None
+        return q
 
     def _number(self, node: ast.Number) -> Quantity:
-        value = sp.Rational(node.text)
+        try:
+            value = folding.literal(node.text)
+        except OutOfRange as err:
+            raise ModelError.at(node.span, f"the number {_quote(node.span)} is {err}") from None
         if node.unit is None:
             return Quantity(value, DIMENSIONLESS)
         unit = parse_unit(node.unit.text, node.unit.span, self.all_names)
-        return Quantity(value * unit.factor, unit.dim)
+        value = value * unit.factor
+        if value.is_Rational:
+            try:
+                folding.check(value)
+            except OutOfRange as err:
+                raise ModelError.at(node.span, f"{_quote(node.span)} is {err}") from None
+        return Quantity(value, unit.dim)
 
     def _name(self, node: ast.Name) -> Quantity:
         if node.name in self.names:
@@ -183,32 +208,70 @@ class ExpressionBuilder:
                             + did_you_mean(base, known))
 
     def _unary(self, node: ast.Unary) -> Quantity:
-        q = self.build(node.operand)
-        return Quantity(-q.expr if node.op == "-" else q.expr, q.dim)
+        negative = False
+        while isinstance(node, ast.Unary):  # a run of signs, without recursion
+            negative ^= node.op == "-"
+            node = node.operand
+        q = self.build(node)
+        return Quantity(-q.expr if negative else q.expr, q.dim)
 
     def _binary(self, node: ast.Binary) -> Quantity:
-        a, b = self.build(node.left), self.build(node.right)
         if node.op in "+-":
-            if not a.dim.compatible(b.dim):
-                raise ModelError.at(node.span, f"cannot {'add' if node.op == '+' else 'subtract'}"
-                                               f" {describe_dim(a.dim)} and {describe_dim(b.dim)}")
-            return Quantity(a.expr + b.expr if node.op == "+" else a.expr - b.expr, a.dim)
-        if node.op == "*":
-            return Quantity(a.expr * b.expr, a.dim * b.dim)
-        if node.op == "/":
-            if b.expr == 0:
-                raise ModelError.at(node.right.span, "division by zero")
-            return Quantity(a.expr / b.expr, a.dim / b.dim)
+            return self._sum(node)
+        if node.op in "*/":
+            return self._product(node)
         assert node.op == "^"
+        return self._power(node)
+
+    def _sum(self, node: ast.Binary) -> Quantity:
+        first, links = _chain(node, "+-")
+        a = self.build(first)
+        terms = [a.expr]
+        for op, right, partial in links:
+            b = self.build(right)
+            if not a.dim.compatible(b.dim):
+                raise ModelError.at(partial.span, f"cannot {'add' if op == '+' else 'subtract'}"
+                                                  f" {describe_dim(a.dim)} and "
+                                                  f"{describe_dim(b.dim)}")
+            terms.append(b.expr if op == "+" else -b.expr)
+        return Quantity(sp.Add(*terms), a.dim)
+
+    def _product(self, node: ast.Binary) -> Quantity:
+        first, links = _chain(node, "*/")
+        q = self.build(first)
+        factors, dim = [q.expr], q.dim
+        for op, right, partial in links:
+            b = self.build(right)
+            if op == "/" and b.expr == 0:
+                raise ModelError.at(right.span, "division by zero")
+            factors.append(b.expr if op == "*" else 1 / b.expr)
+            dim = dim * b.dim if op == "*" else dim / b.dim
+            self._check_dim(dim, partial.span)
+        return Quantity(sp.Mul(*factors), dim)
+
+    def _power(self, node: ast.Binary) -> Quantity:
+        a, b = self.build(node.left), self.build(node.right)
         if not b.dim.dimensionless:
             raise ModelError.at(node.right.span, f"an exponent must be dimensionless, "
                                                  f"not {describe_dim(b.dim)}")
-        if a.dim.dimensionless and a.dim.A == 0:
-            return Quantity(a.expr**b.expr, a.dim)
-        if not b.expr.is_Rational:
-            raise ModelError.at(node.right.span, "a quantity with a unit can only be raised "
-                                                 "to a constant power")
-        return Quantity(a.expr**b.expr, a.dim ** Fraction(int(b.expr.p), int(b.expr.q)))
+        dim = a.dim
+        if not (a.dim.dimensionless and a.dim.A == 0):
+            if not b.expr.is_Rational:
+                raise ModelError.at(node.right.span, "a quantity with a unit can only be raised "
+                                                     "to a constant power")
+            dim = a.dim ** Fraction(int(b.expr.p), int(b.expr.q))
+            self._check_dim(dim, node.span)
+        try:
+            return Quantity(folding.power(a.expr, b.expr), dim)
+        except OutOfRange as err:
+            where = node.right.span if a.expr.free_symbols else node.span
+            raise ModelError.at(where, f"{_quote(where)} is {err}") from None
+
+    @staticmethod
+    def _check_dim(dim: Dim, span: Span) -> None:
+        problem = dim_out_of_range(dim)
+        if problem:
+            raise ModelError.at(span, f"the unit of {_quote(span)} {problem}")
 
     def _call(self, node: ast.Call) -> Quantity:
         name = node.func.name
@@ -233,7 +296,7 @@ class ExpressionBuilder:
                 if not q.dim.dimensionless:
                     raise ModelError.at(arg.span, f"the argument of {name}() must be "
                                                   f"dimensionless, not {describe_dim(q.dim)}")
-            return Quantity(fn.build(*[q.expr for q in args]), DIMENSIONLESS)
+            return Quantity(_apply(fn.build, args, node), DIMENSIONLESS)
         if fn.rule in ("same", "atan2"):
             for arg, q in zip(node.args[1:], args[1:], strict=True):
                 if not q.dim.compatible(args[0].dim):
@@ -241,9 +304,11 @@ class ExpressionBuilder:
                                                   f"same dimension: {describe_dim(args[0].dim)} "
                                                   f"and {describe_dim(q.dim)}")
             dim = DIMENSIONLESS if fn.rule == "atan2" else args[0].dim
-            return Quantity(fn.build(*[q.expr for q in args]), dim)
+            return Quantity(_apply(fn.build, args, node), dim)
         assert fn.rule == "sqrt"
-        return Quantity(sp.sqrt(args[0].expr), args[0].dim ** Fraction(1, 2))
+        dim = args[0].dim ** Fraction(1, 2)
+        self._check_dim(dim, node.span)
+        return Quantity(_apply(sp.sqrt, args, node), dim)
 
     def _lookup(self, node: ast.Call, index: int, table: Table) -> Quantity:
         want = [table.x_dim, table.y_dim] if table.is_map else [table.x_dim]
@@ -288,6 +353,35 @@ class ExpressionBuilder:
         expr, edges = time_helper(name, args)
         self.breakpoints.extend(edges)
         return Quantity(expr, DIMENSIONLESS)
+
+
+def _chain(node: ast.Binary, ops: str) -> tuple[ast.Expr, list[tuple[str, ast.Expr, ast.Binary]]]:
+    """A left-nested chain ``x0 op1 x1 op2 x2 …`` of operators in ``ops``: x0 and, in
+    order, (op, operand, the partial chain up to that operand)."""
+    links = []
+    while isinstance(node, ast.Binary) and node.op in ops:
+        links.append((node.op, node.right, node))
+        node = node.left
+    links.reverse()
+    return node, links
+
+
+def _apply(function: Callable[..., sp.Expr], args: list[Quantity], node: ast.Call) -> sp.Expr:
+    """``function`` of the arguments; a SymPy failure (a comparison of values it cannot
+    order, say) is a located error, not a traceback."""
+    try:
+        return function(*[q.expr for q in args])
+    except (TypeError, ValueError, ArithmeticError, RecursionError):
+        raise ModelError.at(node.span, f"{_quote(node.span)} is not a finite number") from None
+
+
+_QUOTE_WIDTH = 40  # characters of an expression quoted in a message
+
+
+def _quote(span: Span) -> str:
+    """The source text of ``span`` in quotes, shortened to _QUOTE_WIDTH characters."""
+    text = span.text
+    return f"'{text}'" if len(text) <= _QUOTE_WIDTH else f"'{text[:_QUOTE_WIDTH - 1]}…'"
 
 
 def describe_dim(dim: Dim) -> str:

@@ -1,7 +1,11 @@
 """Text → AST. lark (LALR, contextual lexer) with the grammar in ``grammar.lark``.
 
 Parse errors become located :class:`~ptmc.dsl.diagnostics.ModelError` objects worded by
-:mod:`ptmc.dsl.syntax_errors`.
+:mod:`ptmc.dsl.syntax_errors`. The parse tree is walked without recursion, and an expression
+may nest at most :data:`~ptmc.dsl.limits.MAX_NESTING` levels deep (powers
+:data:`~ptmc.dsl.limits.MAX_POWER_NESTING`) and hold at most
+:data:`~ptmc.dsl.limits.MAX_EXPRESSION_NODES` nodes, so that no later stage recurses deeper
+than the Python stack allows.
 """
 
 from __future__ import annotations
@@ -9,12 +13,14 @@ from __future__ import annotations
 from functools import cache
 from importlib import resources
 
-from lark import Lark, Token, Transformer, v_args
-from lark.exceptions import UnexpectedInput
+from lark import Lark, Token, Tree, v_args
+from lark.exceptions import UnexpectedInput, VisitError
 from lark.lark import PostLex
+from lark.visitors import Transformer_NonRecursive
 
 from . import ast
 from .diagnostics import ModelError, SourceFile, Span
+from .limits import MAX_EXPRESSION_NODES, MAX_NESTING, MAX_POWER_NESTING
 from .syntax_errors import syntax_error
 
 
@@ -50,8 +56,60 @@ def parse(source: SourceFile) -> ast.Module:
         tree = _parser().parse(source.text)
     except UnexpectedInput as err:
         raise syntax_error(source, err, _parser()) from None
-    statements = _Builder(source).transform(tree)
+    _check_expressions(tree, source)
+    try:
+        statements = _Builder(source).transform(tree)
+    except VisitError as err:  # pragma: no cover - the builder raises nothing of its own
+        raise err.orig_exc from None
     return ast.Module(source, tuple(statements))
+
+
+# Rules of the parse tree that are expressions, and those among them that nest: the operand
+# of a sign or of '^', an argument, a parenthesized expression. Chains of + - * / do not
+# count: they are built as one sum or product.
+_EXPRESSION_RULES = frozenset({"binary", "unary", "number", "name", "member", "call", "paren"})
+_NESTING_RULES = frozenset({"unary", "call", "paren"})
+
+
+def _check_expressions(tree: Tree, source: SourceFile) -> None:
+    """Enforce MAX_NESTING and MAX_EXPRESSION_NODES on every expression (top-down, without
+    recursion); the error is located where the limit is passed."""
+    sizes: dict[int, int] = {}
+    stack: list[tuple[Tree, int, int, Tree | None]] = [(tree, 0, 0, None)]
+    while stack:
+        node, depth, powers, root = stack.pop()
+        if node.data in _EXPRESSION_RULES:
+            root = root or node
+            sizes[id(root)] = size = sizes.get(id(root), 0) + 1
+            if size > MAX_EXPRESSION_NODES:
+                raise ModelError.at(_start(root, source, whole=True), f"expression too long: "
+                                    f"more than {MAX_EXPRESSION_NODES} numbers, names and "
+                                    "operators")
+            power = node.data == "binary" and node.children[1] == "^"
+            if node.data in _NESTING_RULES or power:
+                depth += 1
+                if depth > MAX_NESTING:
+                    raise ModelError.at(_start(node, source), f"expression nested too deeply: "
+                                        f"more than {MAX_NESTING} levels of parentheses, "
+                                        "calls, signs and '^'")
+            if power:
+                powers += 1
+                if powers > MAX_POWER_NESTING:
+                    raise ModelError.at(_start(node, source), f"powers nested too deeply: "
+                                        f"more than {MAX_POWER_NESTING} '^' within one another")
+        else:
+            root = None
+        stack.extend((c, depth, powers, root) for c in reversed(node.children)
+                     if isinstance(c, Tree))
+
+
+def _start(node: Tree, source: SourceFile, whole: bool = False) -> Span:
+    """Where ``node`` starts: one character, or (``whole``) up to the end of its first line."""
+    meta = node.meta
+    end = meta.end_column if whole and meta.end_line == meta.line else meta.column + 1
+    if whole and meta.end_line != meta.line:
+        end = len(source.line(meta.line)) + 1
+    return Span(source, meta.line, meta.column, meta.line, end)
 
 
 def parse_expression(text: str, source_name: str = "<parameter override>") -> ast.Expr:
@@ -66,8 +124,9 @@ def parse_expression(text: str, source_name: str = "<parameter override>") -> as
 # --- tree → AST ---------------------------------------------------------------------------
 
 
-class _Builder(Transformer):
-    """Builds frozen AST dataclasses with spans from lark's parse tree."""
+class _Builder(Transformer_NonRecursive):
+    """Builds frozen AST dataclasses with spans from lark's parse tree (without recursion,
+    so that a long chain such as a sum of thousands of terms is fine)."""
 
     def __init__(self, source: SourceFile):
         super().__init__()

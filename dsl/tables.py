@@ -14,9 +14,10 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 from pathlib import Path
 
-from ..compiler.functions import Table
+from ..compiler.functions import Interp1, Interp2, Table
 from ..compiler.ir import evaluate
 from . import ast
 from .diagnostics import ModelError, Span
@@ -35,9 +36,16 @@ def build_table(decl: ast.TableDecl, builder: ExpressionBuilder) -> Table:
 
 def _constant(expr: ast.Expr, builder: ExpressionBuilder) -> tuple[float, Dim]:
     q = builder.build(expr)
-    if q.expr.free_symbols:
+    if q.expr.free_symbols or q.expr.has(Interp1, Interp2):
         raise ModelError.at(expr.span, "table entries must be literals (numbers with units)")
-    return evaluate(q.expr, {}), q.dim
+    try:
+        value = evaluate(q.expr, {})
+    except ValueError:  # complex
+        value = math.nan
+    if not math.isfinite(value):
+        raise ModelError.at(expr.span, f"the table entry '{expr.span.text}' is not a finite "
+                                       "real number")
+    return value, q.dim
 
 
 def _inline(decl: ast.TableDecl, builder: ExpressionBuilder, is_map: bool) -> Table:

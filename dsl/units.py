@@ -7,7 +7,9 @@ stiffness. The angle exponent is kept only to print SI units the way engineers w
 (``N*m/rad``, ``rad/s``). Conversion factors are exact SymPy numbers (``deg`` = π/180).
 
 Unit syntax (no spaces inside): ``NAME``, ``NAME^INT``, products ``*``, quotients ``/``
-(left to right) and one level of parentheses: ``N*m/(rev/min)``.
+(left to right) and one level of parentheses: ``N*m/(rev/min)``. A unit power is at most
+:data:`~ptmc.dsl.limits.MAX_UNIT_POWER` in magnitude and every exponent of a dimension at
+most :data:`~ptmc.dsl.limits.MAX_DIM_EXPONENT` (numerator and denominator).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from fractions import Fraction
 import sympy as sp
 
 from .diagnostics import ModelError, Span, did_you_mean
+from .limits import MAX_DIM_EXPONENT, MAX_NESTING, MAX_UNIT_POWER
 
 
 @dataclass(frozen=True)
@@ -70,6 +73,17 @@ class Dim:
         if den:
             text += "/" + (den[0] if len(den) == 1 else "(" + "*".join(den) + ")")
         return text if (num or den) else "1"
+
+
+def dim_out_of_range(dim: Dim) -> str | None:
+    """Why the exponents of ``dim`` are out of range (words after "the unit of X"), or None."""
+    for symbol, exp in (("kg", dim.M), ("m", dim.L), ("s", dim.T), ("rad", dim.A)):
+        if abs(exp) > MAX_DIM_EXPONENT or exp.denominator > MAX_DIM_EXPONENT:
+            shown = f"{float(exp):.3g}" if abs(exp) > 10**6 else str(exp)
+            return (f"has {symbol} to the power {shown}; a unit's exponents are at most "
+                    f"{MAX_DIM_EXPONENT} in magnitude, with denominators up to "
+                    f"{MAX_DIM_EXPONENT}")
+    return None
 
 
 def _power(symbol: str, exp: Fraction) -> str:
@@ -154,7 +168,16 @@ def parse_unit(text: str, span: Span, known_names: frozenset[str] = frozenset())
     ``known_names`` (the model's parameter names) improve the message when a parameter was
     glued to a unit, as in ``2 N*m*k`` for ``2 N*m * k``.
     """
-    return _UnitParser(text, span, known_names).parse()
+    unit = _PARSED.get(text)
+    if unit is None:
+        unit = _UnitParser(text, span, known_names).parse()
+        if len(_PARSED) < _PARSED_SIZE:
+            _PARSED[text] = unit
+    return unit
+
+
+_PARSED: dict[str, Unit] = {}  # unit text → Unit, for the units that parsed without error
+_PARSED_SIZE = 4096
 
 
 class _UnitParser:
@@ -184,22 +207,31 @@ class _UnitParser:
             raise self._error(pos, len(value), f"unexpected '{value}' in unit '{self.text}'")
         return unit
 
-    def _product(self) -> Unit:
-        unit = self._factor()
+    def _product(self, depth: int = 0) -> Unit:
+        unit = self._factor(depth)
         while (tok := self._peek()) and tok[1] in "*/":
             self.i += 1
-            rhs = self._factor()
+            rhs = self._factor(depth)
             unit = unit * rhs if tok[1] == "*" else unit / rhs
+            self._check_dim(unit)
         return unit
 
-    def _factor(self) -> Unit:
+    def _check_dim(self, unit: Unit) -> None:
+        problem = dim_out_of_range(unit.dim)
+        if problem:
+            raise self._error(0, len(self.text), f"unit '{self.text}' {problem}")
+
+    def _factor(self, depth: int) -> Unit:
         tok = self._peek()
         if tok is None:
             raise self._error(len(self.text), 1, f"unit '{self.text}' is incomplete")
         kind, value, pos = tok
         self.i += 1
         if value == "(":
-            unit = self._product()
+            if depth >= MAX_NESTING:
+                raise self._error(pos, 1, f"parentheses in unit '{self.text}' are nested more "
+                                          f"than {MAX_NESTING} deep")
+            unit = self._product(depth + 1)
             close = self._peek()
             if close is None or close[1] != ")":
                 raise self._error(pos, 1, f"unclosed '(' in unit '{self.text}'")
@@ -214,7 +246,12 @@ class _UnitParser:
             if exp is None or exp[0] != "int":
                 raise self._error(tok[2], 1, "a unit power must be an integer, e.g. m^2")
             self.i += 1
-            unit = unit ** int(exp[1])
+            digits = exp[1].lstrip("-").lstrip("0") or "0"
+            if len(digits) > len(str(MAX_UNIT_POWER)) or int(digits) > MAX_UNIT_POWER:
+                raise self._error(exp[2], len(exp[1]), f"a unit power is at most "
+                                  f"{MAX_UNIT_POWER} in magnitude, not {exp[1][:20]}")
+            unit = unit ** (-int(digits) if exp[1].startswith("-") else int(digits))
+            self._check_dim(unit)
         return unit
 
     def _lookup(self, name: str, pos: int) -> Unit:

@@ -168,7 +168,7 @@ CASES = [
     ("dimensional-exponent", "param x = 2 ^ (1 m)\n", 1, 16,
      "an exponent must be dimensionless, not a quantity in m"),
     ("division-by-zero", "param x = 1/0\n", 1, 13, "division by zero"),
-    ("non-finite-value", "param x = 1e400\n", 1, 11, "the value of 'x' is not a finite number"),
+    ("non-finite-value", "param x = 1e400\n", 1, 11, "the number '1e400' is too large"),
     # attributes
     ("unknown-attribute", with_nodes("spring s a -- b k = 1 N*m/rad, q = 1"), 4, 32,
      "spring 's' has no attribute 'q' (attributes: k)"),
