@@ -6,15 +6,21 @@
     map torque = csv("engine.csv", "rpm", "1", "N*m")  header row of y, then rows x, z…
 
 Entries are constants (literals with units); every column has one dimension; x (and y) must
-increase strictly. A CSV path is relative to the model file; lines starting with '#' and
-blank lines are skipped, and a first row that is not numeric is taken as a header.
+increase strictly; every value must be finite. A CSV path is relative to the model file;
+lines starting with '#' and blank lines are skipped, and a first row that is not numeric is
+taken as a header. A CSV file is a regular file of at most
+:data:`~ptmc.dsl.limits.MAX_CSV_BYTES` of UTF-8 text, read like a model file
+(:func:`ptmc.dsl.includes.read_file`).
 """
 
 from __future__ import annotations
 
 import csv
 import io
+import itertools
 import math
+from collections.abc import Iterator
+from importlib import resources
 from pathlib import Path
 
 from ..compiler.functions import Interp1, Interp2, Table
@@ -22,7 +28,8 @@ from ..compiler.ir import evaluate
 from . import ast
 from .diagnostics import ModelError, Span
 from .expressions import ExpressionBuilder, describe_dim
-from .includes import STDLIB_PREFIX
+from .includes import STDLIB_PREFIX, FileProblem, decode, read_file, stdlib_name_ok
+from .limits import MAX_CSV_BYTES
 from .units import DIMENSIONLESS, Dim, parse_unit
 
 
@@ -116,64 +123,90 @@ def _from_file(decl: ast.TableDecl, is_map: bool) -> Table:
     parsed = [parse_unit(u, span.shifted(1, len(u))) for u, span in units]
     factors = [float(u.factor) for u in parsed] or [1.0] * want
     dims = [u.dim for u in parsed] or [DIMENSIONLESS] * want
-    rows = _read_csv(decl, path_text, path_span)
-    where = path_text
+    records = _records(_read_csv(decl, path_text, path_span))
+    xs: list[float] = []
+    ys: list[float] = []
+    z: list[tuple[float, ...]] = []
     try:
+        first = next(records, None)
+        if first is None:
+            raise ModelError.at(path_span, f"{path_text}: the file has no rows")
         if is_map:
-            (_, header), body = rows[0], rows[1:]
-            ys = [float(v) * factors[1] for v in header[1:]]
-            xs, z = [], []
-            for line, row in body:
+            line, header = first
+            ys = [_value(v, line, factors[1]) for v in header[1:]]
+            for line, row in records:
                 if len(row) != len(header):
                     raise ValueError(f"line {line}: {len(row)} values, expected {len(header)}")
-                xs.append(float(row[0]) * factors[0])
-                z.append(tuple(float(v) * factors[2] for v in row[1:]))
+                xs.append(_value(row[0], line, factors[0]))
+                z.append(tuple(_value(v, line, factors[2]) for v in row[1:]))
         else:
-            xs, ys = [], []
-            for line, row in rows:
+            rows = records if not _numeric(first[1]) else itertools.chain([first], records)
+            for line, row in rows:  # a first row that is not numeric is a header
                 if len(row) != 2:
                     raise ValueError(f"line {line}: {len(row)} values, expected 2 (x, y)")
-                xs.append(float(row[0]) * factors[0])
-                ys.append(float(row[1]) * factors[1])
+                xs.append(_value(row[0], line, factors[0]))
+                ys.append(_value(row[1], line, factors[1]))
     except ValueError as err:
-        raise ModelError.at(path_span, f"{where}: {err}") from None
+        raise ModelError.at(path_span, f"{path_text}: {err}") from None
     for label, values in (("x", xs), ("y", ys)) if is_map else (("x", xs),):
         if any(not b > a for a, b in zip(values, values[1:], strict=False)):
-            raise ModelError.at(path_span, f"{where}: table {label} values must increase "
+            raise ModelError.at(path_span, f"{path_text}: table {label} values must increase "
                                            "strictly")
     if not xs:
-        raise ModelError.at(path_span, f"{where}: no rows of values")
+        raise ModelError.at(path_span, f"{path_text}: no rows of values")
     if is_map:
         return Table(name, tuple(xs), tuple(ys), tuple(z), dims[0], dims[1], dims[2])
     return Table(name, tuple(xs), tuple(ys), None, dims[0], dims[1], None)
 
 
-def _read_csv(decl: ast.TableDecl, path_text: str, span: Span):
-    """Rows of the file as (line number, cells); for a map the first row is (line, header)."""
+def _read_csv(decl: ast.TableDecl, path_text: str, span: Span) -> str:
+    """The text of a CSV file: next to the model, or in the bundled library for a bundled
+    model. A regular file of at most MAX_CSV_BYTES of UTF-8 text (see includes.read_file)."""
     model = decl.span.source.name
-    if model.startswith(STDLIB_PREFIX):
-        from importlib import resources
-        entry = resources.files("ptmc.stdlib_models").joinpath(path_text)
-        text = entry.read_text() if entry.is_file() else None
-    else:
-        path = Path(model).parent / path_text
+    try:
+        if model.startswith(STDLIB_PREFIX):
+            entry = resources.files("ptmc.stdlib_models").joinpath(path_text)
+            if not stdlib_name_ok(path_text) or not entry.is_file():
+                raise FileProblem("no such file in the bundled library")
+            return entry.read_text(encoding="utf-8")
+        data = read_file(Path(model).parent / path_text, MAX_CSV_BYTES)
+        return decode(data, "CSV text")
+    except FileProblem as err:
+        raise ModelError.at(span, f"cannot read table file '{path_text}': {err}") from None
+
+
+def _records(text: str) -> Iterator[tuple[int, list[str]]]:
+    """(line number, stripped cells) of the rows that are not blank or comments, read lazily;
+    a malformed row (a field over the csv module's limit, say) is a ValueError."""
+    reader = csv.reader(io.StringIO(text))
+    number = 0
+    while True:
         try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError):
-            text = None
-    if text is None:
-        raise ModelError.at(span, f"cannot read table file '{path_text}'")
-    rows = []
-    for number, cells in enumerate(csv.reader(io.StringIO(text)), 1):
+            cells = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as err:
+            raise ValueError(f"line {reader.line_num}: {err}") from None
+        number += 1
         cells = [c.strip() for c in cells]
         if not cells or not any(cells) or cells[0].startswith("#"):
             continue
-        rows.append((number, cells))
-    if not rows:
-        raise ModelError.at(span, f"{path_text}: the file has no rows")
-    if decl.kind.name != "map" and not _numeric(rows[0][1]):
-        rows = rows[1:]  # a header row
-    return rows
+        yield number, cells
+
+
+_SHOWN = 20  # characters of a CSV cell quoted in a message
+
+
+def _value(cell: str, line: int, factor: float) -> float:
+    """A cell in SI units: finite, or a ValueError naming the line."""
+    shown = repr(cell) if len(cell) <= _SHOWN else repr(cell[:_SHOWN] + "…")
+    try:
+        value = float(cell) * factor
+    except ValueError:
+        raise ValueError(f"line {line}: {shown} is not a number") from None
+    if not math.isfinite(value):
+        raise ValueError(f"line {line}: {shown} is not a finite number (in SI units)")
+    return value
 
 
 def _numeric(cells: list[str]) -> bool:

@@ -7,7 +7,8 @@ stiffness. The angle exponent is kept only to print SI units the way engineers w
 (``N*m/rad``, ``rad/s``). Conversion factors are exact SymPy numbers (``deg`` = π/180).
 
 Unit syntax (no spaces inside): ``NAME``, ``NAME^INT``, products ``*``, quotients ``/``
-(left to right) and one level of parentheses: ``N*m/(rev/min)``. A unit power is at most
+(left to right) and one level of parentheses: ``N*m/(rev/min)``; ``1`` is dimensionless (for
+the columns of a CSV table). A unit power is at most
 :data:`~ptmc.dsl.limits.MAX_UNIT_POWER` in magnitude and every exponent of a dimension at
 most :data:`~ptmc.dsl.limits.MAX_DIM_EXPONENT` (numerator and denominator).
 """
@@ -238,6 +239,8 @@ class _UnitParser:
             self.i += 1
         elif kind == "name":
             unit = self._lookup(value, pos)
+        elif value == "1":  # dimensionless, as in csv("f.csv", "rpm", "1", "N*m") or 1/s
+            unit = Unit(sp.Integer(1), DIMENSIONLESS)
         else:
             raise self._error(pos, len(value), f"unexpected '{value}' in unit '{self.text}'")
         if (tok := self._peek()) and tok[1] == "^":

@@ -7,6 +7,9 @@ hang or a diagnostic that pointed at the wrong place. Every case checks the mess
 
 from __future__ import annotations
 
+import os
+
+import fuzzing
 import pytest
 
 import ptmc
@@ -199,3 +202,150 @@ def test_table_with_ten_thousand_rows_works(write_model):
     path = write_model(f"table load = [{rows}]\n")
     table = ptmc.load(str(path)).system.tables[0]
     assert len(table.x) == 10_000 and table.y[9_999] == 9_999 % 7
+
+
+# --- files: only regular files, of bounded size, that are model (or CSV) text ----------------
+
+def _fuzz_run(text: str, timeout: float = 10.0):
+    """Compile ``text`` in a worker process of the fuzzer, next to its prepared files (a FIFO,
+    a directory, binary data, …), under a time limit: a hang fails instead of blocking."""
+    (outcome,) = fuzzing.run_cases([("case", text)], workers=1, timeout=timeout)
+    return outcome
+
+
+@pytest.mark.parametrize("line, fragment", [
+    ('include "fifo.ptm"', "case.ptm:1:9: error: cannot include 'fifo.ptm': not a regular file"),
+    ('table q = csv("fifo.csv")', "case.ptm:1:15: error: cannot read table file 'fifo.csv': "
+                                  "not a regular file"),
+    ('include "/dev/zero"', "case.ptm:1:9: error: cannot include '/dev/zero': not a regular "
+                            "file"),
+    ('table q = csv("/dev/zero")', "case.ptm:1:15: error: cannot read table file '/dev/zero': "
+                                   "not a regular file"),
+])
+def test_fifo_and_device_are_refused_without_blocking(line, fragment):
+    outcome = _fuzz_run(line + "\n")
+    assert outcome.kind == fuzzing.LOCATED and fragment in outcome.detail, fuzzing.describe(outcome)
+    assert outcome.seconds < 1.0
+
+
+def test_include_of_the_process_environment_shows_none_of_it(write_model, tmp_path):
+    err = model_error(write_model, 'include "/proc/self/environ"\n')
+    assert_first(err, 1, 9, "cannot include '/proc/self/environ': not a ptm model file "
+                            "(an included file's name ends in .ptm)")
+    (tmp_path / "environ.ptm").symlink_to("/proc/self/environ")
+    err = model_error(write_model, 'include "environ.ptm"\n')
+    assert_first(err, 1, 9, "cannot include 'environ.ptm': not a regular file")
+    assert "PATH=" not in err.render() and len(err.render().splitlines()) == 3
+
+
+@pytest.mark.parametrize("data, fragment", [
+    (bytes(range(256)), "not a ptm model file (not UTF-8 text)"),
+    (b"param a = 1\x00\n", "not a ptm model file (it holds NUL bytes)"),
+    (b"param a = 1 \x1b[31m\n", "not a ptm model file (it holds control characters)"),
+], ids=["binary", "nul", "escape"])
+def test_included_file_that_is_no_model_text_is_not_quoted(write_model, tmp_path, data,
+                                                           fragment):
+    (tmp_path / "other.ptm").write_bytes(data)
+    err = model_error(write_model, 'param x = 1\ninclude "other.ptm"\n')
+    assert_first(err, 2, 9, f"cannot include 'other.ptm': {fragment}")
+    assert len(err.render().splitlines()) == 3  # the include line and its caret, no more
+
+
+def test_included_file_must_end_in_ptm(write_model, tmp_path):
+    (tmp_path / "other.txt").write_text("param y = 1\n")
+    err = model_error(write_model, 'include "other.txt"\n')
+    assert_first(err, 1, 9, "cannot include 'other.txt': not a ptm model file (an included "
+                            "file's name ends in .ptm)")
+
+
+def test_included_file_size_is_capped(write_model, tmp_path):
+    with open(tmp_path / "big.ptm", "wb") as f:
+        f.truncate(16 * 2**20 + 1)  # sparse: no disk space used
+    err = model_error(write_model, 'include "big.ptm"\n')
+    assert_first(err, 1, 9, "cannot include 'big.ptm': larger than 16 MiB")
+
+
+@pytest.mark.parametrize("reference", ["stdlib:../stdlib_models/modelica_first",
+                                       "stdlib:../dsl/grammar.lark", "stdlib:sub/x.ptm",
+                                       "stdlib:..", "stdlib:/etc/hostname"])
+def test_stdlib_include_cannot_leave_the_bundled_library(write_model, reference):
+    err = model_error(write_model, f'include "{reference}"\n')
+    assert_first(err, 1, 9, f"cannot include '{reference}': no such model in the bundled "
+                            "library (available: ")
+
+
+def test_includes_nest_at_most_32_deep(write_model, tmp_path):
+    for i in range(1000):
+        (tmp_path / f"d{i}.ptm").write_text(f'include "d{i + 1}.ptm"\n')
+    err = model_error(write_model, 'include "d0.ptm"\n')
+    assert_first(err, 1, 9, "includes nested too deeply: more than 32 files")
+    assert err.diagnostics[0].span.source.name.endswith("d31.ptm")
+
+
+def test_includes_32_deep_work(write_model, tmp_path):
+    for i in range(31):
+        (tmp_path / f"d{i}.ptm").write_text(f'include "d{i + 1}.ptm"\n')
+    (tmp_path / "d31.ptm").write_text("param deepest = 1\n")
+    assert "deepest" in ptmc.load(str(write_model('include "d0.ptm"\n'))).parameters
+
+
+@pytest.mark.parametrize("setup, fragment", [
+    ("fifo", "cannot read model '{path}': not a regular file"),
+    ("device", "cannot read model '/dev/zero': not a regular file"),
+    ("binary", "cannot read model '{path}': not a ptm model file (not UTF-8 text)"),
+    ("environ", "cannot read model '{path}': not a regular file"),
+])
+def test_main_model_file_gets_the_same_checks(tmp_path, setup, fragment):
+    path = tmp_path / "main.ptm"
+    if setup == "fifo":
+        os.mkfifo(path)
+    elif setup == "device":
+        path = "/dev/zero"
+    elif setup == "binary":
+        path.write_bytes(bytes(range(256)))
+    else:
+        path.symlink_to("/proc/self/environ")
+    result = run_ptmc("check", path)
+    assert result.returncode == 2, result.stderr
+    assert f"ptmc: error: {fragment.format(path=path)}" in result.stderr
+    assert "PATH=" not in result.stderr
+
+
+# --- CSV tables ------------------------------------------------------------------------------
+
+def test_csv_table_and_map_are_read(write_model, tmp_path):
+    (tmp_path / "load.csv").write_text("# time, torque\ntime,torque\n0, 0\n0.5, 10\n1, 12\n")
+    (tmp_path / "eng.csv").write_text("_, 0, 1\n1000, -10, 110\n6000, -25, 150\n")
+    path = write_model('table load = csv("load.csv", "s", "N*m")\n'
+                       'map eng = csv("eng.csv", "rpm", "1", "N*m")\n')
+    load, eng = ptmc.load(str(path)).system.tables
+    assert load.x == (0, 0.5, 1) and load.y == (0, 10, 12)
+    assert eng.y == (0, 1) and eng.z == ((-10, 110), (-25, 150))
+
+
+@pytest.mark.parametrize("data, fragment", [
+    (b"0, 1\n1, \x002\n", "cannot read table file 't.csv': not a CSV text file (it holds NUL "
+                          "bytes)"),
+    (bytes(range(256)), "cannot read table file 't.csv': not a CSV text file (not UTF-8 text)"),
+    (b"0, 1\n1, inf\n", "t.csv: line 2: 'inf' is not a finite number"),
+    (b"0, 1\n1, 1e308\n", "t.csv: line 2: '1e308' is not a finite number (in SI units)"),
+    (b"0, 1\n1, " + b"1" * 200_000 + b"\n", "t.csv: line 2: field larger than field limit"),
+    (b"0, 1\n1, abc" + b"x" * 1000 + b"\n", "t.csv: line 2: 'abcxxxxxxxxxxxxxxxxx…' is not a "
+                                            "number"),
+], ids=["nul", "binary", "inf", "overflow", "huge-field", "not-a-number"])
+def test_csv_problems_are_located_at_the_file_name(write_model, tmp_path, data, fragment):
+    (tmp_path / "t.csv").write_bytes(data)
+    err = model_error(write_model, 'param a = 1\ntable q = csv("t.csv", "s", "kN")\n')
+    assert_first(err, 2, 15, fragment)
+
+
+def test_csv_of_a_bundled_model_stays_in_the_library(write_model):
+    from ptmc.dsl import ast
+    from ptmc.dsl.diagnostics import SourceFile, Span
+    from ptmc.dsl.tables import _read_csv
+
+    source = SourceFile("stdlib:x.ptm", 'table q = csv("../dsl/grammar.lark")\n')
+    span = Span(source, 1, 15, 1, 36)
+    decl = ast.TableDecl(ast.Ident("table", span), ast.Ident("q", span), None, None, None, span)
+    with pytest.raises(ptmc.ModelError, match="no such file in the bundled library"):
+        _read_csv(decl, "../dsl/grammar.lark", span)
