@@ -77,12 +77,14 @@ def _eliminate(system: System, assembly: Assembly, rows: list[ConstraintRow],
     fixing: list[tuple[ConstraintRow, str]] = []
     for row in rows:
         combined: defaultdict[str, sp.Expr] = defaultdict(lambda: sp.S.Zero)
+        sizes: defaultdict[str, float] = defaultdict(float)  # Σ |contributions|, per coordinate
         for q, coeff in row.terms:
             for s, c in eliminated.get(q, {q: sp.Integer(1)}).items():
-                combined[s] += coeff * c
-        scale = max((abs(evaluate(c, values)) for _, c in row.terms), default=1.0) or 1.0
+                term = coeff * c
+                combined[s] += term
+                sizes[s] += abs(evaluate(term, values))
         live = {q: sp.cancel(c) for q, c in combined.items()
-                if not _is_zero(c, values, scale)}
+                if not _is_zero(c, values, sizes[q])}
         if not live:
             continue  # redundant: already implied by the rows before it
         pivot = min(live, key=rank.__getitem__)
@@ -102,10 +104,18 @@ def _eliminate(system: System, assembly: Assembly, rows: list[ConstraintRow],
     return eliminated
 
 
+ZERO_TOLERANCE = 1e-12  # relative to the sum of the magnitudes that formed a coefficient
+
+
 def _is_zero(expr: sp.Expr, values: dict[sp.Symbol, float], scale: float) -> bool:
+    """Whether a coefficient of a substituted row vanishes: exactly, or numerically by
+    cancellation, |value| ≤ ZERO_TOLERANCE × ``scale`` where ``scale`` is the sum of the
+    magnitudes of the terms that were added to form it. A coefficient that is one term (no
+    cancellation) is zero only if its value is, however small it is next to the others: a
+    gear ratio of 1e12 leaves the coefficient 1 of its other end."""
     if expr == 0:
         return True
-    return abs(evaluate(expr, values)) <= 1e-12 * scale
+    return abs(evaluate(expr, values)) <= ZERO_TOLERANCE * scale
 
 
 def _check_jams(system: System, rows: list[ConstraintRow],

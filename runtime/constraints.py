@@ -8,7 +8,10 @@ coordinates survive. The result is
 
     q = T q_r + U r,      T: n × n_r,  U: n × m
 
-A row that reduces to zero is redundant (its column of U is zero). The pivot structure is
+A row that reduces to zero is redundant (its column of U is zero). A coefficient counts as
+zero when it vanishes relative to the sum of the magnitudes of the terms that formed it (the
+test of the symbolic reduction): a coefficient nothing was subtracted from is zero only if
+it is 0, so a gear ratio of 1e12 keeps the 1 at its other end. The pivot structure is
 taken from the first batch member; a member for which a pivot vanishes is an error.
 This mirrors ``runtime/c/ptmc_config.c`` (``ptmc_eliminate``).
 """
@@ -19,7 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-PIVOT_TOLERANCE = 1e-12  # relative to the row's largest original coefficient
+PIVOT_TOLERANCE = 1e-12  # relative to the magnitudes that formed a coefficient
 
 
 class ConstraintError(ValueError):
@@ -49,17 +52,18 @@ def eliminate(G: np.ndarray, priority: tuple[int, ...] | list[int]) -> Eliminati
     B = np.broadcast_to(np.eye(m), (batch, m, m)).copy()
     pivots: list[tuple[int, int]] = []  # (row, column)
     for i in range(m):
+        size = np.abs(A[:, i, :])  # Σ |terms| of each coefficient of the reduced row
         for r, c in pivots:
             factor = A[:, i, c].copy()
             A[:, i, :] -= factor[:, None] * A[:, r, :]
             B[:, i, :] -= factor[:, None] * B[:, r, :]
-        scale = np.max(np.abs(G[0, i, :])) or 1.0
-        live = np.flatnonzero(np.abs(A[0, i, :]) > PIVOT_TOLERANCE * scale)
+            size += np.abs(factor)[:, None] * np.abs(A[:, r, :])
+        live = np.flatnonzero(np.abs(A[0, i, :]) > PIVOT_TOLERANCE * size[0])
         if live.size == 0:
             continue  # redundant row
         c = int(live[np.argmin(rank[live])])
         head = A[:, i, c].copy()
-        small = np.abs(head) <= PIVOT_TOLERANCE * np.max(np.abs(G[:, i, :]), axis=1)
+        small = np.abs(head) <= PIVOT_TOLERANCE * size[:, c]
         if np.any(small):
             raise ConstraintError(f"for parameter set {int(np.flatnonzero(small)[0])} the "
                                   "constraints are degenerate (a pivot vanishes)")

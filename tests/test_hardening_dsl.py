@@ -8,13 +8,19 @@ hang or a diagnostic that pointed at the wrong place. Every case checks the mess
 from __future__ import annotations
 
 import os
+import shutil
 
 import fuzzing
+import numpy as np
 import pytest
 
 import ptmc
+from ptmc.runtime.cbackend import compiler_command
 
 from support import run_ptmc
+
+needs_cc = pytest.mark.skipif(shutil.which(compiler_command()[0]) is None,
+                              reason="no C compiler (set CC)")
 
 
 def model_error(write_model, text: str, name: str = "model.ptm") -> ptmc.ModelError:
@@ -349,3 +355,57 @@ def test_csv_of_a_bundled_model_stays_in_the_library(write_model):
     decl = ast.TableDecl(ast.Ident("table", span), ast.Ident("q", span), None, None, None, span)
     with pytest.raises(ptmc.ModelError, match="no such file in the bundled library"):
         _read_csv(decl, "../dsl/grammar.lark", span)
+
+
+# --- the zero test of constraint elimination: relative to the terms that formed a coefficient
+
+GEAR_PAIR = """\
+inertia c J = 1 kg*m^2
+inertia b J = 1 kg*m^2
+inertia a
+gear g a -- b ratio = {ratio}
+shaft s b -- c k = 100 N*m/rad
+initial c w = 1 rad/s
+"""
+
+
+@pytest.mark.parametrize("ratio", ["1e12", "1e15", "1e-9"])
+def test_huge_gear_ratio_is_no_loop(write_model, ratio):
+    path = write_model(f"inertia a J = 1 kg*m^2\ninertia b J = 1 kg*m^2\n"
+                       f"gear g a -- b ratio = {ratio}\n")
+    assert ptmc.load(str(path)).reduced().coordinates == ("a",)
+
+
+@pytest.mark.parametrize("backend", ["python", pytest.param("c", marks=needs_cc)])
+def test_huge_gear_ratio_simulates(write_model, backend):
+    model = ptmc.load(str(write_model(GEAR_PAIR.format(ratio="1e12"))))
+    assert model.reduced().coordinates == ("c", "b")  # the massless end 'a' is eliminated
+    results = model.simulate(0.1, backend=backend)
+    assert results.columns["a.w"][-1] == pytest.approx(1e12 * results.columns["b.w"][-1])
+
+
+def test_numeric_elimination_keeps_the_small_coefficient():
+    from ptmc.runtime.constraints import eliminate
+
+    G = np.array([[[1.0, -1e12, 0.0]]])
+    elimination = eliminate(G, priority=[0, 1, 2])  # eliminate column 0 first
+    assert list(elimination.survivors) == [1, 2]
+    assert elimination.T[0, 0, 0] == 1e12
+
+
+def test_loop_of_huge_ratios_is_consistent_or_a_jam(write_model):
+    loop = ("inertia a J = 1 kg*m^2\ninertia b J = 1 kg*m^2\ninertia c J = 1 kg*m^2\n"
+            "gear g1 a -- b ratio = 1e6\ngear g2 b -- c ratio = 1e6\n"
+            "gear g3 a -- c ratio = {}\n")
+    assert ptmc.load(str(write_model(loop.format("1e12")))).reduced().coordinates == ("a",)
+    err = model_error(write_model, loop.format("1.1e12"))
+    assert_first(err, 6, 1, "(conflicting ratios around a loop)")
+
+
+def test_loop_consistent_up_to_rounding_is_redundant(write_model):
+    path = write_model("param r1 = 0.1\nparam r2 = 3\nparam r3 = 0.3\n"
+                       "inertia a J = 1 kg*m^2\ninertia b J = 1 kg*m^2\ninertia c J = 1 kg*m^2\n"
+                       "gear g1 a -- b ratio = r1\ngear g2 b -- c ratio = r2\n"
+                       "gear g3 a -- c ratio = r3\n")
+    assert len(ptmc.load(str(path)).reduced().coordinates) == 1
+

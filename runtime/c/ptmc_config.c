@@ -70,30 +70,29 @@ static int ptmc_eliminate(const ptmc_model_system *s, ptmc_config *c, char *mess
     for (i = 0; i < m; ++i)
         B[i * m + i] = 1.0;
     for (i = 0; i < m; ++i) {
-        double scale = 0.0, head, factor;
+        double magnitude[PTMC_N], head, factor;   /* sum of |terms| of each coefficient */
         int col = -1;
         row_pivot[i] = -1;
+        for (j = 0; j < n; ++j)
+            magnitude[j] = fabs(A[i * n + j]);
         for (k = 0; k < n_pivots; ++k) {   /* reduce by the earlier pivots */
             r = pivots[k];
             factor = A[i * n + row_pivot[r]];
-            for (j = 0; j < n; ++j)
+            for (j = 0; j < n; ++j) {
                 A[i * n + j] -= factor * A[r * n + j];
+                magnitude[j] += fabs(factor) * fabs(A[r * n + j]);
+            }
             for (j = 0; j < m; ++j)
                 B[i * m + j] -= factor * B[r * m + j];
         }
         for (j = 0; j < n; ++j)
-            if (fabs(c->G[i * n + j]) > scale)
-                scale = fabs(c->G[i * n + j]);
-        if (scale == 0.0)
-            scale = 1.0;
-        for (j = 0; j < n; ++j)
-            if (fabs(A[i * n + j]) > PTMC_PIVOT_TOLERANCE * scale
+            if (fabs(A[i * n + j]) > PTMC_PIVOT_TOLERANCE * magnitude[j]
                 && (col < 0 || rank[j] < rank[col]))
                 col = j;
         if (col < 0)
             continue;   /* redundant row */
         head = A[i * n + col];
-        if (fabs(head) <= PTMC_PIVOT_TOLERANCE * scale) {
+        if (fabs(head) <= PTMC_PIVOT_TOLERANCE * magnitude[col]) {
             status = ptmc_fail(message, size, PTMC_ERROR_DEGENERATE, "for parameter set %d the "
                                "constraints are degenerate (a pivot vanishes)", s->member);
             goto done;

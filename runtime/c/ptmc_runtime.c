@@ -27,7 +27,7 @@
 #define PTMC_ROW_RIGID 0
 #define PTMC_ROW_LOCKABLE 1
 #define PTMC_ROW_PRESCRIBED 2
-#define PTMC_PIVOT_TOLERANCE 1e-12  /* relative to the row's largest coefficient */
+#define PTMC_PIVOT_TOLERANCE 1e-12  /* relative to the sum of |terms| of a coefficient */
 #define PTMC_DEFAULT_MAX_STEPS 10000000L
 #define PTMC_CACHE_SIZE 16          /* reduced configurations kept per system */
 
