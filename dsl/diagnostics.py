@@ -16,6 +16,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from functools import cached_property
 
+from .limits import MAX_HINT_NAME
+
 # Characters that str.splitlines() takes as line ends but lark does not (lark counts only
 # '\n'). Inside a quoted source line they are shown as spaces, so the quote stays one line.
 _OTHER_LINE_BREAKS = dict.fromkeys(map(ord, "\r\v\f\x1c\x1d\x1e\x85\u2028\u2029"), " ")
@@ -154,10 +156,16 @@ def did_you_mean(name: str, candidates) -> str:
 
     Closeness is the edit distance with transpositions (a swapped pair of letters counts as
     one edit); ties go to the candidate sharing the longer prefix, then to the first in order.
+    Names longer than MAX_HINT_NAME characters get no hint (the distance costs the product
+    of the lengths).
     """
+    if len(name) > MAX_HINT_NAME:
+        return ""
     limit = max(1, min(3, len(name) // 3))
     best: tuple[int, int, str] | None = None
     for candidate in candidates:
+        if abs(len(candidate) - len(name)) > limit:
+            continue  # the distance is at least the difference in length
         distance = _edit_distance(name, candidate)
         if distance > limit or distance >= max(len(name), len(candidate)) or candidate == name:
             continue

@@ -21,6 +21,7 @@ MAX_NESTING = 100              # parentheses, calls, unary signs and '^' nested 
 MAX_POWER_NESTING = 32         # '^' nested in one another: a^b^c… (SymPy recurses deeply on it)
 MAX_EXPRESSION_NODES = 10_000  # numbers, names, operators and calls in one expression
 MAX_LITERAL_DIGITS = 100       # significant digits of a number literal
+MAX_HINT_NAME = 64             # a longer unknown name gets no "did you mean" hint
 
 # --- numbers -----------------------------------------------------------------------------
 LARGEST = sys.float_info.max   # 1.8e308: a constant beyond it is an error (it overflows a double)

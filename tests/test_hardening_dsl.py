@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import time
 
 import fuzzing
 import numpy as np
@@ -409,3 +410,11 @@ def test_loop_consistent_up_to_rounding_is_redundant(write_model):
                        "gear g3 a -- c ratio = r3\n")
     assert len(ptmc.load(str(path)).reduced().coordinates) == 1
 
+
+def test_unknown_long_name_is_reported_quickly(write_model):
+    long = "x" * 3000
+    start = time.perf_counter()
+    err = model_error(write_model, f"param {long}y = 1\nparam b = {long}\n")
+    assert time.perf_counter() - start < 2.0  # the edit distance to a long name is skipped
+    assert_first(err, 2, 11, f"unknown name '{long}'")
+    assert "did you mean" not in err.diagnostics[0].message
