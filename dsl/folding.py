@@ -69,9 +69,9 @@ def literal(text: str) -> sp.Rational:
     if magnitude < _LOG10_SMALLEST - 1:
         raise _too_small(magnitude)
     scale = e + (len(stripped) - len(significant)) - len(frac)
-    mantissa = sp.Integer(int(significant))
-    value = mantissa * sp.Integer(10) ** scale if scale >= 0 else \
-        sp.Rational(mantissa, sp.Integer(10) ** -scale)
+    mantissa = int(significant)
+    value = sp.Rational(mantissa * 10**scale, 1) if scale >= 0 else \
+        sp.Rational(mantissa, 10**-scale)
     check(value)
     return value
 
