@@ -36,6 +36,10 @@ GOOD = (OK, LOCATED, USAGE)
 KINDS = (OK, LOCATED, USAGE, TRACEBACK, UNLOCATED, HANG)
 
 WORKER_MEMORY = 4 * 2**30  # address space of a worker [bytes]: a runaway allocation fails
+# Mutations compound (a chain of 2000 terms wrapped in 2000 more…); a mutation that makes a
+# case longer than this is undone. The parser reads about 50,000 characters of one long
+# expression per second, so longer cases measure its speed, not its robustness.
+MAX_CASE_CHARS = 40_000
 
 HAND_WRITTEN = {
     "tables": """\
@@ -88,6 +92,7 @@ EXTREME_VALUES = [
     "(" * 500 + "1" + ")" * 500, "(" * 99 + "1" + ")" * 99, "+".join(["1"] * 500),
     "^".join(["2"] * 500), "-" * 500 + "1", "*".join(["2"] * 2000), "sqrt(" * 200 + "2" + ")" * 200,
     "1 N*m/(rev/min)", "1e20 rpm", "max(1, 2, 3)", "pi^1000", "sqrt(2)^2000",
+    "1e-12", "1e12", "1e-200", "1e200", "1e-30", "1e30",
 ]
 ODD_TEXT = [
     "\u2028", "\u2029", "\x85", "\x0b", "\x0c", "\x00", "\ufeff", "\u200f", "\r", "\t",
@@ -241,8 +246,10 @@ def generate(seed: int, count: int) -> list[tuple[str, str]]:
         applied = []
         for _ in range(steps):
             mutation = rng.choice(MUTATIONS)
-            text = mutation(rng, text, donors)
-            applied.append(mutation.__name__.strip("_"))
+            mutated = mutation(rng, text, donors)
+            if len(mutated) <= MAX_CASE_CHARS:  # else undone: see MAX_CASE_CHARS
+                text = mutated
+                applied.append(mutation.__name__.strip("_"))
         cases.append((f"{index}:{name}:{'+'.join(applied)}", text))
     return cases
 
