@@ -222,6 +222,18 @@ at 0.9 s: state held
 initial e w = 3 rad/s
 """
 
+# Degenerate models whose every size may be 0 (nodes, rows, parameters, outputs, hybrids,
+# breakpoints): the generated C must still build strictly (C has no zero-size arrays).
+DEGENERATE_MODELS = {
+    "no_nodes": "model no_nodes\nparam a = 1\n",
+    "empty": "model empty\n",
+    "one_node": "model one_node\ninertia a J = 1 kg*m^2\n",
+    "no_parameters": "model no_parameters\ninertia a J = 1 kg*m^2\n"
+                     "inertia b J = 2 kg*m^2\nspring s a -- b k = 100 N*m/rad\n"
+                     "initial a w = 1 rad/s\n",
+    "massless_gear": "model massless_gear\ninertia a J = 1 kg*m^2\ninertia b\n"
+                     "gear g a -- b ratio = 2\n",
+}
 HYBRID_MODELS = {"clutch": CLUTCH, "brake": BRAKE, "one_way": ONE_WAY, "dog": DOG,
                  "sync_dog": SYNC_DOG, "lash": LASH, "chatter": CHATTER, "zoo": ZOO}
 
@@ -240,7 +252,7 @@ def model_dir(tmp_path_factory) -> Path:
     (folder / "features.ptm").write_text(FEATURES.lstrip())
     (folder / "kinks.ptm").write_text(KINKS.lstrip())
     (folder / "planet.ptm").write_text(PLANETARY.lstrip())
-    for name, text in HYBRID_MODELS.items():
+    for name, text in {**HYBRID_MODELS, **DEGENERATE_MODELS}.items():
         (folder / f"{name}.ptm").write_text(text.lstrip())
     for path in STDLIB_MODELS:  # each stdlib model driven by a torque at its first node
         first = ptmc.load(str(path)).equations.coordinates[0]
@@ -668,11 +680,12 @@ def _compile(args: list[str], cwd: Path) -> subprocess.Popen:
 
 @pytest.fixture(scope="module")
 def builds(model_dir, tmp_path_factory) -> dict[str, tuple[Path, str]]:
-    """Every model compiled with -std=c99 -pedantic -Wall -Wextra -Werror, as a program
-    (name → (program, compiler output)) and as a shared library (lib<name>), two at a time."""
+    """Every model (every stdlib model among them) and the degenerate ones compiled with
+    -std=c99 -pedantic -Wall -Wextra -Werror, as a program (name → (program, compiler
+    output)) and as a shared library (lib<name>), two at a time."""
     folder = tmp_path_factory.mktemp("build")
     jobs = []
-    for path in _all_models(model_dir):
+    for path in [*_all_models(model_dir), *(model_dir / f"{n}.ptm" for n in DEGENERATE_MODELS)]:
         stem = _emit(load(str(path)), folder).stem
         jobs.append((stem, [*STRICT, "-o", stem, f"{stem}.c", "-lm"]))
         jobs.append((f"lib{stem}", [*STRICT, "-shared", "-fPIC", "-DPTMC_NO_MAIN", "-o",
@@ -689,8 +702,21 @@ def builds(model_dir, tmp_path_factory) -> dict[str, tuple[Path, str]]:
 @needs_cc
 def test_generated_c_compiles_without_warnings(builds):
     """Every model, as a program and as a shared library."""
+    assert {p.stem for p in STDLIB.glob("*.ptm")} | set(DEGENERATE_MODELS) <= set(builds)
     for name, (_, output) in builds.items():
         assert not output, f"{name}:\n{output}"
+
+
+@needs_cc
+def test_degenerate_programs_run(builds):
+    """A model with nothing to integrate still builds; its program prints its grid."""
+    run = _run(_program(builds, "one_node"), "--t-end", "1", "--dt-out", "0.5")
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.splitlines() == ["time,a.phi,a.w", "0.0,0.0,0.0", "0.5,0.0,0.0",
+                                       "1.0,0.0,0.0"]
+    run = _run(_program(builds, "no_nodes"), "--t-end", "1", "--dt-out", "0.5")
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.splitlines() == ["time", "0.0", "0.5", "1.0"]
 
 
 def _program(builds, name: str) -> Path:

@@ -53,7 +53,7 @@ static int ptmc_eliminate(const ptmc_model_system *s, ptmc_config *c, char *mess
                           size_t size)
 {
     int m = c->m, n = PTMC_N, i, j, k, r, nnz;
-    int rank[PTMC_N], pivot_row[PTMC_N], row_pivot[PTMC_DIM(PTMC_NR)];
+    int rank[PTMC_DIM(PTMC_N)], pivot_row[PTMC_DIM(PTMC_N)], row_pivot[PTMC_DIM(PTMC_NR)];
     int n_pivots = 0, pivots[PTMC_DIM(PTMC_NR)] = {0};
     double *A = ptmc_doubles((size_t)m * n), *B = ptmc_doubles((size_t)m * m);
     int status = PTMC_OK;
@@ -178,7 +178,7 @@ static int ptmc_mass(ptmc_model_system *s, char *message, size_t size)
     for (k = 0; k < PTMC_NM; ++k)
         s->m_col[k] = model_mass_columns[k];
     if (PTMC_MASS_DIAGONAL) {
-        double diagonal[PTMC_N];
+        double diagonal[PTMC_DIM(PTMC_N)];
         for (i = 0; i < PTMC_N; ++i)
             diagonal[i] = 0.0;
         for (k = 0; k < PTMC_NM; ++k)

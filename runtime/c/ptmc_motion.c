@@ -203,7 +203,7 @@ static void ptmc_complete(ptmc_model_system *s, const double *values, const doub
 int ptmc_model_initial_state(ptmc_model_system *s, double *y, char *message, size_t size)
 {
     const ptmc_config *c = s->c;
-    double given[2 * PTMC_N], r[PTMC_DIM(PTMC_NR)], rate[PTMC_DIM(PTMC_NR)];
+    double given[2 * PTMC_DIM(PTMC_N)] = {0.0}, r[PTMC_DIM(PTMC_NR)], rate[PTMC_DIM(PTMC_NR)];
     int k, i, status;
     model_initial(s->p, given);
     model_constraint_motion(0.0, s->p, s->motion);

@@ -75,9 +75,9 @@ typedef struct {
     int prescribed[PTMC_DIM(PTMC_NR)]; /* per active row: a prescribed motion */
     int n_prescribed;
     int nr;                            /* reduced coordinates */
-    int survivors[PTMC_N];             /* their coordinate indices, in order */
+    int survivors[PTMC_DIM(PTMC_N)]; /* their coordinate indices, in order */
     int n_eliminated;
-    int eliminated[PTMC_N];            /* eliminated coordinates */
+    int eliminated[PTMC_DIM(PTMC_N)]; /* eliminated coordinates */
     int t_start[PTMC_N + 1];           /* T (n x nr) by rows, sparse */
     int *t_col;
     double *t_val;
@@ -103,9 +103,10 @@ struct ptmc_model_system {
     int m_start[PTMC_N + 1];           /* M by rows, sparse */
     int *m_col;
     double *m_val;
-    double inv_mass[PTMC_N];           /* 1 / diag(M) when M is diagonal */
+    double inv_mass[PTMC_DIM(PTMC_N)]; /* 1 / diag(M) when M is diagonal */
     /* workspace of one evaluation */
-    double f[PTMC_N], g[PTMC_N], qdd[PTMC_N], res[PTMC_N], base[PTMC_N], x[PTMC_N];
+    double f[PTMC_DIM(PTMC_N)], g[PTMC_DIM(PTMC_N)], qdd[PTMC_DIM(PTMC_N)];
+    double res[PTMC_DIM(PTMC_N)], base[PTMC_DIM(PTMC_N)], x[PTMC_DIM(PTMC_N)];
     double lam_all[PTMC_DIM(PTMC_NR)];
     double motion[3 * PTMC_DIM(PTMC_NR)];
     double hybrid[6 * PTMC_DIM(PTMC_NH)];
