@@ -8,8 +8,9 @@ look-ups and keep numbers exact, with CSE temporaries as ``const`` locals), ``de
 and the runtime: the template files under ``runtime/c/`` (the C twin of the Python
 runtime: system, configurations, equations of motion, hybrid events, integrators,
 simulation, ``main``), pasted verbatim except
-that the prefix ``ptmc_model_`` becomes ``ptmc_<model>_``. The ``.h`` is
-``runtime/c/ptmc_model.h`` with the same prefix.
+that the prefix ``ptmc_model_`` becomes ``ptmc_<model>_`` (:func:`symbol_prefix`; a model
+name longer than :data:`STEM_LENGTH` characters is capped there and in the file names, see
+:func:`file_stem`). The ``.h`` is ``runtime/c/ptmc_model.h`` with the same prefix.
 
 Safety: C identifiers come only from ``[A-Za-z0-9_]``; model text (names, units, the
 description) reaches the C code only as string literals whose every character outside a
@@ -19,6 +20,7 @@ cannot close a comment, start a trigraph or splice a line. Same equations → sa
 
 from __future__ import annotations
 
+import hashlib
 import math
 import re
 from importlib import resources
@@ -50,6 +52,8 @@ C_FUNCTIONS = ("mass_entries", "forces", "constraint_matrix", "constraint_motion
                "potential", "outputs", "initial", "breakpoints", "hybrid_values",
                "schedule_times")
 _TEMPORARY = re.compile(r"_x(\d+)")
+STEM_LENGTH = 64  # characters of the model name kept in file names and C symbols
+STEM_HASH_LENGTH = 8  # hex digits of the name's SHA-256 that follow a capped stem
 _MAX_LITERAL = 4000  # bytes; C99 compilers need only accept 4095 (-pedantic warns beyond)
 
 
@@ -60,8 +64,21 @@ def identifier(name: str) -> str:
 
 
 def file_stem(name: str) -> str:
-    """The file stem of a model's generated files (the sanitised model name)."""
-    return identifier(name)
+    """The stem of a model's generated file names and of its C symbol prefix
+    ``ptmc_<stem>_``: the sanitised model name, or, beyond :data:`STEM_LENGTH` characters,
+    its first :data:`STEM_LENGTH` characters, ``_`` and :data:`STEM_HASH_LENGTH` hex digits
+    of the SHA-256 of the whole name (file names stay well under the usual 255-byte limit
+    with the cache's key and suffixes; distinct long names keep distinct stems)."""
+    text = identifier(name)
+    if len(text) <= STEM_LENGTH:
+        return text
+    digest = hashlib.sha256(name.encode("utf-8")).hexdigest()[:STEM_HASH_LENGTH]
+    return f"{text[:STEM_LENGTH]}_{digest}"
+
+
+def symbol_prefix(name: str) -> str:
+    """The prefix of every public C name of a model: ``ptmc_<file_stem>_``."""
+    return f"ptmc_{file_stem(name)}_"
 
 
 _SAFE_LITERAL = set("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789"
@@ -193,7 +210,7 @@ class ModelPrinter(C99CodePrinter):
 def emit_c(eqs: Equations) -> dict[str, str]:
     """``{"<stem>.c": text, "<stem>.h": text}`` for the model. Same equations → same bytes."""
     stem = file_stem(eqs.model)
-    prefix = f"ptmc_{identifier(eqs.model)}_"
+    prefix = symbol_prefix(eqs.model)
     printer = ModelPrinter(argument_symbols(eqs), eqs.tables)
     available = {fn.name: fn for fn in functions(eqs)}
     missing = [name for name in C_FUNCTIONS if name not in available]

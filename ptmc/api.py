@@ -108,9 +108,11 @@ class Model:
         return self._compiled
 
     def emit(self, target: str) -> dict[str, str]:
-        """Generated code: {file name: text} for target ``python`` or ``c``."""
+        """Generated code: {file name: text} for target ``python`` or ``c``. The file stem
+        is the model name, capped in length (``compiler.emit_c.file_stem``)."""
         if target == "python":
-            return {f"{_file_stem(self.name)}.py": self.compiled.python_source}
+            from .compiler.emit_c import file_stem
+            return {f"{file_stem(self.name)}.py": self.compiled.python_source}
         if target == "c":
             from .compiler.emit_c import emit_c
             return emit_c(self.equations)
@@ -128,10 +130,6 @@ class Model:
     def with_params(self, params: Mapping[str, Override]) -> Model:
         """The same model file recompiled with these overrides on top of the current ones."""
         return load(self.system.files[0].name, {**self.overrides, **params})
-
-
-def _file_stem(name: str) -> str:
-    return "".join(ch if ch.isalnum() or ch == "_" else "_" for ch in name) or "model"
 
 
 def load(path: str, params: Mapping[str, Override] | None = None) -> Model:

@@ -14,6 +14,8 @@ import tempfile
 from pathlib import Path
 from types import ModuleType
 
+from ..compiler.emit_c import file_stem
+
 
 def cache_dir() -> Path:
     root = os.environ.get("PTMC_CACHE_DIR")
@@ -41,11 +43,13 @@ def write_atomic(path: Path, data: str | bytes) -> None:
 
 
 def load_module(source: str, key: str, name: str) -> ModuleType:
-    """Import generated Python source from the cache (written there first if missing)."""
-    path = cache_dir() / f"{name}_{key}.py"
+    """Import generated Python source from the cache (written there first if missing).
+    ``name`` is the model name; its file stem is capped in length."""
+    stem = f"{file_stem(name)}_{key}"
+    path = cache_dir() / f"{stem}.py"
     if not path.exists() or path.read_text() != source:
         write_atomic(path, source)
-    module_name = f"_ptmc_generated_{name}_{key}"
+    module_name = f"_ptmc_generated_{stem}"
     if module_name in sys.modules:
         return sys.modules[module_name]
     spec = importlib.util.spec_from_file_location(module_name, path)

@@ -26,7 +26,7 @@ from types import ModuleType
 import numpy as np
 
 from ..compiler.codegen import GENERATOR_VERSION, content_hash
-from ..compiler.emit_c import emit_c, identifier
+from ..compiler.emit_c import emit_c, symbol_prefix
 from ..compiler.equations import Equations
 from ..dsl.diagnostics import UsageError
 from .cache import cache_dir
@@ -149,7 +149,7 @@ class CLibrary:
 
     def __init__(self, path: Path, model: str):
         self.path = path
-        self.prefix = f"ptmc_{identifier(model)}_"
+        self.prefix = symbol_prefix(model)
         self.lib = ctypes.CDLL(str(path))
         double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
         self._simulate = self._function("simulate", ctypes.c_int, [
