@@ -7,10 +7,11 @@ A Python traceback is never shown unless ``PTMC_DEBUG=1`` is set.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 
 from . import __version__
@@ -18,7 +19,9 @@ from .api import Model, load
 from .compiler import printing
 from .dsl.diagnostics import Diagnostic, ModelError, Span, UsageError
 from .runtime.constraints import ConstraintError
+from .runtime.files import OutputError, atomic_path, check_writable, reason, write_atomic
 from .runtime.integrate import IntegrationError
+from .runtime.results import Results
 from .runtime.simulate import SimulationError
 
 
@@ -180,33 +183,72 @@ def _modes(model: Model, args: argparse.Namespace) -> int:
 def _simulate(model: Model, args: argparse.Namespace) -> int:
     if args.dt_out is not None and not args.dt_out > 0:
         raise UsageError("--dt-out must be positive")
+    _check_outputs(args)
     results = model.simulate(args.t_end, backend=args.backend, dt_out=args.dt_out,
                              method=args.method, rtol=args.rtol, atol=args.atol, dt=args.dt,
                              state=args.state)
-    if args.output is None:
-        sys.stdout.write(results.to_csv(energies=args.energies))
-    elif args.output.endswith(".npz"):
-        results.to_npz(args.output)
-    elif args.output.endswith(".csv"):
-        results.to_csv(args.output, energies=args.energies)
-    else:
-        raise UsageError(f"-o {args.output}: the results file ends in .csv or .npz")
-    if args.events:
-        results.events_csv(args.events)
-    if args.plot:
-        from .runtime.plot import PlotUnavailable, plot_results
-        try:
-            plot_results(results, args.plot)
-        except PlotUnavailable as err:
-            raise UsageError(str(err)) from None
+    _write_results(results, args)
     return 0
 
 
+def _check_outputs(args: argparse.Namespace) -> None:
+    """Before simulating: the results file's kind, and that every output file (-o,
+    --events, --plot) can be written and is named once."""
+    if args.output is not None and not args.output.endswith((".csv", ".npz")):
+        raise UsageError(f"-o {args.output}: the results file ends in .csv or .npz")
+    named: dict[str, str] = {}
+    for option, path in (("-o", args.output), ("--events", args.events),
+                         ("--plot", args.plot)):
+        if path is None:
+            continue
+        check_writable(path)
+        same = named.setdefault(os.path.realpath(path), option)
+        if same != option:
+            raise UsageError(f"{same} and {option} name the same file {path}")
+
+
+def _write_results(results: Results, args: argparse.Namespace) -> None:
+    """Write the results (stdout, or -o), the event log and the plot; each file appears
+    complete or not at all (an earlier file of that name stays as it was)."""
+    if args.output is None:
+        for block in results.csv_blocks(energies=args.energies):
+            sys.stdout.write(block)
+    with _writing(args.output):
+        if args.output is not None and args.output.endswith(".npz"):
+            results.to_npz(args.output)
+        elif args.output is not None:
+            results.to_csv(args.output, energies=args.energies)
+    with _writing(args.events):
+        if args.events:
+            results.events_csv(args.events)
+    if args.plot:
+        from .runtime.plot import PlotUnavailable, plot_results
+        try:
+            with _writing(args.plot), atomic_path(args.plot) as tmp:
+                plot_results(results, tmp)
+        except PlotUnavailable as err:
+            raise UsageError(str(err)) from None
+
+
+@contextlib.contextmanager
+def _writing(path: str | Path | None) -> Iterator[None]:
+    """An OSError inside the block becomes ``could not write PATH: reason`` (exit 1)."""
+    try:
+        yield
+    except OSError as err:
+        raise OutputError(path, reason(err)) from None
+
+
 def _emit(model: Model, args: argparse.Namespace) -> int:
+    files = model.emit(args.target)
     folder = Path(args.output)
-    folder.mkdir(parents=True, exist_ok=True)
-    for name, text in model.emit(args.target).items():
-        (folder / name).write_text(text)
+    with _writing(folder):
+        if folder.exists() and not folder.is_dir():
+            raise NotADirectoryError(f"{folder} is a file, not a folder")
+        folder.mkdir(parents=True, exist_ok=True)
+    for name, text in files.items():
+        with _writing(folder / name):
+            write_atomic(folder / name, text)
         print(folder / name)
     return 0
 

@@ -2,7 +2,8 @@
 
 ``$XDG_CACHE_HOME/ptmc`` (default ``~/.cache/ptmc``), or ``$PTMC_CACHE_DIR``. Entries are
 named by a content hash of what they were made from, written to a temporary file and
-renamed into place, so concurrent runs never see a partial file and agree on the result.
+renamed into place (:mod:`ptmc.runtime.files`), so concurrent runs never see a partial
+file and agree on the result.
 """
 
 from __future__ import annotations
@@ -10,11 +11,13 @@ from __future__ import annotations
 import importlib.util
 import os
 import sys
-import tempfile
 from pathlib import Path
 from types import ModuleType
 
 from ..compiler.emit_c import file_stem
+from .files import write_atomic
+
+__all__ = ["cache_dir", "load_module", "write_atomic"]
 
 
 def cache_dir() -> Path:
@@ -26,20 +29,6 @@ def cache_dir() -> Path:
         path = Path(base) / "ptmc"
     path.mkdir(parents=True, exist_ok=True)
     return path
-
-
-def write_atomic(path: Path, data: str | bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    mode = "wb" if isinstance(data, bytes) else "w"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode) as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def load_module(source: str, key: str, name: str) -> ModuleType:

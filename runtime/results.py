@@ -12,13 +12,17 @@ For a single run every signal has shape (rows,); for a batch (batch, rows).
 from __future__ import annotations
 
 import csv
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .files import atomic_open, write_atomic
+
 ENERGY_NAMES = ("kinetic", "potential", "dissipated", "input")
+CSV_BLOCK_ROWS = 4096  # rows formatted at a time when a CSV is written to a file
 
 
 @dataclass
@@ -85,42 +89,55 @@ class Results:
     # --- export ------------------------------------------------------------------------
 
     def events_csv(self, path: str | Path | None = None) -> str:
-        """The event log as CSV ``time,element,from,to``; the text, written to ``path``."""
+        """The event log as CSV ``time,element,from,to``; the text, written to ``path``
+        (atomically: a failed write leaves any previous file as it was)."""
         lines = ["time,element,from,to"]
         lines += [f"{_number(t)},{element},{a},{b}" for t, element, a, b in self.events]
         text = "\n".join(lines) + "\n"
         if path is not None:
-            Path(path).write_text(text)
+            write_atomic(path, text)
         return text
 
-    def to_csv(self, path: str | Path | None = None, *, energies: bool = False) -> str:
-        """Write CSV (header ``time``, the columns, optionally ``energy.*``); return the text
-        when ``path`` is None. A batch gets a leading ``member`` column."""
+    def to_csv(self, path: str | Path | None = None, *, energies: bool = False) -> str | None:
+        """CSV (header ``time``, the columns, optionally ``energy.*``; a batch gets a
+        leading ``member`` column): the text when ``path`` is None, else written to
+        ``path``, block by block through a temporary file that replaces it when complete
+        (a failed or killed write leaves any previous file as it was); returns None then."""
+        if path is None:
+            return "".join(self.csv_blocks(energies))
+        with atomic_open(path, "w", encoding="utf-8", newline="") as fh:
+            for block in self.csv_blocks(energies):
+                fh.write(block)
+        return None
+
+    def csv_blocks(self, energies: bool = False) -> Iterator[str]:
+        """The text of :meth:`to_csv` in pieces: the header line, then blocks of at most
+        :data:`CSV_BLOCK_ROWS` rows (for writing a large table without holding it)."""
         names = list(self.columns)
         energy_names = list(self.energies) if energies else []
         extra = [f"energy.{e}" for e in energy_names]
         header = (["member"] if self.batch else []) + ["time"] + names + extra
-        lines = [",".join(header)]
+        yield ",".join(header) + "\n"
         members = range(len(next(iter(self.columns.values())))) if self.batch else [None]
         for k in members:
             cols = [self.time] + [self.columns[n] if k is None else self.columns[n][k]
                                   for n in names]
             cols += [self.energies[e] if k is None else self.energies[e][k]
                      for e in energy_names]
-            table = np.column_stack(cols)
             prefix = "" if k is None else f"{k},"
-            lines.extend(prefix + ",".join(_number(x) for x in row) for row in table)
-        text = "\n".join(lines) + "\n"
-        if path is not None:
-            Path(path).write_text(text)
-        return text
+            for start in range(0, len(self.time), CSV_BLOCK_ROWS):
+                table = np.column_stack([c[start:start + CSV_BLOCK_ROWS] for c in cols])
+                yield "".join(prefix + ",".join(_number(x) for x in row) + "\n"
+                              for row in table)
 
     def to_npz(self, path: str | Path) -> None:
-        """Write every signal, the energies and the parameters to a NumPy .npz archive."""
+        """Write every signal, the energies and the parameters to a NumPy .npz archive
+        (atomically, as :meth:`to_csv`)."""
         arrays = {"time": self.time, **self.columns,
                   **{f"energy.{k}": v for k, v in self.energies.items()},
                   **{f"param.{k}": np.asarray(v) for k, v in self.parameters.items()}}
-        np.savez(path, **arrays)
+        with atomic_open(path, "wb") as fh:
+            np.savez(fh, **arrays)
 
     def to_pandas(self):
         """A pandas DataFrame indexed by time (by member and time for a batch)."""

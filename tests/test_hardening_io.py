@@ -1,17 +1,25 @@
 """Files, the compile cache, the C build and output sizes under hostile conditions.
 
-Long model names give short file names. Every test uses its own cache folder.
+Result and emitted files are written atomically (a failed or killed write leaves the old
+file) and checked before a run; long model names give short file names. Every test uses
+its own cache folder.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+import resource
 import shutil
+import signal
 import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
 
+import ptmc
 from ptmc.cli import main
 from ptmc.compiler.emit_c import file_stem, symbol_prefix
 from ptmc.runtime.cbackend import compiler_command
@@ -34,12 +42,205 @@ def private_cache(tmp_path, monkeypatch) -> Path:
     return folder
 
 
+def ptmc_limited(*args: str, cwd: Path, file_size: int) -> subprocess.CompletedProcess:
+    """``ptmc ARGS`` with files limited to ``file_size`` bytes (RLIMIT_FSIZE)."""
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (file_size, file_size))
+
+    script = Path(sys.executable).parent / "ptmc"
+    return subprocess.run([str(script), *map(str, args)], capture_output=True, text=True,
+                          cwd=cwd, timeout=120, preexec_fn=limit)
+
+
 def cli(capsys, *args) -> subprocess.CompletedProcess:
     """``ptmc ARGS`` in this process (faster than :func:`run_ptmc`): its exit status and
     what it printed."""
     code = main([str(a) for a in args])
     out, err = capsys.readouterr()
     return subprocess.CompletedProcess(args, code, out, err)
+
+
+def leftovers(folder: Path) -> list[str]:
+    """Temporary files left in ``folder``."""
+    return sorted(p.name for p in folder.iterdir() if ".tmp" in p.name)
+
+
+def writing(folder: Path) -> bool:
+    """Whether a temporary file in ``folder`` has content (a write is under way)."""
+    for name in leftovers(folder):
+        with contextlib.suppress(FileNotFoundError):
+            if (folder / name).stat().st_size:
+                return True
+    return False
+
+
+def one_line_error(result: subprocess.CompletedProcess, code: int, text: str) -> None:
+    assert result.returncode == code, result.stderr
+    assert result.stderr.strip().splitlines() == [text], result.stderr
+    assert "Traceback" not in result.stderr and "internal error" not in result.stderr
+
+
+# --- 1. atomic writes ------------------------------------------------------------------
+
+
+def test_a_write_that_fails_keeps_the_previous_results(tmp_path):
+    """Beyond the file-size limit: an error naming the file, the old file intact."""
+    (tmp_path / "out.csv").write_text(OLD)
+    (tmp_path / "out.npz").write_text(OLD)
+    for name in ("out.csv", "out.npz"):
+        result = ptmc_limited("simulate", FIRST, "--t-end", "1", "--backend", "python",
+                              "-o", name, cwd=tmp_path, file_size=60_000)
+        one_line_error(result, 1, f"ptmc: error: could not write {name}: File too large")
+        assert (tmp_path / name).read_text() == OLD
+    assert leftovers(tmp_path) == []
+
+
+def test_a_killed_write_leaves_the_old_file_and_no_temporary(tmp_path):
+    """SIGTERM inside the write: the temporary file is removed, the process dies of the
+    signal, the destination keeps its old content."""
+    target = tmp_path / "out.csv"
+    target.write_text(OLD)
+    code = ("import os, signal, sys\n"
+            "from ptmc.runtime.files import atomic_open\n"
+            "with atomic_open(sys.argv[1]) as fh:\n"
+            "    fh.write('new, partial\\n' * 1000)\n"
+            "    os.kill(os.getpid(), signal.SIGTERM)\n"
+            "    fh.write('never')\n")
+    proc = subprocess.run([sys.executable, "-c", code, str(target)], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == -signal.SIGTERM, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert target.read_text() == OLD
+    assert leftovers(tmp_path) == []
+
+
+def test_sigterm_while_the_cli_writes_a_large_csv(tmp_path):
+    """Killed while writing -o: the old file or the complete new one, never a partial."""
+    target = tmp_path / "out.csv"
+    target.write_text(OLD)
+    script = Path(sys.executable).parent / "ptmc"
+    proc = subprocess.Popen([str(script), "simulate", str(FIRST), "--t-end", "1", "--dt-out",
+                             "2e-5", "--backend", "python", "-o", "out.csv"], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while (proc.poll() is None and not writing(tmp_path) and time.monotonic() < deadline
+           and target.stat().st_size == len(OLD)):
+        time.sleep(0.002)
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=60)
+    assert "Traceback" not in stderr
+    text = target.read_text()
+    if text != OLD:  # it had (just) finished: the whole table
+        assert proc.returncode in (0, -signal.SIGTERM) and len(text.splitlines()) == 50_002
+    else:
+        assert proc.returncode == -signal.SIGTERM
+    assert leftovers(tmp_path) == []
+
+
+def test_emit_over_an_existing_folder_keeps_the_old_files_when_a_write_fails(tmp_path,
+                                                                             capsys):
+    folder = tmp_path / "out"
+    folder.mkdir()
+    (folder / "modelica_first.c").write_text(OLD)
+    result = ptmc_limited("emit", FIRST, "--target", "c", "-o", "out", cwd=tmp_path,
+                          file_size=50_000)
+    one_line_error(result, 1, "ptmc: error: could not write out/modelica_first.c: "
+                              "File too large")
+    assert (folder / "modelica_first.c").read_text() == OLD
+    assert leftovers(folder) == []
+    result = cli(capsys, "emit", FIRST, "--target", "c", "-o", folder)
+    assert result.returncode == 0, result.stderr
+    assert (folder / "modelica_first.c").read_text() == ptmc.load(str(FIRST)).emit("c")[
+        "modelica_first.c"]
+
+
+def test_emit_into_a_file_is_one_line(tmp_path, capsys):
+    (tmp_path / "taken").write_text(OLD)
+    result = cli(capsys, "emit", FIRST, "--target", "python", "-o", tmp_path / "taken")
+    one_line_error(result, 1, f"ptmc: error: could not write {tmp_path / 'taken'}: "
+                              f"{tmp_path / 'taken'} is a file, not a folder")
+
+
+def test_results_files_are_written_whole_in_blocks(tmp_path, monkeypatch):
+    """to_csv(path) streams blocks to a temporary file; the file is the text of
+    to_csv(); a new file gets the usual permissions, a replaced one keeps its own."""
+    from ptmc.runtime import results as results_module
+    monkeypatch.setattr(results_module, "CSV_BLOCK_ROWS", 7)
+    r = ptmc.load(str(FIRST)).simulate(0.05, backend="python", dt_out=0.001)
+    path = tmp_path / "r.csv"
+    assert r.to_csv(path, energies=True) is None
+    assert path.read_text() == r.to_csv(energies=True)
+    mask = os.umask(0)
+    os.umask(mask)
+    assert path.stat().st_mode & 0o777 == 0o666 & ~mask
+    path.chmod(0o640)
+    r.events_csv(path)
+    assert path.read_text() == "time,element,from,to\n"
+    assert path.stat().st_mode & 0o777 == 0o640
+    assert leftovers(tmp_path) == []
+
+
+# --- 2. outputs are checked before the run -------------------------------------------------
+
+
+# Inconsistent initial conditions: the run would fail, so an output error reported
+# instead shows that the outputs were checked first.
+FAILING = """model failing
+inertia a J = 1 kg*m^2
+inertia b J = 1 kg*m^2
+gear g a -- b ratio = 2
+initial a w = 10 rad/s
+initial b w = 1 rad/s
+"""
+
+
+@pytest.mark.parametrize("option", ["-o", "--events", "--plot"])
+def test_a_missing_folder_is_reported_before_simulating(write_model, tmp_path, option,
+                                                        capsys):
+    model = write_model(FAILING)
+    suffix = ".png" if option == "--plot" else ".csv"
+    path = tmp_path / "missing" / f"out{suffix}"
+    result = cli(capsys, "simulate", model, "--t-end", "1", option, path, "--backend",
+                 "python")
+    one_line_error(result, 1, f"ptmc: error: could not write {path}: the folder "
+                              f"{path.parent} does not exist")
+    plain = cli(capsys, "simulate", model, "--t-end", "1", "--backend", "python")
+    assert plain.returncode == 1 and "simulation failed" in plain.stderr
+
+
+def test_unwritable_places_are_one_line_errors(write_model, tmp_path, capsys):
+    model = write_model(FAILING)
+    (tmp_path / "folder.csv").mkdir()
+    for path, why in (("/proc/ptmc-test.csv", "No such file or directory"),
+                      (tmp_path / "folder.csv", "Is a directory")):
+        result = cli(capsys, "simulate", model, "--t-end", "1", "-o", path)
+        one_line_error(result, 1, f"ptmc: error: could not write {path}: {why}")
+    result = cli(capsys, "simulate", model, "--t-end", "1", "-o", "out.txt")
+    one_line_error(result, 2, "ptmc: error: -o out.txt: the results file ends in .csv or .npz")
+    result = cli(capsys, "simulate", model, "--t-end", "1", "-o", tmp_path / "a.csv",
+                 "--events", tmp_path / "a.csv")
+    one_line_error(result, 2, f"ptmc: error: -o and --events name the same file "
+                              f"{tmp_path / 'a.csv'}")
+
+
+@needs_permissions
+def test_read_only_files_and_folders_are_reported_before_simulating(write_model, tmp_path,
+                                                                    capsys):
+    model = write_model(FAILING)
+    locked = tmp_path / "locked.csv"
+    locked.write_text(OLD)
+    locked.chmod(0o444)
+    folder = tmp_path / "ro"
+    folder.mkdir()
+    folder.chmod(0o555)
+    try:
+        for path in (locked, folder / "out.csv"):
+            result = cli(capsys, "simulate", model, "--t-end", "1", "--events", path)
+            one_line_error(result, 1, f"ptmc: error: could not write {path}: "
+                                      "Permission denied")
+        assert locked.read_text() == OLD
+    finally:
+        folder.chmod(0o755)
 
 
 # --- 5. long model names -----------------------------------------------------------------

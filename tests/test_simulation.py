@@ -198,7 +198,9 @@ def test_inconsistent_initial_speed_is_an_error(write_model):
 
 def test_results_exports(tmp_path):
     r = ptmc.load(FIRST).simulate(0.05, backend="python", dt_out=0.01)
-    text = r.to_csv(tmp_path / "r.csv")
+    assert r.to_csv(tmp_path / "r.csv") is None  # written, block by block
+    text = (tmp_path / "r.csv").read_text()
+    assert text == r.to_csv()
     header = text.splitlines()[0].split(",")
     assert header[:7] == ["time", "inertia1.phi", "inertia1.w", "inertia2.phi", "inertia2.w",
                           "inertia3.phi", "inertia3.w"]
