@@ -20,6 +20,7 @@ from .dsl.diagnostics import UsageError
 from .runtime.cache import load_module
 from .runtime.integrate import Options
 from .runtime.results import Results
+from .runtime.simulate import check_output
 from .runtime.simulate import simulate as simulate_python
 
 BACKENDS = ("c", "python")
@@ -92,6 +93,7 @@ def run(compiled: Compiled, t_end: float, *, backend: str = "c", params: Mapping
     if state is not None and state not in dict(compiled.module.STATES):
         raise UsageError(f"no state '{state}' (states: "
                          f"{', '.join(s for s, _ in compiled.module.STATES)})")
+    check_output(compiled.module, t_end, dt_out, len(p))  # before a C build or a run
     if backend == "python":
         return simulate_python(compiled.module, p, t_end, dt_out=dt_out, options=options,
                                state=state, batch=batch)

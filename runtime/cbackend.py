@@ -35,7 +35,7 @@ from .hybrid import ZenoError
 from .integrate import IntegrationError, Options, Trajectory
 from .modes import mode_name
 from .results import Results
-from .simulate import SimulationError, _assemble, is_hybrid, output_grid
+from .simulate import SimulationError, _assemble, check_output, is_hybrid, output_grid
 
 # -ffp-contract=off: no fused multiply-adds, so the C arithmetic rounds as numpy's does.
 CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-shared", "-fPIC", "-DPTMC_NO_MAIN")
@@ -209,6 +209,7 @@ class CLibrary:
             raise SimulationError(f"no state '{state}' (states: {', '.join(names)})")
         index = names.index(state)
         hybrid = is_hybrid(module)
+        check_output(module, t_end, dt_out, len(p))
         if not hybrid:
             self._check_members(p, index)
         grid = output_grid(t_end, dt_out)

@@ -14,16 +14,25 @@ prescribed motions and the power of prescribed motions. Mirrors ``runtime/c/ptmc
 
 from __future__ import annotations
 
+import math
 from types import ModuleType
 
 import numpy as np
 
+from ..dsl.diagnostics import UsageError
 from .hybrid import HybridEvents
 from .integrate import Options, Trajectory, integrate
 from .results import Results
 from .system import PythonSystem, SimulationError, initial_state
 
 __all__ = ["PythonSystem", "SimulationError", "simulate"]
+
+DEFAULT_INTERVALS = 500  # output intervals over t_end when dt_out is not given
+BYTES_PER_VALUE = 8  # a double
+# The largest results a run may produce (grid rows × columns × members × 8 bytes). A run
+# holds them about twice (the integrator's states, the Results), and a CSV of them takes
+# about 2.5 times as many bytes: beyond this a run is a usage error before it starts.
+MAX_OUTPUT_BYTES = 2 * 1024**3
 
 
 def is_hybrid(module: ModuleType) -> bool:
@@ -44,6 +53,7 @@ def simulate(module: ModuleType, params: np.ndarray, t_end: float, *, dt_out: fl
         raise SimulationError("t_end must be positive")
     p = np.atleast_2d(np.asarray(params, dtype=float))
     state = state or module.STATES[0][0]
+    check_output(module, t_end, dt_out, len(p))
     grid = output_grid(t_end, dt_out)
     if options.method == "rk4" and not options.dt:
         raise SimulationError("the rk4 method needs a step: --dt")
@@ -144,16 +154,66 @@ def _member_rows(system: PythonSystem, b: int, times: np.ndarray, y: np.ndarray,
     return {"time": np.asarray(times), "y": y, "outputs": outputs, "energies": energies}
 
 
-def output_grid(t_end: float, dt_out: float | None) -> np.ndarray:
-    """0, dt_out, 2 dt_out, … and t_end (default: 500 intervals)."""
-    dt_out = dt_out or t_end / 500
-    if not dt_out > 0:
-        raise SimulationError("dt_out must be positive")
+def output_columns(module: ModuleType) -> int:
+    """Values per result row: time, q and ω of every node, the outputs, the energies
+    (kinetic, potential, dissipated, input and one per hybrid element)."""
+    return 1 + 2 * module.N + len(module.OUTPUTS) + 4 + module.N_HYBRID
+
+
+def check_output(module: ModuleType, t_end: float, dt_out: float | None,
+                 members: int = 1) -> None:
+    """Before any integration: a :class:`UsageError` when the model has no nodes, or when
+    the results of ``members`` runs on the output grid would exceed
+    :data:`MAX_OUTPUT_BYTES` (rows × columns × members × 8 bytes)."""
+    if module.N == 0:
+        raise UsageError("the model has no nodes to simulate")
+    _check_size(t_end, _interval(t_end, dt_out), output_columns(module), members)
+
+
+def output_grid(t_end: float, dt_out: float | None, columns: int = 1,
+                members: int = 1) -> np.ndarray:
+    """0, dt_out, 2 dt_out, … and t_end (default: 500 intervals); a :class:`UsageError`
+    when ``members`` results of ``columns`` values per row would be too large (see
+    :func:`check_output`)."""
+    dt_out = _interval(t_end, dt_out)
+    _check_size(t_end, dt_out, columns, members)
     count = int(np.floor(t_end / dt_out * (1 + 1e-12)))
     grid = np.arange(count + 1) * dt_out
     if t_end - grid[-1] > 1e-9 * dt_out:
         grid = np.append(grid, t_end)
     return grid
+
+
+def _interval(t_end: float, dt_out: float | None) -> float:
+    """The output interval [s]: ``dt_out``, or t_end/500 when it is None or 0."""
+    dt_out = dt_out or t_end / DEFAULT_INTERVALS
+    if not dt_out > 0:
+        raise SimulationError("dt_out must be positive")
+    return dt_out
+
+
+def _check_size(t_end: float, dt_out: float, columns: int, members: int) -> None:
+    if not math.isfinite(t_end):
+        raise UsageError(f"t_end must be finite, not {t_end}")
+    rows = math.floor(t_end / dt_out * (1 + 1e-12)) + 2 if t_end / dt_out < 1e300 else math.inf
+    size = rows * columns * members * BYTES_PER_VALUE
+    if size > MAX_OUTPUT_BYTES:
+        runs = f" × {members} runs" if members > 1 else ""
+        count = "more than 1e+300" if math.isinf(rows) else f"{rows:.3g}"
+        amount = "unbounded" if math.isinf(size) else format_bytes(size)
+        raise UsageError(
+            f"the output would have {count} rows × {columns} columns{runs} "
+            f"({amount}, more than the limit of {format_bytes(MAX_OUTPUT_BYTES)}); "
+            "use a larger output interval dt_out (--dt-out) or a shorter t_end (--t-end)")
+
+
+def format_bytes(size: float) -> str:
+    """``size`` [bytes] with a binary prefix: ``512 B``, ``2 GiB``, ``7.28 TiB``."""
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if size < 1024 or unit == "PiB":
+            return f"{size:.3g} {unit}"
+        size /= 1024
+    raise AssertionError("unreachable")
 
 
 def stop_times(breakpoints: np.ndarray, t_end: float) -> np.ndarray:

@@ -1,8 +1,8 @@
 """Files, the compile cache, the C build and output sizes under hostile conditions.
 
 Result and emitted files are written atomically (a failed or killed write leaves the old
-file) and checked before a run; long model names give short file names. Every test uses
-its own cache folder.
+file) and checked before a run; a run whose results would not fit is refused before it
+starts; long model names give short file names. Every test uses its own cache folder.
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ import pytest
 import ptmc
 from ptmc.cli import main
 from ptmc.compiler.emit_c import file_stem, symbol_prefix
+from ptmc.dsl.diagnostics import UsageError
 from ptmc.runtime.cbackend import compiler_command
 
 from support import STDLIB
@@ -241,6 +242,42 @@ def test_read_only_files_and_folders_are_reported_before_simulating(write_model,
         assert locked.read_text() == OLD
     finally:
         folder.chmod(0o755)
+
+
+# --- 3. output size ----------------------------------------------------------------------
+
+
+def test_an_output_too_large_is_a_usage_error_before_the_run(capsys):
+    start = time.monotonic()
+    result = cli(capsys, "simulate", FIRST, "--t-end", "1e6", "--dt-out", "1e-6")
+    one_line_error(result, 2, "ptmc: error: the output would have 1e+12 rows × 17 columns "
+                              "(124 TiB, more than the limit of 2 GiB); use a larger output "
+                              "interval dt_out (--dt-out) or a shorter t_end (--t-end)")
+    result = cli(capsys, "simulate", FIRST, "--t-end", "1e300", "--dt-out", "1e-300")
+    assert result.returncode == 2 and "more than 1e+300 rows" in result.stderr
+    result = cli(capsys, "simulate", FIRST, "--t-end", "inf")
+    one_line_error(result, 2, "ptmc: error: t_end must be finite, not inf")
+    assert time.monotonic() - start < 30  # no C build, no allocation
+
+
+@pytest.mark.parametrize("backend", ["python", "c"])
+def test_the_api_refuses_an_output_too_large(backend):
+    if backend == "c" and not HAVE_CC:
+        pytest.skip("no C compiler")
+    model = ptmc.load(str(FIRST))
+    with pytest.raises(UsageError, match=r"1e\+08 rows × 17 columns × 3 runs \(38 GiB,"):
+        model.simulate(100.0, backend=backend, dt_out=1e-6, params={"J1": [0.1, 0.2, 0.3]})
+    assert model.simulate(0.01, backend=backend).time[-1] == 0.01
+
+
+@pytest.mark.parametrize("backend", ["python", "c"])
+def test_a_model_without_nodes_has_nothing_to_simulate(write_model, backend, capsys):
+    path = write_model("model only_params\nparam a = 1\n")
+    result = cli(capsys, "simulate", path, "--t-end", "1", "--backend", backend)
+    one_line_error(result, 2, "ptmc: error: the model has no nodes to simulate")
+    assert cli(capsys, "check", path).returncode == 0
+    with pytest.raises(UsageError, match="no nodes"):
+        ptmc.load(str(path)).simulate(1.0, backend=backend)
 
 
 # --- 5. long model names -----------------------------------------------------------------
