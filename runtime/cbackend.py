@@ -4,16 +4,20 @@
 compiles them with ``$CC`` (default ``cc``) into a shared library in the cache of
 :mod:`ptmc.runtime.cache`, keyed by a hash of the C text, the compiler command and flags and
 the compiler's ``--version`` (compiled under a temporary name and renamed into place, so
-concurrent builds are safe), and loads it. :meth:`CLibrary.simulate` runs one C simulation
-per parameter set (the C runtime mirrors the Python one for a single set, events and all)
-and returns the same :class:`~ptmc.runtime.results.Results` as the ``python`` backend, laid
-out by the same code (``runtime/simulate.py``), with the same errors and event log.
+concurrent builds are safe; the SHA-256 of the library is recorded beside it and checked
+before every load, so a truncated or damaged entry is rebuilt, never loaded), and loads it.
+:meth:`CLibrary.simulate` runs one C simulation per parameter set (the C runtime mirrors
+the Python one for a single set, events and all) and returns the same
+:class:`~ptmc.runtime.results.Results` as the ``python`` backend, laid out by the same code
+(``runtime/simulate.py``), with the same errors and event log.
 """
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import functools
+import hashlib
 import os
 import re
 import shlex
@@ -29,8 +33,9 @@ from ..compiler.codegen import GENERATOR_VERSION, content_hash
 from ..compiler.emit_c import emit_c, symbol_prefix
 from ..compiler.equations import Equations
 from ..dsl.diagnostics import UsageError
-from .cache import cache_dir
+from .cache import cache_dir, fallback_dir
 from .constraints import ConstraintError
+from .files import atomic_path, write_atomic
 from .hybrid import ZenoError
 from .integrate import IntegrationError, Options, Trajectory
 from .modes import mode_name
@@ -41,6 +46,8 @@ from .simulate import SimulationError, _assemble, check_output, is_hybrid, outpu
 CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-shared", "-fPIC", "-DPTMC_NO_MAIN")
 LIBS = ("-lm",)
 COMPILE_TIMEOUT = 600  # s
+LIBRARY_SUFFIX = ".so"
+DIGEST_SUFFIX = ".sha256"  # beside each cached library: the SHA-256 of its bytes
 
 # Status codes of runtime/c/ptmc_model.h.
 OK, ARGUMENT, MEMORY, DEGENERATE, SINGULAR_MASS, INCONSISTENT, STEP_UNDERFLOW, TOO_MANY, ZENO = (
@@ -118,16 +125,17 @@ def compiler_version(command: tuple[str, ...]) -> str:
 
 
 def compile_library(files: dict[str, str], command: list[str], target: Path) -> None:
-    """Compile the generated ``.c`` (with its ``.h``) into the shared library ``target``."""
+    """Compile the generated ``.c`` (with its ``.h``) into the shared library ``target``
+    (through a temporary file renamed into place), then record its SHA-256 beside it
+    (:func:`digest_path`). A compiler that exits 0 without writing a library is a
+    :class:`CompilerError`."""
     source = next(name for name in files if name.endswith(".c"))
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
+    with atomic_path(target) as tmp:
         with tempfile.TemporaryDirectory(prefix="ptmc-c-") as folder:
             for name, text in files.items():
                 Path(folder, name).write_text(text, encoding="utf-8")
-            argv = [*command, *compiler_flags(), "-o", tmp, source, *LIBS]
+            argv = [*command, *compiler_flags(), "-o", str(tmp), source, *LIBS]
             try:
                 proc = subprocess.run(argv, cwd=folder, capture_output=True, text=True,
                                       timeout=COMPILE_TIMEOUT)
@@ -138,10 +146,44 @@ def compile_library(files: dict[str, str], command: list[str], target: Path) -> 
             raise CompilerError(
                 f"the C compiler failed on the generated code ({' '.join(argv)}):\n{tail}\n"
                 "Check CC, or use the Python backend (backend='python', --backend python)")
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        if not tmp.is_file() or tmp.stat().st_size == 0:
+            raise _no_library(argv, "wrote no library (its output file is empty)")
+        digest = file_digest(tmp)
+    write_atomic(digest_path(target), digest + "\n")
+
+
+def _no_library(argv: list[str], why: str) -> CompilerError:
+    return CompilerError(
+        f"the C compiler reported success but {why} ({' '.join(argv)}). Check CC, or use "
+        "the Python backend (backend='python', --backend python)")
+
+
+def digest_path(library: Path) -> Path:
+    """The file that records the SHA-256 of a cached library: ``<library>.sha256``."""
+    return library.with_name(library.name + DIGEST_SUFFIX)
+
+
+def file_digest(path: Path) -> str:
+    """The SHA-256 of a file's bytes, in hex."""
+    with open(path, "rb") as fh:
+        return hashlib.file_digest(fh, "sha256").hexdigest()
+
+
+def verified(library: Path) -> bool:
+    """Whether ``library`` is a complete cache entry: its bytes have the SHA-256 recorded
+    when it was built (a library without a record, truncated or changed is not)."""
+    try:
+        recorded = digest_path(library).read_text(encoding="ascii").strip()
+        return recorded == file_digest(library)
+    except (OSError, UnicodeDecodeError):
+        return False
+
+
+def _discard(library: Path) -> None:
+    """Remove a cache entry (the library and its digest) that cannot be used."""
+    for path in (library, digest_path(library)):
+        with contextlib.suppress(OSError):
+            path.unlink()
 
 
 class CLibrary:
@@ -177,17 +219,33 @@ class CLibrary:
 
     @classmethod
     def build(cls, eqs: Equations) -> CLibrary:
-        """Emit, compile (unless cached) and load the model's C code."""
+        """Emit, compile (unless a verified library is cached) and load the model's C code.
+        A cached library that does not match its recorded SHA-256, or does not load, is
+        built again; a freshly built one that does not load is a :class:`CompilerError`."""
         files = emit_c(eqs)
         command = compiler_command()
         version = compiler_version(tuple(command))
         key = content_hash(*(files[name] for name in sorted(files)), "\0".join(command),
                            " ".join(compiler_flags() + LIBS), version, GENERATOR_VERSION)
         stem = Path(next(name for name in files if name.endswith(".c"))).stem
-        target = cache_dir() / f"{stem}_{key}.so"
-        if not target.exists():
+        target = cache_dir() / f"{stem}_{key}{LIBRARY_SUFFIX}"
+        if verified(target):
+            try:
+                return cls(target, eqs.model)
+            except (OSError, AttributeError):  # complete but unusable: build it again
+                _discard(target)
+        try:
             compile_library(files, command, target)
-        return cls(target, eqs.model)
+        except OSError as err:  # the cache folder takes no more files (full, quota)
+            target = fallback_dir(target.parent, err) / target.name
+            compile_library(files, command, target)
+        try:
+            return cls(target, eqs.model)
+        except (OSError, AttributeError) as err:
+            _discard(target)
+            raise _no_library([*command, *compiler_flags()],
+                              f"its output is not a loadable library with the model's "
+                              f"functions: {err}") from None
 
     # --- running --------------------------------------------------------------------
 

@@ -2,12 +2,15 @@
 
 Result and emitted files are written atomically (a failed or killed write leaves the old
 file) and checked before a run; a run whose results would not fit is refused before it
-starts; long model names give short file names. Every test uses its own cache folder.
+starts; the cache verifies what it finds and survives an unusable folder; long model
+names give short file names. Every test uses its own cache folder.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
+import hashlib
 import os
 import resource
 import shutil
@@ -23,9 +26,9 @@ import ptmc
 from ptmc.cli import main
 from ptmc.compiler.emit_c import file_stem, symbol_prefix
 from ptmc.dsl.diagnostics import UsageError
-from ptmc.runtime.cbackend import compiler_command
+from ptmc.runtime.cbackend import CLibrary, CompilerError, compiler_command, file_digest
 
-from support import STDLIB
+from support import STDLIB, run_ptmc
 
 FIRST = STDLIB / "modelica_first.ptm"
 HAVE_CC = shutil.which(compiler_command()[0]) is not None
@@ -278,6 +281,147 @@ def test_a_model_without_nodes_has_nothing_to_simulate(write_model, backend, cap
     assert cli(capsys, "check", path).returncode == 0
     with pytest.raises(UsageError, match="no nodes"):
         ptmc.load(str(path)).simulate(1.0, backend=backend)
+
+
+# --- 4. the compile cache ----------------------------------------------------------------
+
+
+@needs_cc
+def test_a_truncated_cached_library_is_rebuilt(private_cache):
+    """A damaged entry (truncated, or garbage with a matching digest) is built again; the
+    library's SHA-256 sits beside it. (Libraries are damaged only where no process has
+    loaded them: dlopen would hand out the loaded copy.)"""
+    args = ("simulate", FIRST, "--t-end", "0.05", "--dt-out", "0.01")
+    first = run_ptmc(*args)
+    assert first.returncode == 0, first.stderr
+    (library,) = private_cache.glob("*.so")
+    digest = Path(f"{library}.sha256").read_text().strip()
+    assert digest == hashlib.sha256(library.read_bytes()).hexdigest()
+    library.write_bytes(library.read_bytes()[:4096])
+    again = run_ptmc(*args)
+    assert again.returncode == 0 and again.stdout == first.stdout, again.stderr
+    assert file_digest(library) == digest
+    library.write_bytes(b"\x7fELF garbage")
+    Path(f"{library}.sha256").write_text(hashlib.sha256(b"\x7fELF garbage").hexdigest())
+    rebuilt = CLibrary.build(ptmc.load(str(FIRST)).equations)
+    assert rebuilt.path == library and file_digest(library) == digest
+
+
+@needs_cc
+def test_a_library_without_its_digest_is_rebuilt(private_cache):
+    model = ptmc.load(str(FIRST))
+    library = CLibrary.build(model.equations).path
+    Path(f"{library}.sha256").unlink()
+    stamp = library.stat().st_mtime_ns
+    assert CLibrary.build(model.equations).path == library
+    assert Path(f"{library}.sha256").exists() and library.stat().st_mtime_ns != stamp
+
+
+def test_a_compiler_that_writes_nothing_is_a_compiler_error(monkeypatch, private_cache,
+                                                            capsys):
+    monkeypatch.setenv("CC", "true")
+    model = ptmc.load(str(FIRST))
+    with pytest.raises(CompilerError, match="reported success but wrote no library"):
+        CLibrary.build(model.equations)
+    assert list(private_cache.glob("*.so*")) == []
+    result = cli(capsys, "simulate", FIRST, "--t-end", "0.01")
+    assert result.returncode == 2 and "reported success but wrote no library" in result.stderr
+    if HAVE_CC:  # the real compiler afterwards is not affected
+        monkeypatch.delenv("CC")
+        assert cli(capsys, "simulate", FIRST, "--t-end", "0.01").returncode == 0
+
+
+def test_a_compiler_that_writes_junk_is_a_compiler_error(monkeypatch, tmp_path,
+                                                         private_cache):
+    fake = tmp_path / "fake-cc"
+    fake.write_text('#!/bin/sh\nwhile [ $# -gt 0 ]; do\n  [ "$1" = -o ] && echo junk > "$2"\n'
+                    "  shift\ndone\nexit 0\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("CC", str(fake))
+    with pytest.raises(CompilerError, match="not a loadable library"):
+        CLibrary.build(ptmc.load(str(FIRST)).equations)
+    assert list(private_cache.glob("*.so*")) == []
+
+
+@pytest.mark.parametrize("where,backend", [("proc", "c"), ("under a file", "python")])
+def test_an_unusable_cache_folder_falls_back_to_a_temporary_one(monkeypatch, tmp_path, capsys,
+                                                                where, backend):
+    if backend == "c" and not HAVE_CC:
+        pytest.skip("no C compiler")
+    (tmp_path / "a-file").write_text("")
+    folder = {"proc": Path("/proc/ptmc-test-cache"),
+              "under a file": tmp_path / "a-file" / "cache"}[where]
+    monkeypatch.setenv("PTMC_CACHE_DIR", str(folder))
+    model = tmp_path / "fallback.ptm"  # a model of its own: nothing of it loaded yet
+    model.write_text(f'model fallback_{backend}\ninclude "stdlib:modelica_first.ptm"\n')
+    result = cli(capsys, "simulate", model, "--t-end", "0.01", "--backend", backend)
+    assert result.returncode == 0, result.stderr
+    (note,) = result.stderr.splitlines()
+    assert note.startswith(f"ptmc: note: cannot use the cache folder {folder} (")
+    assert "using" in note and "for this run" in note
+    again = cli(capsys, "simulate", model, "--t-end", "0.01", "--backend", backend,
+                "-p", "J1=0.2")  # another module, the same fallback folder
+    assert again.returncode == 0 and again.stderr == ""  # one note per process
+
+
+@pytest.mark.parametrize("backend", ["python", "c"])
+def test_a_cache_folder_that_fills_up_falls_back(monkeypatch, private_cache, capsys, backend,
+                                                 write_model):
+    """Writing into the cache fails (disk full) after the folder looked usable."""
+    if backend == "c" and not HAVE_CC:
+        pytest.skip("no C compiler")
+    from ptmc.runtime import cache, cbackend
+    write, build = cache.write_atomic, cbackend.compile_library
+
+    def refuse(path: Path) -> None:
+        if Path(path).parent == private_cache:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+
+    def write_atomic(path, data):
+        refuse(path)
+        write(path, data)
+
+    def compile_library(files, command, target):
+        refuse(target)
+        build(files, command, target)
+
+    monkeypatch.setattr(cache, "write_atomic", write_atomic)
+    monkeypatch.setattr(cbackend, "compile_library", compile_library)
+    model = write_model(f'model full_{backend}\ninclude "stdlib:modelica_first.ptm"\n')
+    result = cli(capsys, "simulate", model, "--t-end", "0.01", "--backend", backend)
+    assert result.returncode == 0, result.stderr
+    (note,) = result.stderr.splitlines()
+    assert note.startswith(f"ptmc: note: cannot use the cache folder {private_cache} (No "
+                           "space left on device); using ")
+
+
+@needs_permissions
+def test_a_read_only_cache_folder_falls_back(monkeypatch, tmp_path):
+    folder = tmp_path / "ro-cache"
+    folder.mkdir()
+    folder.chmod(0o555)
+    monkeypatch.setenv("PTMC_CACHE_DIR", str(folder))
+    try:
+        result = run_ptmc("simulate", FIRST, "--t-end", "0.01", "--backend", "python")
+        assert result.returncode == 0 and "Permission denied" in result.stderr
+    finally:
+        folder.chmod(0o755)
+
+
+def test_a_damaged_bytecode_file_in_the_cache_does_not_matter(monkeypatch, private_cache):
+    """Generated modules are compiled from the verified text, not from __pycache__."""
+    monkeypatch.delenv("PYTHONDONTWRITEBYTECODE", raising=False)
+    args = ("simulate", FIRST, "--t-end", "0.01", "--backend", "python")
+    first = run_ptmc(*args)
+    assert first.returncode == 0, first.stderr
+    for pyc in (private_cache / "__pycache__").glob("*.pyc"):  # none, when compiled here
+        pyc.write_bytes(pyc.read_bytes()[:40])  # its header still matches the source
+    again = run_ptmc(*args)
+    assert again.returncode == 0 and again.stdout == first.stdout, again.stderr
+    (module,) = private_cache.glob("*.py")
+    module.write_text(module.read_text()[:100])  # a truncated module is written again
+    third = run_ptmc(*args)
+    assert third.returncode == 0 and third.stdout == first.stdout, third.stderr
 
 
 # --- 5. long model names -----------------------------------------------------------------
