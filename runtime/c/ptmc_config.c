@@ -64,8 +64,8 @@ static int ptmc_root(int *parent, int i)
 static int ptmc_tie_up(const ptmc_config *c, const int *fixing, int n_fixing, char *message,
                        size_t size)
 {
-    int parent[PTMC_N], first[PTMC_DIM(PTMC_NR)], count[PTMC_DIM(PTMC_NR)];
-    int grounded[PTMC_N], r, j, k, i, group = -1;
+    int parent[PTMC_DIM(PTMC_N)], first[PTMC_DIM(PTMC_NR)], count[PTMC_DIM(PTMC_NR)];
+    int grounded[PTMC_DIM(PTMC_N)], r, j, k, i, group = -1;
     for (j = 0; j < PTMC_N; ++j) {
         parent[j] = j;
         grounded[j] = 0;
@@ -146,7 +146,7 @@ static int ptmc_eliminate(const ptmc_model_system *s, ptmc_config *c, char *mess
     for (i = 0; i < m; ++i)
         B[i * m + i] = 1.0;
     for (i = 0; i < m; ++i) {
-        double magnitude[PTMC_N], head, factor;   /* sum of |terms| of each coefficient */
+        double magnitude[PTMC_DIM(PTMC_N)], head, factor;   /* sum of |terms| of each coefficient */
         int col = -1;
         row_pivot[i] = -1;
         for (j = 0; j < n; ++j)
