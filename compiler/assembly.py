@@ -11,10 +11,10 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
-from .elements import ConstraintRow, Contribution, element_kind
-from .elements.base import Hybrid, LocalMatrix
-from .functions import speed_of
-from .ir import System, evaluate
+from ..core.ir import System, evaluate
+from ..core.symbols import speed_of
+from ..elements import ConstraintRow, Contribution, element_kind
+from ..elements.base import Hybrid, LocalMatrix
 
 SparseMatrix = dict[tuple[int, int], sp.Expr]
 

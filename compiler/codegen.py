@@ -12,13 +12,12 @@ coordinates, ``p`` parameters, ``lam`` constraint forces (one per row), ``t`` ti
 
 from __future__ import annotations
 
-import hashlib
 from dataclasses import dataclass
 
 import sympy as sp
 
+from ..core.symbols import TIME, angle_of, constraint_force, mode_of, speed_of
 from .equations import Equations
-from .functions import TIME, angle_of, constraint_force, mode_of, speed_of
 
 GENERATOR_VERSION = "2"  # bump when generated code changes for the same model
 
@@ -146,11 +145,3 @@ def common_subexpressions(exprs: list[sp.Expr]) -> tuple[list[tuple[sp.Symbol, s
     replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols(TEMPORARY_PREFIX),
                                    order="canonical")
     return replacements, reduced
-
-
-def content_hash(*parts: str) -> str:
-    digest = hashlib.sha256()
-    for part in parts:
-        digest.update(part.encode())
-        digest.update(b"\0")
-    return digest.hexdigest()[:16]

@@ -20,13 +20,13 @@ cannot close a comment, start a trigraph or splice a line. Same equations → sa
 
 from __future__ import annotations
 
-import hashlib
 import math
 from importlib import resources
 
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
 
+from ..core.naming import file_stem, symbol_prefix
 from .codegen import (
     GENERATOR_VERSION,
     Function,
@@ -51,33 +51,7 @@ ACTIONS = {"state": 0, "engage": 1, "disengage": 2}        # PTMC_SCHEDULE_*
 C_FUNCTIONS = ("mass_entries", "forces", "constraint_matrix", "constraint_motion", "powers",
                "potential", "outputs", "initial", "breakpoints", "hybrid_values",
                "schedule_times")
-STEM_LENGTH = 64  # characters of the model name kept in file names and C symbols
-STEM_HASH_LENGTH = 8  # hex digits of the name's SHA-256 that follow a capped stem
 _MAX_LITERAL = 4000  # bytes; C99 compilers need only accept 4095 (-pedantic warns beyond)
-
-
-def identifier(name: str) -> str:
-    """A C identifier fragment from any text: ASCII letters, digits and '_' only."""
-    text = "".join(ch if ch.isascii() and (ch.isalnum() or ch == "_") else "_" for ch in name)
-    return text or "model"
-
-
-def file_stem(name: str) -> str:
-    """The stem of a model's generated file names and of its C symbol prefix
-    ``ptmc_<stem>_``: the sanitised model name, or, beyond :data:`STEM_LENGTH` characters,
-    its first :data:`STEM_LENGTH` characters, ``_`` and :data:`STEM_HASH_LENGTH` hex digits
-    of the SHA-256 of the whole name (file names stay well under the usual 255-byte limit
-    with the cache's key and suffixes; distinct long names keep distinct stems)."""
-    text = identifier(name)
-    if len(text) <= STEM_LENGTH:
-        return text
-    digest = hashlib.sha256(name.encode("utf-8")).hexdigest()[:STEM_HASH_LENGTH]
-    return f"{text[:STEM_LENGTH]}_{digest}"
-
-
-def symbol_prefix(name: str) -> str:
-    """The prefix of every public C name of a model: ``ptmc_<file_stem>_``."""
-    return f"ptmc_{file_stem(name)}_"
 
 
 _SAFE_LITERAL = set("ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789"

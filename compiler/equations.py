@@ -17,10 +17,10 @@ from dataclasses import dataclass
 
 import sympy as sp
 
+from ..core.ir import Parameter, System, evaluate
+from ..core.symbols import Interp1, Interp2, Table, angle_of, speed_of, torque_of
+from ..elements import NODE_ATTRIBUTES, element_kind
 from .assembly import Assembly
-from .elements import NODE_ATTRIBUTES, element_kind
-from .functions import Interp1, Interp2, Table, angle_of, speed_of, torque_of
-from .ir import Parameter, System, evaluate
 
 
 @dataclass(frozen=True)
@@ -38,7 +38,7 @@ class Row:
 @dataclass(frozen=True)
 class HybridSpec:
     """A hybrid element: its mode logic, its lockable row (-1: none) and the quantities of
-    :class:`~ptmc.compiler.elements.base.Hybrid`."""
+    :class:`~ptmc.elements.base.Hybrid`."""
 
     element: str
     logic: str

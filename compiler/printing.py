@@ -14,7 +14,7 @@ import sympy as sp
 from sympy.printing.latex import LatexPrinter
 from sympy.printing.str import StrPrinter
 
-from .ir import System
+from ..core.ir import System
 from .reduction import Combination, ReducedSystem
 
 _STR = StrPrinter({"order": "lex"})

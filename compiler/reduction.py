@@ -18,11 +18,12 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
-from ..dsl.diagnostics import ModelError
-from ..runtime.system import MASS_PIVOT_TOLERANCE, mass_pivots
+from ..core.constants import MASS_PIVOT_TOLERANCE, PIVOT_TOLERANCE
+from ..core.errors import ModelError
+from ..core.ir import GearState, System, evaluate
+from ..core.numerics import mass_pivots
+from ..elements import ConstraintRow
 from .assembly import Assembly, SparseMatrix
-from .elements import ConstraintRow
-from .ir import GearState, System, evaluate
 
 Combination = dict[str, sp.Expr]  # coordinate → coefficient
 
@@ -110,18 +111,17 @@ def _eliminate(system: System, assembly: Assembly, rows: list[ConstraintRow],
     return eliminated
 
 
-ZERO_TOLERANCE = 1e-12  # relative to the sum of the magnitudes that formed a coefficient
 
 
 def _is_zero(expr: sp.Expr, values: dict[sp.Symbol, float], scale: float) -> bool:
     """Whether a coefficient of a substituted row vanishes: exactly, or numerically by
-    cancellation, |value| ≤ ZERO_TOLERANCE × ``scale`` where ``scale`` is the sum of the
+    cancellation, |value| ≤ PIVOT_TOLERANCE × ``scale`` where ``scale`` is the sum of the
     magnitudes of the terms that were added to form it. A coefficient that is one term (no
     cancellation) is zero only if its value is, however small it is next to the others: a
     gear ratio of 1e12 leaves the coefficient 1 of its other end."""
     if expr == 0:
         return True
-    return abs(evaluate(expr, values)) <= ZERO_TOLERANCE * scale
+    return abs(evaluate(expr, values)) <= PIVOT_TOLERANCE * scale
 
 
 def _check_jams(system: System, rows: list[ConstraintRow],
@@ -176,7 +176,7 @@ def _numeric(matrix: sp.MatrixBase, values: dict[sp.Symbol, float]) -> np.ndarra
 def _check_mass_matrix(system: System, assembly: Assembly, reduced: ReducedSystem,
                        values: dict[sp.Symbol, float]) -> None:
     """The reduced M must factor by the scale-invariant rule of the runtimes
-    (runtime/system.py, ``mass_pivots``: every Cholesky pivot above MASS_PIVOT_TOLERANCE
+    (core/numerics.py, ``mass_pivots``: every Cholesky pivot above MASS_PIVOT_TOLERANCE
     times its coordinate's own diagonal entry), so that inertias of very different sizes are
     no error. A matrix that fails is singular or indefinite; the error names the nodes that
     move in its directions of zero or negative kinetic energy, located at the first."""

@@ -1,14 +1,14 @@
 """Abstract syntax tree of the .ptm language: frozen dataclasses, every node with a span.
 
 The AST is what the text says, nothing more: names are not resolved and units are not
-converted. :mod:`ptmc.dsl.elaborate` turns it into the :class:`ptmc.compiler.ir.System` IR.
+converted. :mod:`ptmc.dsl.elaborate` turns it into the :class:`ptmc.core.ir.System` IR.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .diagnostics import SourceFile, Span
+from ..core.diagnostics import SourceFile, Span
 
 
 @dataclass(frozen=True)
@@ -33,7 +33,7 @@ class Number:
 
 @dataclass(frozen=True)
 class UnitText:
-    """The unit of a literal as written (``N*m/(rev/min)``); parsed by :mod:`ptmc.dsl.units`."""
+    """The unit of a literal as written (``N*m/(rev/min)``); parsed by :mod:`ptmc.core.units`."""
 
     text: str
     span: Span

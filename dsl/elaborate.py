@@ -14,9 +14,9 @@ from pathlib import Path
 
 import sympy as sp
 
-from ..compiler.elements import NODE_ATTRIBUTES, AttributeSpec, element_kind, element_kinds
-from ..compiler.functions import Interp1, Table
-from ..compiler.ir import (
+from ..core.diagnostics import Span, did_you_mean
+from ..core.errors import DiagnosticSink, ModelError, UsageError
+from ..core.ir import (
     GROUND,
     Element,
     GearState,
@@ -28,8 +28,10 @@ from ..compiler.ir import (
     System,
     evaluate,
 )
+from ..core.symbols import Interp1, Table
+from ..core.units import ANGLE, ANGULAR_SPEED, TIME, Dim, format_si
+from ..elements import NODE_ATTRIBUTES, AttributeSpec, element_kind, element_kinds
 from . import ast
-from .diagnostics import DiagnosticSink, ModelError, Span, UsageError, did_you_mean
 from .expressions import (
     CONSTANTS,
     FUNCTIONS,
@@ -44,7 +46,6 @@ from .lint import lint
 from .parser import parse_expression
 from .syntax_errors import KEYWORDS
 from .tables import build_table
-from .units import ANGLE, ANGULAR_SPEED, TIME, Dim, format_si
 
 RESERVED = (
     {GROUND, "t", "lock", "open"} | set(CONSTANTS) | set(FUNCTIONS) | set(KEYWORDS)

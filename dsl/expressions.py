@@ -4,7 +4,7 @@ The AST is walked node by node; model text is never evaluated or ``sympify``-ed.
 become exact SymPy rationals times the exact SI factor of their unit, parameter references
 become the parameter's SymPy symbol.
 
-Work is bounded (see :mod:`ptmc.dsl.limits` and :mod:`ptmc.dsl.folding`): every constant an
+Work is bounded (see :mod:`ptmc.core.limits` and :mod:`ptmc.dsl.folding`): every constant an
 expression folds to must be a finite real within the range of a double, powers are checked
 before they are computed, and chains of ``+ -`` and ``* /`` are built in one step each, not
 recursively, so a sum of thousands of terms is fine.
@@ -18,7 +18,9 @@ from fractions import Fraction
 
 import sympy as sp
 
-from ..compiler.functions import (
+from ..core.diagnostics import Span, did_you_mean
+from ..core.errors import ModelError
+from ..core.symbols import (
     TIME,
     Interp1,
     Interp2,
@@ -29,10 +31,7 @@ from ..compiler.functions import (
     time_helper,
     torque_of,
 )
-from . import ast, folding
-from .diagnostics import ModelError, Span, did_you_mean
-from .folding import OutOfRange
-from .units import (
+from ..core.units import (
     ANGLE,
     ANGULAR_SPEED,
     DIMENSIONLESS,
@@ -43,7 +42,9 @@ from .units import (
     dim_out_of_range,
     parse_unit,
 )
-from .units import TIME as TIME_DIM
+from ..core.units import TIME as TIME_DIM
+from . import ast, folding
+from .folding import OutOfRange
 
 
 @dataclass(frozen=True)

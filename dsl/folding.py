@@ -4,7 +4,7 @@ SymPy folds constants exactly, and exact arithmetic has no bounds: ``10^10^10`` 
 ``1 mm^99999999`` would compute numbers with billions of digits. The helpers here keep every
 constant within the range of a double (|x| ≤ 1.8e308; a nonzero exact rational at least
 2.2e-308) and real, and compute a power exactly only while that is cheap (the result needs
-at most :data:`~ptmc.dsl.limits.MAX_EXACT_BITS` bits), in floating point otherwise. Normal
+at most :data:`~ptmc.core.limits.MAX_EXACT_BITS` bits), in floating point otherwise. Normal
 values stay exact: ``0.25`` is 1/4, ``30 deg`` is π/6.
 
 Each function raises :class:`OutOfRange` with the reason; the expression builder turns it
@@ -19,7 +19,7 @@ import re
 
 import sympy as sp
 
-from .limits import (
+from ..core.limits import (
     LARGEST,
     MAX_EXACT_BITS,
     MAX_LITERAL_DIGITS,

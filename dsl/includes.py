@@ -6,8 +6,8 @@ several files include it; an include cycle is an error located at the include th
 
 Only regular files are read (never a FIFO, a device or a directory; a FIFO is never opened
 for reading in a way that could block), each at most
-:data:`~ptmc.dsl.limits.MAX_MODEL_BYTES`; an included file must end in ``.ptm``, includes
-nest at most :data:`~ptmc.dsl.limits.MAX_INCLUDE_DEPTH` files deep, and a bundled model is
+:data:`~ptmc.core.limits.MAX_MODEL_BYTES`; an included file must end in ``.ptm``, includes
+nest at most :data:`~ptmc.core.limits.MAX_INCLUDE_DEPTH` files deep, and a bundled model is
 named without a folder. A file that is not UTF-8 text, or holds NUL or other control
 characters, is "not a ptm model file": the error names it and quotes nothing of it.
 """
@@ -21,9 +21,10 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
+from ..core.diagnostics import SourceFile
+from ..core.errors import ModelError, UsageError
+from ..core.limits import MAX_INCLUDE_DEPTH, MAX_MODEL_BYTES, MODEL_SUFFIX
 from . import ast
-from .diagnostics import ModelError, SourceFile, UsageError
-from .limits import MAX_INCLUDE_DEPTH, MAX_MODEL_BYTES, MODEL_SUFFIX
 from .parser import parse
 
 STDLIB_PREFIX = "stdlib:"

@@ -1,7 +1,7 @@
 """Warnings: located remarks about a model that is valid but probably not what was meant.
 
 Elaboration calls :func:`lint` once the System's parts are built. Each remark is a
-:class:`~ptmc.dsl.diagnostics.Diagnostic` of severity ``warning``, in source order:
+:class:`~ptmc.core.diagnostics.Diagnostic` of severity ``warning``, in source order:
 
 - a node that no element or source names (connected to nothing);
 - a subsystem (nodes joined by elements) that reaches neither ground (an element to
@@ -20,9 +20,9 @@ from collections.abc import Iterable, Mapping
 
 import sympy as sp
 
-from ..compiler.ir import Element, Node, Parameter, evaluate
+from ..core.diagnostics import Diagnostic, Span
+from ..core.ir import Element, Node, Parameter, evaluate
 from . import ast
-from .diagnostics import Diagnostic, Span
 
 SOURCES = ("torque", "speed", "angle")
 

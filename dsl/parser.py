@@ -1,10 +1,10 @@
 """Text → AST. lark (LALR, contextual lexer) with the grammar in ``grammar.lark``.
 
-Parse errors become located :class:`~ptmc.dsl.diagnostics.ModelError` objects worded by
+Parse errors become located :class:`~ptmc.core.errors.ModelError` objects worded by
 :mod:`ptmc.dsl.syntax_errors`. The parse tree is walked without recursion, and an expression
-may nest at most :data:`~ptmc.dsl.limits.MAX_NESTING` levels deep (powers
-:data:`~ptmc.dsl.limits.MAX_POWER_NESTING`) and hold at most
-:data:`~ptmc.dsl.limits.MAX_EXPRESSION_NODES` nodes, so that no later stage recurses deeper
+may nest at most :data:`~ptmc.core.limits.MAX_NESTING` levels deep (powers
+:data:`~ptmc.core.limits.MAX_POWER_NESTING`) and hold at most
+:data:`~ptmc.core.limits.MAX_EXPRESSION_NODES` nodes, so that no later stage recurses deeper
 than the Python stack allows.
 """
 
@@ -18,9 +18,10 @@ from lark.exceptions import UnexpectedInput, VisitError
 from lark.lark import PostLex
 from lark.visitors import Transformer_NonRecursive
 
+from ..core.diagnostics import SourceFile, Span
+from ..core.errors import ModelError
+from ..core.limits import MAX_EXPRESSION_NODES, MAX_NESTING, MAX_POWER_NESTING
 from . import ast
-from .diagnostics import ModelError, SourceFile, Span
-from .limits import MAX_EXPRESSION_NODES, MAX_NESTING, MAX_POWER_NESTING
 from .syntax_errors import syntax_error
 
 

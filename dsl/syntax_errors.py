@@ -12,7 +12,8 @@ import re
 from lark import Lark, Token
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken
 
-from .diagnostics import ModelError, SourceFile, Span, did_you_mean
+from ..core.diagnostics import SourceFile, Span, did_you_mean
+from ..core.errors import ModelError
 
 KEYWORDS = ("model", "include", "param", "inertia", "state", "keep", "torque", "speed", "angle",
             "initial", "probe", "table", "map", "at")
@@ -130,7 +131,7 @@ def _ended(expected: set[str], before: list[str], first: str, parser: Lark) -> s
 
 def _misspelled_keyword(first: str) -> str:
     """A did-you-mean hint when the line starts with a near-miss of a keyword."""
-    from ..compiler.elements import element_kinds  # the kinds a line may also start with
+    from ..elements import element_kinds  # the kinds a line may also start with
 
     if not _NAME.match(first) or first in KEYWORDS or first in element_kinds():
         return ""

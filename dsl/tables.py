@@ -9,7 +9,7 @@ Entries are constants (literals with units); every column has one dimension; x (
 increase strictly; every value must be finite. A CSV path is relative to the model file;
 lines starting with '#' and blank lines are skipped, and a first row that is not numeric is
 taken as a header. A CSV file is a regular file of at most
-:data:`~ptmc.dsl.limits.MAX_CSV_BYTES` of UTF-8 text, read like a model file
+:data:`~ptmc.core.limits.MAX_CSV_BYTES` of UTF-8 text, read like a model file
 (:func:`ptmc.dsl.includes.read_file`).
 """
 
@@ -23,14 +23,15 @@ from collections.abc import Iterator
 from importlib import resources
 from pathlib import Path
 
-from ..compiler.functions import Interp1, Interp2, Table
-from ..compiler.ir import evaluate
+from ..core.diagnostics import Span
+from ..core.errors import ModelError
+from ..core.ir import evaluate
+from ..core.limits import MAX_CSV_BYTES
+from ..core.symbols import Interp1, Interp2, Table
+from ..core.units import DIMENSIONLESS, Dim, parse_unit
 from . import ast
-from .diagnostics import ModelError, Span
 from .expressions import ExpressionBuilder, describe_dim
 from .includes import STDLIB_PREFIX, FileProblem, decode, read_file, stdlib_name_ok
-from .limits import MAX_CSV_BYTES
-from .units import DIMENSIONLESS, Dim, parse_unit
 
 
 def build_table(decl: ast.TableDecl, builder: ExpressionBuilder) -> Table:

@@ -16,16 +16,22 @@ if not (_here / "dsl").is_dir() and (_here.parent / "dsl" / "grammar.lark").is_f
     __path__.append(str(_here.parent))  # noqa: F821 (the package's own __path__)
 
 from .api import Model, StateMatrices, load  # noqa: E402
-from .dsl.diagnostics import ModelError, UsageError  # noqa: E402
-from .runtime.errors import (  # noqa: E402
+from .core.errors import (  # noqa: E402
+    CompilerError,
     ConstraintError,
     IntegrationError,
+    ModalError,
+    ModelError,
+    OutputError,
+    PtmcError,
     SimulationError,
+    UsageError,
     ZenoError,
 )
 from .runtime.modal import Mode  # noqa: E402
 from .runtime.results import Results  # noqa: E402
 
 __version__ = "0.1.0"
-__all__ = ["ConstraintError", "IntegrationError", "Model", "ModelError", "Mode", "Results",
-           "SimulationError", "StateMatrices", "UsageError", "ZenoError", "load", "__version__"]
+__all__ = ["CompilerError", "ConstraintError", "IntegrationError", "ModalError", "Model",
+           "ModelError", "Mode", "OutputError", "PtmcError", "Results", "SimulationError",
+           "StateMatrices", "UsageError", "ZenoError", "load", "__version__"]

@@ -11,13 +11,13 @@ import sympy as sp
 
 from .compiler import printing
 from .compiler.equations import Equations, build_equations
-from .compiler.ir import evaluate
 from .compiler.reduction import ReducedSystem
+from .core.diagnostics import Diagnostic, Span
+from .core.errors import IntegrationError, ModalError, ModelError, UsageError
+from .core.ir import evaluate
 from .driver import Compilation, compile_model
-from .dsl.diagnostics import Diagnostic, ModelError, Span, UsageError
 from .dsl.elaborate import Override
-from .runtime.errors import IntegrationError
-from .runtime.modal import ModalError, Mode, modal_analysis
+from .runtime.modal import Mode, modal_analysis
 from .runtime.results import Results
 from .simulation import Compiled, run
 
@@ -137,9 +137,9 @@ class Model:
 
     def emit(self, target: str) -> dict[str, str]:
         """Generated code: {file name: text} for target ``python`` or ``c``. The file stem
-        is the model name, capped in length (``compiler.emit_c.file_stem``)."""
+        is the model name, capped in length (``core.naming.file_stem``)."""
         if target == "python":
-            from .compiler.emit_c import file_stem
+            from .core.naming import file_stem
             return {f"{file_stem(self.name)}.py": self.compiled.python_source}
         if target == "c":
             from .compiler.emit_c import emit_c

@@ -17,9 +17,9 @@ from pathlib import Path
 from . import __version__
 from .api import Model, load
 from .compiler import printing
-from .dsl.diagnostics import Diagnostic, ModelError, Span, UsageError
-from .runtime.errors import SimulationError
-from .runtime.files import OutputError, atomic_path, check_writable, reason, write_atomic
+from .core.diagnostics import Diagnostic, Span
+from .core.errors import ModelError, OutputError, PtmcError, SimulationError, UsageError
+from .runtime.files import atomic_path, check_writable, reason, write_atomic
 from .runtime.modal import describe_instability
 from .runtime.results import Results
 from .simulation import check_options
@@ -47,6 +47,9 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)
         if getattr(err, "note", None):
             print(f"ptmc: note: {err.note}", file=sys.stderr)
+        return 1
+    except PtmcError as err:  # an output that could not be written, and the like
+        print(f"ptmc: error: {err}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         return 130

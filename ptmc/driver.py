@@ -9,8 +9,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 from .compiler.assembly import Assembly, assemble
-from .compiler.ir import System
 from .compiler.reduction import ReducedSystem, reduce_state
+from .core.ir import System
 from .dsl.elaborate import Override, elaborate
 from .dsl.includes import Program, load_program
 

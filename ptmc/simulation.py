@@ -13,10 +13,12 @@ from functools import cached_property
 
 import numpy as np
 
-from .compiler.codegen import GENERATOR_VERSION, content_hash
+from .compiler.codegen import GENERATOR_VERSION
 from .compiler.emit_python import emit_python
 from .compiler.equations import Equations
-from .dsl.diagnostics import UsageError
+from .core.constants import MIN_RTOL
+from .core.errors import UsageError
+from .core.naming import content_hash
 from .runtime.cache import load_module
 from .runtime.integrate import Options
 from .runtime.results import Results
@@ -25,7 +27,6 @@ from .runtime.simulate import simulate as simulate_python
 
 BACKENDS = ("c", "python")
 METHODS = ("dopri5", "rk4")
-MIN_RTOL = 1e-14  # below this a relative tolerance cannot be met in double precision
 # Option names as the API spells them; the CLI passes its own (--t-end, …).
 API_NAMES = {"t_end": "t_end", "dt_out": "dt_out", "rtol": "rtol", "atol": "atol", "dt": "dt",
              "method": "method"}
@@ -48,8 +49,15 @@ class Compiled:
 
     @cached_property
     def c_library(self):
-        from .runtime.cbackend import CLibrary  # imported here: only the C backend needs it
-        return CLibrary.build(self.eqs)
+        return build_c_library(self.eqs)
+
+
+def build_c_library(eqs: Equations):
+    """The model's C library: emitted by the compiler, compiled (or found in the cache) and
+    loaded by the runtime (imported here: only the C backend needs them)."""
+    from .compiler.emit_c import emit_c
+    from .runtime.cbackend import CLibrary
+    return CLibrary.build(emit_c(eqs), eqs.model, GENERATOR_VERSION)
 
 
 def parameter_matrix(compiled: Compiled, params: Mapping | None) -> tuple[np.ndarray, bool]:

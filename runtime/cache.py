@@ -24,7 +24,7 @@ import tempfile
 from pathlib import Path
 from types import ModuleType
 
-from ..compiler.emit_c import file_stem
+from ..core.naming import file_stem
 from .files import reason, write_atomic
 
 __all__ = ["cache_dir", "load_module", "write_atomic"]

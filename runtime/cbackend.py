@@ -28,18 +28,20 @@ from types import ModuleType
 
 import numpy as np
 
-from ..compiler.codegen import GENERATOR_VERSION, content_hash
-from ..compiler.emit_c import emit_c, symbol_prefix
-from ..compiler.equations import Equations
-from ..dsl.diagnostics import UsageError
+from ..core.errors import (
+    CompilerError,
+    ConstraintError,
+    IntegrationError,
+    SimulationError,
+    ZenoError,
+)
+from ..core.naming import content_hash, symbol_prefix
 from .cache import cache_dir, fallback_dir
-from .constraints import ConstraintError
 from .files import atomic_path, write_atomic
-from .hybrid import ZenoError
-from .integrate import IntegrationError, Options, Trajectory
+from .integrate import Options, Trajectory
 from .modes import mode_name
 from .results import Results
-from .simulate import SimulationError, _assemble, check_output, is_hybrid, output_grid
+from .simulate import _assemble, check_output, is_hybrid, output_grid
 
 # -ffp-contract=off: no fused multiply-adds, so the C arithmetic rounds as numpy's does.
 CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-shared", "-fPIC", "-DPTMC_NO_MAIN")
@@ -55,10 +57,6 @@ _REASONS = {DIVERGED: "diverged", NOT_FINITE: "not finite", EQUATIONS: "equation
             STEP_UNDERFLOW: "step underflow", TOO_MANY: "too many steps"}
 METHODS = {"dopri5": 0, "rk4": 1}
 MESSAGE_SIZE = 512
-
-
-class CompilerError(UsageError):
-    """No usable C compiler, or the generated C did not compile."""
 
 
 class _Event(ctypes.Structure):
@@ -221,20 +219,21 @@ class CLibrary:
         return fn
 
     @classmethod
-    def build(cls, eqs: Equations) -> CLibrary:
-        """Emit, compile (unless a verified library is cached) and load the model's C code.
-        A cached library that does not match its recorded SHA-256, or does not load, is
-        built again; a freshly built one that does not load is a :class:`CompilerError`."""
-        files = emit_c(eqs)
+    def build(cls, files: dict[str, str], model: str, generator: str) -> CLibrary:
+        """Compile (unless a verified library is cached) and load a model's generated C
+        ``files`` ({name: text}; ``generator``: the version of the generator that wrote
+        them, part of the cache key). A cached library that does not match its recorded
+        SHA-256, or does not load, is built again; a freshly built one that does not load
+        is a :class:`CompilerError`."""
         command = compiler_command()
         version = compiler_version(tuple(command))
         key = content_hash(*(files[name] for name in sorted(files)), "\0".join(command),
-                           " ".join(compiler_flags() + LIBS), version, GENERATOR_VERSION)
+                           " ".join(compiler_flags() + LIBS), version, generator)
         stem = Path(next(name for name in files if name.endswith(".c"))).stem
         target = cache_dir() / f"{stem}_{key}{LIBRARY_SUFFIX}"
         if verified(target):
             try:
-                return cls(target, eqs.model)
+                return cls(target, model)
             except (OSError, AttributeError):  # complete but unusable: build it again
                 _discard(target)
         try:
@@ -243,7 +242,7 @@ class CLibrary:
             target = fallback_dir(target.parent, err) / target.name
             compile_library(files, command, target)
         try:
-            return cls(target, eqs.model)
+            return cls(target, model)
         except (OSError, AttributeError) as err:
             _discard(target)
             raise _no_library([*command, *compiler_flags()],

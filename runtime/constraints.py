@@ -22,11 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import ConstraintError
-
-PIVOT_TOLERANCE = 1e-12  # relative to the magnitudes that formed a coefficient
-
-
+from ..core.constants import PIVOT_TOLERANCE
+from ..core.errors import ConstraintError
 
 
 @dataclass(frozen=True)

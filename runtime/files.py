@@ -23,21 +23,10 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
 
-from ..dsl.diagnostics import Diagnostic, ModelError
+from ..core.errors import OutputError
 
 TEMPORARY_SUFFIX = ".tmp"  # temporary files: .NAME.<random>.tmp<suffix of NAME>
 _TEMPORARY_ATTEMPTS = 100
-
-
-class OutputError(ModelError):
-    """A file that could not be written: ``could not write FILE: reason``.
-
-    Not a problem of the model, but reported like an unlocated one (``ptmc: error: …``,
-    exit status 1), since the run itself was valid."""
-
-    def __init__(self, path: str | Path, reason: str):
-        self.path, self.reason = str(path), reason
-        super().__init__(Diagnostic(None, f"could not write {path}: {reason}"))
 
 
 def reason(err: OSError) -> str:

@@ -37,7 +37,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import ConstraintError, ZenoError
+from ..core.constants import (
+    LASH_TOLERANCE,
+    MAX_ITERATIONS,
+    SPEED_TOLERANCE,
+    TIME_TOLERANCE,
+    ZENO_EVENTS,
+    ZENO_WINDOW,
+)
+from ..core.errors import ConstraintError, ZenoError
 from .modes import (
     ARMED,
     BACKWARD,
@@ -53,9 +61,6 @@ from .modes import (
 )
 from .system import PythonSystem
 
-MAX_ITERATIONS = 50
-ZENO_EVENTS = 100
-ZENO_WINDOW = 1e-6  # [s]
 X, X_RATE, CAP, PEAK, HALF, POWER = range(6)  # columns of hybrid_values()
 
 
@@ -131,7 +136,8 @@ class HybridEvents:
         """Scheduled actions due at t, then the rules, then re-projection."""
         before = self.modes.copy()
         count = len(self.log)
-        for k in np.flatnonzero(np.abs(self.schedule_times - t) <= 1e-12 * max(1.0, abs(t))):
+        due = np.abs(self.schedule_times - t) <= TIME_TOLERANCE * max(1.0, abs(t))
+        for k in np.flatnonzero(due):
             y = self._schedule(int(k), t, y)
         y = self.settle(t, y, initial_modes=before)
         y = self.system.project(None, np.array([t]), y[None])[0]
@@ -204,9 +210,9 @@ class HybridEvents:
         x, x_rate, cap, peak, half = (values[k, j] for j in (X, X_RATE, CAP, PEAK, HALF))
         still = self._speed_tolerance(y)
         if logic == "lash":
-            if abs(x - half) <= 1e-12 * max(1.0, abs(half)):
+            if abs(x - half) <= LASH_TOLERANCE * max(1.0, abs(half)):
                 return CONTACT_POS if x_rate > 0 else GAP
-            if abs(x + half) <= 1e-12 * max(1.0, abs(half)):
+            if abs(x + half) <= LASH_TOLERANCE * max(1.0, abs(half)):
                 return CONTACT_NEG if x_rate < 0 else GAP
             return CONTACT_POS if x > half else (CONTACT_NEG if x < -half else GAP)
         if logic == "dog":
@@ -282,7 +288,8 @@ class HybridEvents:
         return 0.5 * float(w @ M @ w)
 
     def _speed_tolerance(self, y: np.ndarray) -> float:
-        return 1e-10 * max(1.0, float(np.max(np.abs(y[self.n:2 * self.n]), initial=0.0)))
+        top = float(np.max(np.abs(y[self.n:2 * self.n]), initial=0.0))
+        return SPEED_TOLERANCE * max(1.0, top)
 
     def _count(self, k: int, t: float) -> None:
         recent = self._recent.setdefault(k, [])

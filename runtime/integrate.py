@@ -24,7 +24,22 @@ from typing import Protocol
 
 import numpy as np
 
-from .errors import IntegrationError, SimulationError
+from ..core.constants import (
+    ATOL,
+    DIVERGENCE_BOUND,
+    LOCATE_ITERATIONS,
+    LOCATE_ROUNDING,
+    LOCATE_TOLERANCE,
+    MAX_STEPS,
+    RTOL,
+    SLIVER,
+    STEP_FACTOR_MAX,
+    STEP_FACTOR_MIN,
+    STEP_SAFETY,
+    STEP_UNDERFLOW,
+    TIME_TOLERANCE,
+)
+from ..core.errors import IntegrationError, SimulationError
 
 # Dormand–Prince 5(4) tableau (Hairer, Nørsett & Wanner, Solving ODE I, table 5.2).
 C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
@@ -41,7 +56,6 @@ E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525
 D = np.array([-12715105075 / 11282082432, 0.0, 87487479700 / 32700410799,
               -10690763975 / 1880347072, 701980252875 / 199316789632,
               -1453857185 / 822651844, 69997945 / 29380423])
-SAFETY, FAC_MIN, FAC_MAX = 0.9, 0.2, 10.0
 
 Rhs = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]  # (members, t, y) → y'
 
@@ -49,10 +63,10 @@ Rhs = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]  # (members, t,
 @dataclass(frozen=True)
 class Options:
     method: str = "dopri5"   # "dopri5" or "rk4"
-    rtol: float = 1e-6
-    atol: float = 1e-9
+    rtol: float = RTOL
+    atol: float = ATOL
     dt: float | None = None  # rk4 step [s]
-    max_steps: int = 10_000_000
+    max_steps: int = MAX_STEPS
 
 
 @dataclass
@@ -87,10 +101,6 @@ class Events(Protocol):
         """(state, whether anything discrete happened) at a stop before the end."""
 
 
-LOCATE_TOLERANCE = 1e-12  # [s]: events are located to this in time
-# |angle| [rad] or |speed| [rad/s] beyond which a solution has diverged: 1e20 rad/s is 10^19
-# times any engine speed, so no powertrain gets there; an unstable model passes it quickly.
-DIVERGENCE_BOUND = 1e20
 
 
 @dataclass(frozen=True)
@@ -206,9 +216,9 @@ def _integrate(rhs, y0, grid, stops, options, on_stop, events, watch, state):
         t_target = t_stop
         h_i = np.minimum(h[idx], t_target - t_i)
         # a step that would leave a sliver before the target goes all the way to it
-        hits = (t_target - t_i) - h_i <= 1e-8 * h_i
+        hits = (t_target - t_i) - h_i <= SLIVER * h_i
         h_i = np.where(hits, t_target - t_i, h_i)
-        small = ~(h_i > 1e-14 * scale_t)
+        small = ~(h_i > STEP_UNDERFLOW * scale_t)
         if np.any(small):
             check.underflow(int(idx[np.flatnonzero(small)[0]]), t, h_i[small][0])
         # a step that ends at a stop sees the equations just before it
@@ -227,8 +237,9 @@ def _integrate(rhs, y0, grid, stops, options, on_stop, events, watch, state):
             check.nonfinite_step[idx] = ~finite
             # a step whose stages are not finite is rejected and shortened the most
             accept = finite & (err <= 1.0)
-            fac = np.clip(SAFETY * np.where(err > 0, err, 1e-10) ** -0.2, FAC_MIN, FAC_MAX)
-            fac = np.where(finite, fac, FAC_MIN)
+            fac = np.clip(STEP_SAFETY * np.where(err > 0, err, 1e-10) ** -0.2,
+                          STEP_FACTOR_MIN, STEP_FACTOR_MAX)
+            fac = np.where(finite, fac, STEP_FACTOR_MIN)
             fac = np.where(accept & just_rejected[idx], np.minimum(fac, 1.0), fac)
             h[idx] = h_i * fac
             just_rejected[idx] = ~accept
@@ -404,8 +415,8 @@ def _locate(events: Events, interp, j: int, ta: float, tb: float, ga: float) -> 
     if it is anywhere (a value of exactly 0 is still valid: the rules switch below it)."""
     gb = float(events.values(tb, interp(tb))[j])
     side = 0
-    for _ in range(200):
-        if tb - ta <= max(LOCATE_TOLERANCE, 4e-16 * abs(tb)):
+    for _ in range(LOCATE_ITERATIONS):
+        if tb - ta <= max(LOCATE_TOLERANCE, LOCATE_ROUNDING * abs(tb)):
             break
         tm = tb - gb * (tb - ta) / (gb - ga) if gb != ga else 0.5 * (ta + tb)
         if not ta < tm < tb:
@@ -426,7 +437,7 @@ def _locate(events: Events, interp, j: int, ta: float, tb: float, ga: float) -> 
 
 def _fill_interp(out, grid, g, t1, interp):
     """Rows for grid times strictly before t1 within the current step (member 0)."""
-    while g[0] < len(grid) and grid[g[0]] < t1 - 1e-12 * max(1.0, abs(t1)):
+    while g[0] < len(grid) and grid[g[0]] < t1 - TIME_TOLERANCE * max(1.0, abs(t1)):
         out[0, g[0]] = interp(grid[g[0]])
         g[0] += 1
 
@@ -437,7 +448,7 @@ def _fill_hermite(out, grid, g, members, t0, h, t1, y0, f0, y1, f1):
     for _ in range(len(grid)):
         pending = g[members] < len(grid)
         k = np.minimum(g[members], len(grid) - 1)
-        inside = pending & (grid[k] < t1 - 1e-12 * np.maximum(1.0, np.abs(t1)))
+        inside = pending & (grid[k] < t1 - TIME_TOLERANCE * np.maximum(1.0, np.abs(t1)))
         if not inside.any():
             return
         th = ((grid[k] - t0) / h)[inside][:, None]
@@ -466,7 +477,7 @@ def _fill_at(out, grid, g, members, t, y):
         if not pending.any():
             return
         k = np.minimum(g[members], len(grid) - 1)
-        here = pending & (np.abs(grid[k] - t) <= 1e-12 * np.maximum(1.0, np.abs(t)))
+        here = pending & (np.abs(grid[k] - t) <= TIME_TOLERANCE * np.maximum(1.0, np.abs(t)))
         if not here.any():
             return
         sel = members[here]
@@ -480,7 +491,7 @@ def _fill_dense(out, grid, g, members, t0, h, t1, dense):
     for _ in range(len(grid)):
         pending = g[members] < len(grid)
         k = np.minimum(g[members], len(grid) - 1)
-        inside = pending & (grid[k] < t1 - 1e-12 * np.maximum(1.0, np.abs(t1)))
+        inside = pending & (grid[k] < t1 - TIME_TOLERANCE * np.maximum(1.0, np.abs(t1)))
         if not inside.any():
             return
         theta = ((grid[k] - t0) / h)[inside][:, None]

@@ -53,6 +53,8 @@ import scipy.linalg
 from scipy.optimize import linear_sum_assignment
 from scipy.sparse.csgraph import connected_components
 
+from ..core.errors import ModalError
+
 RIGID_TOLERANCE = 1e-13
 """Rigid-body and negative-stiffness modes: eigenvalues κ of the Jacobi-scaled stiffness
 D^-1/2 K D^-1/2 (D = |diag K|: each coordinate's own stiffness is 1) with |κ| at most this
@@ -78,16 +80,6 @@ cannot resolve the damped modes. A rigid-body mode's decay only needs its sign."
 
 _ERROR_FACTOR = 16.0  # safety factor on first-order error estimates (ε times a condition)
 _EPS = float(np.finfo(float).eps)
-
-
-class ModalError(ValueError):
-    """The modes cannot be computed in double precision (or the matrices are not finite or
-    M is not positive definite). ``coordinates``: those of the independent block concerned
-    (for a mass matrix that is not positive definite, the worst diagonal entry first)."""
-
-    def __init__(self, message: str, coordinates: tuple[str, ...] = ()):
-        super().__init__(message)
-        self.coordinates = coordinates
 
 
 @dataclass(frozen=True)

@@ -19,8 +19,8 @@ from types import ModuleType
 
 import numpy as np
 
-from ..dsl.diagnostics import UsageError
-from .errors import SimulationError
+from ..core.constants import GRID_END_TOLERANCE, TIME_TOLERANCE
+from ..core.errors import SimulationError, UsageError
 from .hybrid import HybridEvents
 from .integrate import DIVERGENCE_BOUND, Options, Trajectory, Watch, integrate
 from .results import Results
@@ -108,7 +108,7 @@ def _hybrid_member(module: ModuleType, p: np.ndarray, state: str, grid: np.ndarr
     y0 = events.settle(0.0, y0, log=False)
     y0 = system.project(None, np.zeros(1), y0[None])[0]
     start = []  # the event rows of scheduled actions at 0, which act on the start
-    if np.any(np.abs(events.schedule_times) <= 1e-12):
+    if np.any(np.abs(events.schedule_times) <= TIME_TOLERANCE):
         before, modes = y0, events.modes.copy()
         y0, changed = events.at_stop(0.0, y0)
         start = [(0.0, before, modes, y0, events.modes.copy())] if changed else []
@@ -141,7 +141,7 @@ def _merged_rows(system: PythonSystem, grid: np.ndarray, y: np.ndarray, modes: n
     time; a grid row at an event time gives way to the event's two rows."""
     event_times = [row[0] for row in event_rows]
     keep = [k for k, t in enumerate(grid)
-            if not any(abs(t - te) <= 1e-12 * max(1.0, abs(te)) for te in event_times)]
+            if not any(abs(t - te) <= TIME_TOLERANCE * max(1.0, abs(te)) for te in event_times)]
     times = [grid[k] for k in keep]
     states = [y[k] for k in keep]
     mode_rows = [modes[k] for k in keep]
@@ -237,9 +237,9 @@ def output_grid(t_end: float, dt_out: float | None, columns: int = 1,
     :func:`check_output`)."""
     dt_out = _interval(t_end, dt_out)
     _check_size(t_end, dt_out, columns, members)
-    count = int(np.floor(t_end / dt_out * (1 + 1e-12)))
+    count = int(np.floor(t_end / dt_out * (1 + TIME_TOLERANCE)))
     grid = np.arange(count + 1) * dt_out
-    if t_end - grid[-1] > 1e-9 * dt_out:
+    if t_end - grid[-1] > GRID_END_TOLERANCE * dt_out:
         grid = np.append(grid, t_end)
     return grid
 
@@ -255,7 +255,8 @@ def _interval(t_end: float, dt_out: float | None) -> float:
 def _check_size(t_end: float, dt_out: float, columns: int, members: int) -> None:
     if not math.isfinite(t_end):
         raise UsageError(f"t_end must be finite, not {t_end}")
-    rows = math.floor(t_end / dt_out * (1 + 1e-12)) + 2 if t_end / dt_out < 1e300 else math.inf
+    rows = (math.floor(t_end / dt_out * (1 + TIME_TOLERANCE)) + 2 if t_end / dt_out < 1e300
+            else math.inf)
     size = rows * columns * members * BYTES_PER_VALUE
     if size > MAX_OUTPUT_BYTES:
         runs = f" × {members} runs" if members > 1 else ""
@@ -280,7 +281,7 @@ def stop_times(breakpoints: np.ndarray, t_end: float) -> np.ndarray:
     """Per member: its breakpoints strictly inside (0, t_end), then t_end; padded with inf."""
     rows = []
     for row in np.atleast_2d(breakpoints):
-        inside = np.unique(row[(row > 0) & (row < t_end * (1 - 1e-12))])
+        inside = np.unique(row[(row > 0) & (row < t_end * (1 - TIME_TOLERANCE))])
         rows.append(np.append(inside, t_end))
     width = max(len(r) for r in rows)
     return np.array([np.pad(r, (0, width - len(r)), constant_values=np.inf) for r in rows])

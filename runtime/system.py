@@ -23,8 +23,10 @@ from types import ModuleType
 
 import numpy as np
 
+from ..core.constants import CONSISTENCY_TOLERANCE
+from ..core.errors import ConstraintError, SimulationError
+from ..core.numerics import mass_pivots
 from .constraints import eliminate, tie_up
-from .errors import ConstraintError, SimulationError
 from .modes import ENGAGED, locks_row
 
 
@@ -143,33 +145,6 @@ def tie_up_message(module: ModuleType, rows: list[int], nodes: list[int]) -> str
     held = [module.COORDINATES[i] for i in nodes]
     return (f"a tie-up: the rigid constraints of {', '.join(elements)} conflict and hold "
             f"{', '.join(held)} still")
-
-
-MASS_PIVOT_TOLERANCE = 1e-12
-"""A reduced mass matrix is singular or indefinite when a Cholesky pivot is at or below this
-times the coordinate's own diagonal entry, i.e. a pivot of the diagonally scaled matrix
-D^-1/2 M D^-1/2 (unit diagonal) at or below it. Scale-invariant: inertias of very different
-sizes (ill-conditioning) are no error. The same rule in compiler/reduction.py (the symbolic
-check) and runtime/c/ptmc_config.c (PTMC_MASS_PIVOT_TOLERANCE)."""
-
-
-def mass_pivots(M: np.ndarray) -> np.ndarray:
-    """For a batch of symmetric matrices (·, n, n): the index of the first coordinate whose
-    Cholesky pivot fails the MASS_PIVOT_TOLERANCE test, or −1 where M factors."""
-    M = np.asarray(M, dtype=float)
-    L = np.zeros_like(M)
-    bad = np.full(M.shape[0], -1)
-    with np.errstate(all="ignore"):
-        for a in range(M.shape[1]):
-            for b in range(a + 1):
-                acc = M[:, a, b] - np.sum(L[:, a, :b] * L[:, b, :b], axis=1)
-                if b < a:
-                    L[:, a, b] = acc / L[:, b, b]
-                    continue
-                fails = ~(acc > MASS_PIVOT_TOLERANCE * M[:, a, a]) & (bad < 0)
-                bad[fails] = a
-                L[:, a, a] = np.sqrt(np.where(acc > 0, acc, 1.0))  # (failed: keep finite)
-    return bad
 
 
 def _check_mass(module, Mr, survivors, state):
@@ -320,7 +295,8 @@ def initial_state(system: PythonSystem) -> np.ndarray:
 
 def _check_consistent(mod, values, full, mask, what):
     given = np.array(mask, dtype=bool)
-    bad = given[None, :] & (np.abs(full - values) > 1e-9 * np.maximum(1.0, np.abs(full)))
+    bad = given[None, :] & (np.abs(full - values)
+                            > CONSISTENCY_TOLERANCE * np.maximum(1.0, np.abs(full)))
     if bad.any():
         b, i = (int(x[0]) for x in np.nonzero(bad))
         raise SimulationError(

@@ -31,13 +31,13 @@ import pytest
 
 import ptmc
 from ptmc.compiler.emit_c import emit_c
-from ptmc.dsl.diagnostics import UsageError
-from ptmc.runtime.cbackend import CLibrary, CompilerError, compiler_command
-from ptmc.runtime.hybrid import ZenoError
-from ptmc.runtime.integrate import IntegrationError, Options
+from ptmc.core.errors import CompilerError, IntegrationError, SimulationError, UsageError, ZenoError
+from ptmc.runtime.cbackend import compiler_command
+from ptmc.runtime.integrate import Options
 from ptmc.runtime.results import Results, read_csv
-from ptmc.runtime.simulate import PythonSystem, SimulationError, is_hybrid
+from ptmc.runtime.simulate import PythonSystem, is_hybrid
 from ptmc.runtime.simulate import simulate as simulate_python
+from ptmc.simulation import build_c_library
 
 from support import STDLIB, run_ptmc
 
@@ -1039,7 +1039,7 @@ def test_missing_compiler_is_a_clear_usage_error(monkeypatch, tmp_path):
     monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
     model = ptmc.load(str(STDLIB / "modelica_first.ptm"))
     with pytest.raises(CompilerError) as info:
-        CLibrary.build(model.equations)
+        build_c_library(model.equations)
     assert isinstance(info.value, UsageError)
     message = str(info.value)
     assert "C compiler" in message and "CC" in message and "python" in message
@@ -1053,7 +1053,7 @@ def test_failed_compile_is_a_clear_usage_error(monkeypatch, tmp_path):
     monkeypatch.setenv("CC", f"{compiler_command()[0]} -include {tmp_path / 'missing.h'}")
     model = ptmc.load(str(STDLIB / "seed000_manual_3dof.ptm"))
     with pytest.raises(CompilerError, match="the C compiler failed") as info:
-        CLibrary.build(model.equations)
+        build_c_library(model.equations)
     assert "missing.h" in str(info.value) and "python" in str(info.value)
 
 
@@ -1062,9 +1062,9 @@ def test_extra_compiler_flags_build_their_own_library(monkeypatch):
     """$PTMC_CFLAGS is appended to the flags and is part of the cache key; -O3 does not
     change the arithmetic (no contraction, no reassociation)."""
     model = ptmc.load(str(STDLIB / "modelica_coupled_clutches.ptm"))
-    default = CLibrary.build(model.equations)
+    default = build_c_library(model.equations)
     monkeypatch.setenv("PTMC_CFLAGS", "-O3 -funroll-loops")
-    tuned = CLibrary.build(model.equations)
+    tuned = build_c_library(model.equations)
     assert tuned.path != default.path
     p = np.array([model.compiled.module.DEFAULTS], dtype=float)
     a, b = (lib.simulate(model.compiled.module, p, 1.5, dt_out=0.01, options=Options(**TIGHT))
@@ -1073,7 +1073,7 @@ def test_extra_compiler_flags_build_their_own_library(monkeypatch):
     np.testing.assert_array_equal(a["J3.w"], b["J3.w"])
     monkeypatch.setenv("PTMC_CFLAGS", "-no-such-flag")
     with pytest.raises(CompilerError, match="no-such-flag"):
-        CLibrary.build(model.equations)
+        build_c_library(model.equations)
 
 
 @needs_cc

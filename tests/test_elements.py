@@ -6,7 +6,7 @@ import pytest
 import sympy as sp
 
 import ptmc
-from ptmc.compiler.elements import element_kinds
+from ptmc.elements import element_kinds
 
 HEADER = """
 param J = 2 kg*m^2

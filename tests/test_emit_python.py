@@ -72,7 +72,7 @@ def test_forces_match_the_symbolic_matrices():
     q, w = rng.normal(size=(1, gen.N)), rng.normal(size=(1, gen.N))
     full = model.compilation.assembly
     values = model.system.values()
-    from ptmc.compiler.ir import evaluate
+    from ptmc.core.ir import evaluate
     K = np.zeros((gen.N, gen.N))
     C = np.zeros((gen.N, gen.N))
     for (i, j), e in full.K.items():

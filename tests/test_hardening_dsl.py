@@ -347,8 +347,8 @@ def test_csv_problems_are_located_at_the_file_name(write_model, tmp_path, data, 
 
 
 def test_csv_of_a_bundled_model_stays_in_the_library(write_model):
+    from ptmc.core.diagnostics import SourceFile, Span
     from ptmc.dsl import ast
-    from ptmc.dsl.diagnostics import SourceFile, Span
     from ptmc.dsl.tables import _read_csv
 
     source = SourceFile("stdlib:x.ptm", 'table q = csv("../dsl/grammar.lark")\n')

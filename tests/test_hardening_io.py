@@ -24,9 +24,10 @@ import pytest
 
 import ptmc
 from ptmc.cli import main
-from ptmc.compiler.emit_c import file_stem, symbol_prefix
-from ptmc.dsl.diagnostics import UsageError
-from ptmc.runtime.cbackend import CLibrary, CompilerError, compiler_command, file_digest
+from ptmc.core.errors import CompilerError, UsageError
+from ptmc.core.naming import file_stem, symbol_prefix
+from ptmc.runtime.cbackend import compiler_command, file_digest
+from ptmc.simulation import build_c_library
 
 from support import STDLIB, run_ptmc
 
@@ -307,17 +308,17 @@ def test_a_truncated_cached_library_is_rebuilt(private_cache):
     assert file_digest(library) == digest
     library.write_bytes(b"\x7fELF garbage")
     Path(f"{library}.sha256").write_text(hashlib.sha256(b"\x7fELF garbage").hexdigest())
-    rebuilt = CLibrary.build(ptmc.load(str(FIRST)).equations)
+    rebuilt = build_c_library(ptmc.load(str(FIRST)).equations)
     assert rebuilt.path == library and file_digest(library) == digest
 
 
 @needs_cc
 def test_a_library_without_its_digest_is_rebuilt(private_cache):
     model = ptmc.load(str(FIRST))
-    library = CLibrary.build(model.equations).path
+    library = build_c_library(model.equations).path
     Path(f"{library}.sha256").unlink()
     stamp = library.stat().st_mtime_ns
-    assert CLibrary.build(model.equations).path == library
+    assert build_c_library(model.equations).path == library
     assert Path(f"{library}.sha256").exists() and library.stat().st_mtime_ns != stamp
 
 
@@ -326,7 +327,7 @@ def test_a_compiler_that_writes_nothing_is_a_compiler_error(monkeypatch, private
     monkeypatch.setenv("CC", "true")
     model = ptmc.load(str(FIRST))
     with pytest.raises(CompilerError, match="reported success but wrote no library"):
-        CLibrary.build(model.equations)
+        build_c_library(model.equations)
     assert list(private_cache.glob("*.so*")) == []
     result = cli(capsys, "simulate", FIRST, "--t-end", "0.01")
     assert result.returncode == 2 and "reported success but wrote no library" in result.stderr
@@ -343,7 +344,7 @@ def test_a_compiler_that_writes_junk_is_a_compiler_error(monkeypatch, tmp_path,
     fake.chmod(0o755)
     monkeypatch.setenv("CC", str(fake))
     with pytest.raises(CompilerError, match="not a loadable library"):
-        CLibrary.build(ptmc.load(str(FIRST)).equations)
+        build_c_library(ptmc.load(str(FIRST)).equations)
     assert list(private_cache.glob("*.so*")) == []
 
 

@@ -16,9 +16,11 @@ import numpy as np
 import pytest
 
 import ptmc
+from ptmc.core.constants import MASS_PIVOT_TOLERANCE
+from ptmc.core.errors import ModalError
+from ptmc.core.numerics import mass_pivots
 from ptmc.runtime.cbackend import compiler_command
-from ptmc.runtime.modal import ModalError, modal_analysis
-from ptmc.runtime.system import MASS_PIVOT_TOLERANCE, mass_pivots
+from ptmc.runtime.modal import modal_analysis
 
 from support import run_ptmc
 

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import ptmc
+from ptmc.core.errors import ZenoError
 from ptmc.runtime.cbackend import compiler_command
-from ptmc.runtime.hybrid import ZenoError
 
 from support import DATA, STDLIB, run_ptmc
 

@@ -9,15 +9,9 @@ import pytest
 import sympy as sp
 
 import ptmc
-from ptmc.dsl.diagnostics import ModelError, SourceFile, Span
-from ptmc.dsl.units import (
-    INERTIA,
-    TORSIONAL_DAMPING,
-    TORSIONAL_STIFFNESS,
-    UNITS,
-    Dim,
-    parse_unit,
-)
+from ptmc.core.diagnostics import SourceFile, Span
+from ptmc.core.errors import ModelError
+from ptmc.core.units import INERTIA, TORSIONAL_DAMPING, TORSIONAL_STIFFNESS, UNITS, Dim, parse_unit
 
 SPAN = Span(SourceFile("<test>", "x"), 1, 1, 1, 2)
 

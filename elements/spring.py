@@ -6,8 +6,8 @@ passes drive torque from a to b (and −τ acts on a).
 
 from __future__ import annotations
 
-from ...dsl.units import TORSIONAL_STIFFNESS
-from ..ir import Element
+from ..core.ir import Element
+from ..core.units import TORSIONAL_STIFFNESS
 from .base import NONNEGATIVE, AttributeSpec, Contribution, ElementKind, angle, register, two_port
 
 

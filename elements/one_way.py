@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ..functions import mode_of
+from ..core.symbols import mode_of
 from . import friction
 from .base import register
 

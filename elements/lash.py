@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from ..functions import mode_of
+from ..core.symbols import mode_of
 from .base import Hybrid
 
 CONTACT_POS, CONTACT_NEG = 1, 2  # mode codes (runtime.modes)

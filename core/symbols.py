@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from ..dsl.units import Dim
+from .units import Dim
 
 TIME = sp.Symbol("t")
 

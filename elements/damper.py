@@ -5,8 +5,8 @@ Its torque on b is τ = c·(ω_a − ω_b) [N·m] (and −τ acts on a).
 
 from __future__ import annotations
 
-from ...dsl.units import TORSIONAL_DAMPING
-from ..ir import Element
+from ..core.ir import Element
+from ..core.units import TORSIONAL_DAMPING
 from .base import NONNEGATIVE, AttributeSpec, Contribution, ElementKind, register, speed, two_port
 
 

@@ -8,8 +8,8 @@ passes to b, −λ (λ being the constraint torque on a; zero while open).
 
 from __future__ import annotations
 
-from ..functions import constraint_force
-from ..ir import Element
+from ..core.ir import Element
+from ..core.symbols import constraint_force
 from .base import Contribution, ElementKind, Hybrid, lock_row, register, speed
 
 

@@ -9,8 +9,8 @@ stiffness. The angle exponent is kept only to print SI units the way engineers w
 Unit syntax (no spaces inside): ``NAME``, ``NAME^INT``, products ``*``, quotients ``/``
 (left to right) and one level of parentheses: ``N*m/(rev/min)``; ``1`` is dimensionless (for
 the columns of a CSV table). A unit power is at most
-:data:`~ptmc.dsl.limits.MAX_UNIT_POWER` in magnitude and every exponent of a dimension at
-most :data:`~ptmc.dsl.limits.MAX_DIM_EXPONENT` (numerator and denominator).
+:data:`~ptmc.core.limits.MAX_UNIT_POWER` in magnitude and every exponent of a dimension at
+most :data:`~ptmc.core.limits.MAX_DIM_EXPONENT` (numerator and denominator).
 """
 
 from __future__ import annotations
@@ -21,7 +21,8 @@ from fractions import Fraction
 
 import sympy as sp
 
-from .diagnostics import ModelError, Span, did_you_mean
+from .diagnostics import Span, did_you_mean
+from .errors import ModelError
 from .limits import MAX_DIM_EXPONENT, MAX_NESTING, MAX_UNIT_POWER
 
 

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ...dsl.units import DIMENSIONLESS
-from ..functions import constraint_force
-from ..ir import Element
+from ..core.ir import Element
+from ..core.symbols import constraint_force
+from ..core.units import DIMENSIONLESS
 from . import friction
 from .base import AttributeSpec, Contribution, ElementKind, Hybrid, lock_row, register
 

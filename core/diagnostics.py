@@ -109,54 +109,6 @@ def _render_one(span: Span | None, severity: str, message: str) -> str:
     return f"{head}\n    {text}\n    {caret}"
 
 
-class ModelError(Exception):
-    """A problem in a model: syntax, names, units, topology. Exit status 1 in the CLI."""
-
-    def __init__(self, diagnostics: list[Diagnostic] | Diagnostic):
-        if isinstance(diagnostics, Diagnostic):
-            diagnostics = [diagnostics]
-        self.diagnostics: tuple[Diagnostic, ...] = tuple(diagnostics)
-        super().__init__(self.render())
-
-    @classmethod
-    def at(cls, span: Span | None, message: str, *notes: tuple[Span, str]) -> ModelError:
-        return cls(Diagnostic(span, message, tuple(notes)))
-
-    @property
-    def first(self) -> Diagnostic:
-        return self.diagnostics[0]
-
-    def render(self) -> str:
-        return "\n".join(d.render() for d in self.diagnostics)
-
-
-class UsageError(Exception):
-    """A problem with how ptmc was called (options, overrides, files). Exit status 2."""
-
-
-class DiagnosticSink:
-    """Collects errors during a stage so that one run reports as many as it can, and the
-    warnings: located remarks about a model that is valid but probably not what was meant
-    (a node connected to nothing, a parameter never used)."""
-
-    def __init__(self) -> None:
-        self.diagnostics: list[Diagnostic] = []
-        self.warnings: list[Diagnostic] = []
-
-    def warn(self, span: Span | None, message: str, *notes: tuple[Span, str]) -> None:
-        self.warnings.append(Diagnostic(span, message, tuple(notes), severity="warning"))
-
-    def error(self, span: Span | None, message: str, *notes: tuple[Span, str]) -> None:
-        self.diagnostics.append(Diagnostic(span, message, tuple(notes)))
-
-    def add(self, err: ModelError) -> None:
-        self.diagnostics.extend(err.diagnostics)
-
-    def raise_if_any(self) -> None:
-        if self.diagnostics:
-            raise ModelError(self.diagnostics)
-
-
 def did_you_mean(name: str, candidates) -> str:
     """A ``; did you mean 'x'?`` suffix when a close candidate exists, else ``''``.
 

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ...dsl.units import ANGLE, INERTIA, TORSIONAL_DAMPING, TORSIONAL_STIFFNESS
-from ..ir import Element
+from ..core.ir import Element
+from ..core.units import ANGLE, INERTIA, TORSIONAL_DAMPING, TORSIONAL_STIFFNESS
 from .base import (
     NONNEGATIVE,
     AttributeSpec,

@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ...dsl.units import ANGLE, ANGULAR_SPEED, TORQUE
-from ..functions import TIME, constraint_force
-from ..ir import Element
+from ..core.ir import Element
+from ..core.symbols import TIME, constraint_force
+from ..core.units import ANGLE, ANGULAR_SPEED, TORQUE
 from .base import (
     AttributeSpec,
     ConstraintRow,

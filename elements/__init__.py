@@ -1,7 +1,7 @@
 """The element registry: one module per element kind.
 
 Importing this package registers every kind below. Adding a kind is one module here (a
-subclass of :class:`~ptmc.compiler.elements.base.ElementKind` decorated with ``@register``),
+subclass of :class:`~ptmc.elements.base.ElementKind` decorated with ``@register``),
 its import in this file, and a test.
 """
 

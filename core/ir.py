@@ -18,9 +18,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import sympy as sp
 
-from ..dsl.diagnostics import Diagnostic, SourceFile, Span
-from ..dsl.units import Dim
-from .functions import Table
+from .diagnostics import Diagnostic, SourceFile, Span
+from .symbols import Table
+from .units import Dim
 
 GROUND = "ground"
 

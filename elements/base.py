@@ -17,9 +17,9 @@ from typing import ClassVar
 
 import sympy as sp
 
-from ...dsl.units import INERTIA, TORSIONAL_DAMPING, Dim
-from ..functions import angle_of, speed_of
-from ..ir import Element
+from ..core.ir import Element
+from ..core.symbols import angle_of, speed_of
+from ..core.units import INERTIA, TORSIONAL_DAMPING, Dim
 
 LocalMatrix = tuple[tuple[sp.Expr, ...], ...]
 
@@ -124,7 +124,7 @@ class Contribution:
     element's stored ``potential`` energy and ``dissipation`` power, written per element
     (½k·δ², c·δ̇²) so they keep their precision when the whole drive turns far; and
     ``torque``, the element's ``.tau`` output: the torque it applies to its b end [N·m], in
-    the symbols of :mod:`ptmc.compiler.functions` (node angles and speeds, its constraint
+    the symbols of :mod:`ptmc.core.symbols` (node angles and speeds, its constraint
     forces λ).
     """
 

@@ -1,8 +1,8 @@
 """Limits on what a model may ask of the compiler, so that hostile or mistyped text ends in a
 located error quickly instead of a hang, a memory error or a Python recursion error.
 
-Every limit is reported as a located :class:`~ptmc.dsl.diagnostics.ModelError` (or a
-:class:`~ptmc.dsl.diagnostics.UsageError` for the command line and the API). The table in
+Every limit is reported as a located :class:`~ptmc.core.errors.ModelError` (or a
+:class:`~ptmc.core.diagnostics.UsageError` for the command line and the API). The table in
 docs/language.md ("Limits") lists them; keep both in step.
 """
 

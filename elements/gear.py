@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ...dsl.units import DIMENSIONLESS, INERTIA
-from ..functions import constraint_force
-from ..ir import Element
+from ..core.ir import Element
+from ..core.symbols import constraint_force
+from ..core.units import DIMENSIONLESS, INERTIA
 from .base import (
     NONNEGATIVE,
     AttributeSpec,

@@ -16,8 +16,8 @@ from __future__ import annotations
 
 import sympy as sp
 
-from ...dsl.units import ANGLE, INERTIA, LENGTH, LINEAR_DAMPING, LINEAR_STIFFNESS
-from ..ir import Element
+from ..core.ir import Element
+from ..core.units import ANGLE, INERTIA, LENGTH, LINEAR_DAMPING, LINEAR_STIFFNESS
 from .base import (
     NONNEGATIVE,
     POSITIVE,

@@ -17,9 +17,9 @@ from typing import ClassVar
 
 import sympy as sp
 
-from ...dsl.units import DIMENSIONLESS, FORCE, LENGTH, TORQUE
-from ..functions import constraint_force, mode_of
-from ..ir import Element
+from ..core.ir import Element
+from ..core.symbols import constraint_force, mode_of
+from ..core.units import DIMENSIONLESS, FORCE, LENGTH, TORQUE
 from .base import (
     NONNEGATIVE,
     AttributeSpec,
