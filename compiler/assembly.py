@@ -11,10 +11,12 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
+from ..core.errors import ModelError
 from ..core.ir import System, evaluate
 from ..core.symbols import speed_of
 from ..elements import ConstraintRow, Contribution, element_kind
-from ..elements.base import Hybrid, LocalMatrix
+from ..elements.base import ElementState, LocalMatrix
+from ..elements.hybrid import Discrete
 
 SparseMatrix = dict[tuple[int, int], sp.Expr]
 
@@ -43,7 +45,9 @@ class Assembly:
     # nonlinear law (backlash), which enters through ``forces`` instead
     C_sim: SparseMatrix | None = None
     K_sim: SparseMatrix | None = None
-    hybrids: tuple[tuple[str, Hybrid], ...] = ()  # (element, its discrete part)
+    discrete: tuple[tuple[str, Discrete], ...] = ()  # (element, its modes and rules)
+    states: tuple[tuple[str, ElementState], ...] = ()  # (element, a continuous state)
+    element_dissipation: dict[str, sp.Expr] = field(default_factory=dict)  # per element [W]
 
     def index(self, name: str) -> int:
         return self.coordinates.index(name)
@@ -72,7 +76,9 @@ def assemble(system: System) -> Assembly:
     dissipation_terms = [n.damping * speed_of(n.name) ** 2 for n in system.nodes
                          if n.damping != 0]
     torques: dict[str, sp.Expr] = {}
-    hybrids: list[tuple[str, Hybrid]] = []
+    discrete: list[tuple[str, Discrete]] = []
+    states: list[tuple[str, ElementState]] = []
+    element_dissipation: dict[str, sp.Expr] = {}
     for element, contribution in zip(system.elements, contributions(system), strict=True):
         slots = [index.get(p) if p is not None else None for p in contribution.ports]
         for key, local in (("M", contribution.mass), ("C", contribution.damping),
@@ -81,14 +87,17 @@ def assemble(system: System) -> Assembly:
                 _scatter(acc[key], local, slots)
                 if contribution.linear and key != "M":
                     _scatter(acc[f"{key}_sim"], local, slots)
-        if contribution.hybrid is not None:
-            hybrids.append((element.name, contribution.hybrid))
+        if contribution.discrete is not None:
+            _check_rules(element, contribution.discrete)
+            discrete.append((element.name, contribution.discrete))
+        states.extend((element.name, s) for s in contribution.states)
         rows.extend(contribution.constraints)
         for node, force in contribution.forces:
             forces[index[node]] += force
         power_terms.append(contribution.power_in)
         potential_terms.append(contribution.potential)
         dissipation_terms.append(contribution.dissipation)
+        element_dissipation[element.name] = contribution.dissipation
         torques[element.name] = contribution.torque
     matrices = {key: {ij: v for ij, v in m.items() if v != 0} for key, m in acc.items()}
     values = system.values()
@@ -99,7 +108,17 @@ def assemble(system: System) -> Assembly:
     return Assembly(coords, matrices["M"], matrices["C"], matrices["K"], tuple(rows), order,
                     massless, dict(forces), sp.Add(*power_terms), torques,
                     sp.Add(*potential_terms), sp.Add(*dissipation_terms),
-                    matrices["C_sim"], matrices["K_sim"], tuple(hybrids))
+                    matrices["C_sim"], matrices["K_sim"], tuple(discrete), tuple(states),
+                    element_dissipation)
+
+
+def _check_rules(element, discrete: Discrete) -> None:
+    """An element kind whose rule set is incomplete is an error when a model uses it."""
+    kind = element_kind(element.kind)
+    problems = discrete.check(element.kind, kind.lockable)
+    if problems:
+        raise ModelError.at(element.span, f"element kind '{element.kind}' cannot be "
+                                          f"simulated: {'; '.join(problems)}")
 
 
 def _scatter(target: defaultdict, local: LocalMatrix, slots: list[int | None]) -> None:

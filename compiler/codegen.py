@@ -16,10 +16,22 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from ..core.symbols import TIME, angle_of, constraint_force, mode_of, speed_of
+from ..core.symbols import (
+    STILL,
+    TIME,
+    angle_of,
+    constraint_force,
+    hold_of,
+    mode_of,
+    slipped_of,
+    speed_of,
+    state_of,
+    switched_of,
+)
+from ..elements.hybrid import DISENGAGE, ENGAGE
 from .equations import Equations
 
-GENERATOR_VERSION = "2"  # bump when generated code changes for the same model
+GENERATOR_VERSION = "3"  # bump when generated code changes for the same model
 
 
 @dataclass(frozen=True)
@@ -38,15 +50,19 @@ class Function:
 
 
 def argument_symbols(eqs: Equations) -> dict[sp.Symbol, tuple[str, int]]:
-    """Symbol → (argument array, index)."""
-    table: dict[sp.Symbol, tuple[str, int]] = {TIME: ("t", -1)}
+    """Symbol → (argument array, index); index -1 for the scalars ``t`` and ``still``."""
+    table: dict[sp.Symbol, tuple[str, int]] = {TIME: ("t", -1), STILL: ("still", -1)}
     for i, c in enumerate(eqs.coordinates):
         table[angle_of(c)] = ("q", i)
         table[speed_of(c)] = ("w", i)
+    for i, s in enumerate(eqs.element_states):
+        table[state_of(s.element, s.name)] = ("z", i)
     for k, prm in enumerate(eqs.parameters):
         table[prm.symbol] = ("p", k)
     for k, hybrid in enumerate(eqs.hybrids):
-        table[mode_of(hybrid.element)] = ("mode", k)
+        for array, symbol in (("mode", mode_of), ("hold", hold_of), ("slipped", slipped_of),
+                              ("switched", switched_of)):
+            table[symbol(hybrid.element)] = (array, k)
     counts: dict[str, int] = {}
     for r, row in enumerate(eqs.rows):
         k = counts.get(row.element, 0)
@@ -55,9 +71,98 @@ def argument_symbols(eqs: Equations) -> dict[sp.Symbol, tuple[str, int]]:
     return table
 
 
+@dataclass(frozen=True)
+class HybridTables:
+    """The hybrid elements' modes, events and rules as flat tables, printed alike by both
+    generators (Python tuples, C static arrays); the runtimes read nothing else.
+
+    Per element k: its name, lockable row (-1: none), its modes at ``mode_start[k]`` …
+    ``mode_start[k + 1]`` of ``mode_names``/``mode_locks``, its hold mode (-1: none), its
+    initial modes in a state that does not lock it and in one that does, its event slots at
+    ``event_start[k]`` … ``event_start[k + 1]`` of ``event_values()``, whether it changes
+    mode by itself. Per rule: its element, its command (:data:`COMMAND_CODES`), the modes it
+    applies from as a bit mask, its target, whether it needs the holding torque, whether it
+    is impulsive; rules of one element are contiguous and in order.
+    """
+
+    names: tuple[str, ...]
+    rows: tuple[int, ...]
+    mode_start: tuple[int, ...]
+    mode_names: tuple[str, ...]
+    mode_locks: tuple[bool, ...]
+    hold_mode: tuple[int, ...]
+    unlocked: tuple[int, ...]
+    locked: tuple[int, ...]
+    event_start: tuple[int, ...]
+    automatic: tuple[bool, ...]
+    rule_element: tuple[int, ...]
+    rule_command: tuple[int, ...]
+    rule_source: tuple[int, ...]
+    rule_target: tuple[int, ...]
+    rule_needs_hold: tuple[bool, ...]
+    rule_impulsive: tuple[bool, ...]
+
+    @property
+    def events(self) -> int:
+        return self.event_start[-1]
+
+
+COMMAND_CODES = {None: 0, ENGAGE: 1, DISENGAGE: 2}  # a rule's command: automatic, engage, …
+
+
+def hybrid_tables(eqs: Equations) -> HybridTables:
+    names, rows, mode_start, mode_names, mode_locks = [], [], [0], [], []
+    hold, unlocked, locked, event_start, automatic = [], [], [], [0], []
+    element, command, source, target, needs_hold, impulsive = [], [], [], [], [], []
+    for k, h in enumerate(eqs.hybrids):
+        d = h.discrete
+        names.append(h.element)
+        rows.append(h.row)
+        mode_names += [m.name for m in d.modes]
+        mode_locks += [m.locks for m in d.modes]
+        mode_start.append(len(mode_names))
+        hold.append(-1 if d.hold_mode is None else d.hold_mode)
+        unlocked.append(d.unlocked)
+        locked.append(d.locked)
+        event_start.append(event_start[-1] + d.events)
+        automatic.append(d.automatic)
+        everything = (1 << len(d.modes)) - 1
+        for tr in d.transitions:
+            element.append(k)
+            command.append(COMMAND_CODES[tr.command])
+            source.append(everything if tr.source is None else sum(1 << m for m in tr.source))
+            target.append(tr.target)
+            needs_hold.append(tr.hold is not None)
+            impulsive.append(tr.impulsive)
+    return HybridTables(*(tuple(x) for x in (
+        names, rows, mode_start, mode_names, mode_locks, hold, unlocked, locked, event_start,
+        automatic, element, command, source, target, needs_hold, impulsive)))
+
+
+def _event_values(eqs: Equations) -> list[tuple[tuple[int, ...], sp.Expr]]:
+    """Slot j of element k: its current mode's j-th event function (1 where the mode has
+    fewer), as one Piecewise over the mode."""
+    out, slot = [], 0
+    for h in eqs.hybrids:
+        d, mode = h.discrete, mode_of(h.element)
+        for j in range(d.events):
+            pieces = [(m.events[j], sp.Eq(mode, i)) for i, m in enumerate(d.modes)
+                      if j < len(m.events)]
+            out.append(((slot,), sp.Piecewise(*pieces, (sp.Integer(1), True))))
+            slot += 1
+    return out
+
+
+def _rules(eqs: Equations, part: str) -> list[tuple[tuple[int, ...], sp.Expr]]:
+    """Every rule's ``when`` (or ``hold``) condition, as 1/0, in table order."""
+    conditions = [tr.when if part == "when" else (tr.hold if tr.hold is not None else sp.true)
+                  for h in eqs.hybrids for tr in h.discrete.transitions]
+    return [((k,), sp.Piecewise((1, c), (0, True))) for k, c in enumerate(conditions)]
+
+
 def functions(eqs: Equations) -> tuple[Function, ...]:
     """The functions every backend emits, in order."""
-    n, m = eqs.n, len(eqs.rows)
+    n, m, nz = eqs.n, len(eqs.rows), len(eqs.element_states)
     zero = sp.S.Zero
     motion = []
     for r, row in enumerate(eqs.rows):
@@ -65,42 +170,55 @@ def functions(eqs: Equations) -> tuple[Function, ...]:
                    ((1, r), row.speed), ((2, r), row.accel)]
     initial = [((0, i), e) for i, e in enumerate(eqs.initial_phi) if e is not None]
     initial += [((1, i), e) for i, e in enumerate(eqs.initial_w) if e is not None]
+    tables = hybrid_tables(eqs)
+    rules = len(tables.rule_target)
+    state = ("t", "q", "w", "z", "p", "mode")
     return (
         Function("mass", ("p",), (n, n), tuple(((i, j), e) for (i, j), e in eqs.mass),
                  "full-coordinate mass matrix M [kg*m^2]"),
         Function("mass_entries", ("p",), (len(eqs.mass),),
                  tuple(((k,), e) for k, (_, e) in enumerate(eqs.mass)),
                  "the nonzero entries of M, at MASS_POSITIONS [kg*m^2]"),
-        Function("forces", ("t", "q", "w", "p", "mode"), (n,),
-                 tuple(((i,), e) for i, e in enumerate(eqs.forces)),
+        Function("forces", state, (n,), tuple(((i,), e) for i, e in enumerate(eqs.forces)),
                  "generalized forces f = -K q - C w + sources [N*m]"),
-        Function("constraint_matrix", ("p",), (m, n),
+        Function("state_rates", state, (nz,),
+                 tuple(((i,), s.rate) for i, s in enumerate(eqs.element_states)),
+                 "rates of the element states z (ELEMENT_STATES)"),
+        Function("constraint_matrix", ("t", "p"), (m, n),
                  tuple(((r, i), c) for r, row in enumerate(eqs.rows)
                        for i, c in row.coefficients),
                  "constraint rows G (one per row, full coordinates)"),
+        Function("constraint_rate", ("t", "p"), (m, n),
+                 tuple(((r, i), sp.diff(c, TIME)) for r, row in enumerate(eqs.rows)
+                       if row.varies for i, c in row.coefficients if c.has(TIME)),
+                 "dG/dt of the rows whose coefficients vary in time (ROW_VARIES)"),
         Function("constraint_motion", ("t", "p"), (3, m), tuple(motion),
                  "prescribed motion of each row: r (angle rows only), r', r''"),
-        Function("powers", ("t", "q", "w", "p", "mode"), (2 + len(eqs.hybrids),),
+        Function("powers", state, (2 + len(eqs.hybrids),),
                  (((0,), eqs.power_in), ((1,), eqs.power_dissipated),
                   *(((2 + k,), h.dissipation) for k, h in enumerate(eqs.hybrids))),
                  "power of the torque sources, power dissipated, then the power each "
                  "hybrid element dissipates [W]: the rates of the energy states"),
-        Function("potential", ("q", "p", "mode"), (1,), (((0,), eqs.potential),),
+        Function("potential", ("q", "z", "p", "mode"), (1,), (((0,), eqs.potential),),
                  "potential energy [J]"),
-        Function("outputs", ("t", "q", "w", "lam", "p", "mode"), (len(eqs.outputs),),
+        Function("outputs", ("t", "q", "w", "z", "lam", "p", "mode"), (len(eqs.outputs),),
                  tuple(((k,), o.expr) for k, o in enumerate(eqs.outputs)),
                  "element torques [N*m], then probes"),
         Function("initial", ("p",), (2, n), tuple(initial),
                  "given initial angles and speeds (0 where not given)"),
+        Function("initial_states", ("p",), (nz,),
+                 tuple(((i,), s.initial) for i, s in enumerate(eqs.element_states)),
+                 "initial values of the element states"),
         Function("breakpoints", ("p",), (len(eqs.breakpoints),),
                  tuple(((k,), b) for k, b in enumerate(eqs.breakpoints)),
                  "times at which the sources are not smooth [s]"),
-        Function("hybrid_values", ("t", "q", "w", "p", "mode"), (len(eqs.hybrids), 6),
-                 tuple(((k, j), e) for k, h in enumerate(eqs.hybrids)
-                       for j, e in enumerate((h.x, h.x_rate, h.capacity, h.peak, h.half_lash,
-                                              h.dissipation))),
-                 "per hybrid element: x (w_rel or lash deflection), dx/dt, capacity [N*m], "
-                 "peak, half backlash, dissipated power [W]"),
+        Function("event_values", (*state, "lam"), (tables.events,), tuple(_event_values(eqs)),
+                 "the hybrid elements' event functions in their current modes (>= 0 while "
+                 "the mode is valid), EVENT_START[k] onwards for element k"),
+        Function("rule_when", (*state, "lam", "still", "slipped", "switched"), (rules,),
+                 tuple(_rules(eqs, "when")), "1 where a rule's condition holds (RULES)"),
+        Function("rule_hold", (*state, "lam", "hold"), (rules,), tuple(_rules(eqs, "hold")),
+                 "1 where a rule's condition in the holding torque holds (RULES)"),
         Function("schedule_times", ("p",), (len(eqs.schedules),),
                  tuple(((k,), s.time) for k, s in enumerate(eqs.schedules)),
                  "times of the scheduled actions [s]"),

@@ -1,16 +1,16 @@
-"""C backend: one C99 translation unit and its header (libc and libm only).
+"""C backend: a model's C99 file and header, for the model-independent engine.
 
-The ``.c`` file holds, in order: the model's sizes and metadata as static const data (with
-the hybrid elements' mode logics, lockable rows and sync flags, and the scheduled actions),
-its tables, the model functions of :func:`~ptmc.compiler.codegen.functions` (printed by
-SymPy's C99 printer, subclassed only to map symbols onto array elements, print table
-look-ups and keep numbers exact, with CSE temporaries as ``const`` locals), ``derive``,
-and the runtime: the template files under ``runtime/c/`` (the C twin of the Python
-runtime: system, configurations, equations of motion, hybrid events, integrators,
-simulation, ``main``), pasted verbatim except
-that the prefix ``ptmc_model_`` becomes ``ptmc_<model>_`` (:func:`symbol_prefix`; a model
-name longer than :data:`STEM_LENGTH` characters is capped there and in the file names, see
-:func:`file_stem`). The ``.h`` is ``runtime/c/ptmc_model.h`` with the same prefix.
+The ``.c`` file describes the model for ptmc's C engine (``runtime/c/``, compiled once per
+version and flags, linked with the model): its sizes and metadata as static const data
+(names, constraint rows, the hybrid elements' modes, events and rules as the tables of
+:class:`~ptmc.compiler.codegen.HybridTables`, the scheduled actions), its lookup tables,
+the model functions of :func:`~ptmc.compiler.codegen.functions` (printed by SymPy's C99
+printer, subclassed only to map symbols onto array elements, print table look-ups and keep
+numbers exact, with CSE temporaries as ``const`` locals), ``derive``, one ``ptmc_model``
+value holding all of it, the ABI functions ``ptmc_<model>_…`` (thin calls of the engine)
+and a ``main()``. The prefix is :func:`symbol_prefix` (a model name longer than
+``STEM_LENGTH`` characters is capped there and in the file names, see :func:`file_stem`).
+Nothing of the engine is pasted into it.
 
 Safety: C identifiers come only from ``[A-Za-z0-9_]``; model text (names, units, the
 description) reaches the C code only as string literals whose every character outside a
@@ -21,7 +21,6 @@ cannot close a comment, start a trigraph or splice a line. Same equations → sa
 from __future__ import annotations
 
 import math
-from importlib import resources
 
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
@@ -34,23 +33,21 @@ from .codegen import (
     common_subexpressions,
     derived_parameters,
     functions,
+    hybrid_tables,
     temporary_index,
 )
 from .equations import Equations
 
-RUNTIME_FILES = ("ptmc_runtime.c", "ptmc_config.c", "ptmc_motion.c", "ptmc_hybrid.c",
-                 "ptmc_integrate.c", "ptmc_simulate.c", "ptmc_main.c")
-HEADER_TEMPLATE = "ptmc_model.h"
-TABLES_TEMPLATE = "ptmc_tables.c"
-PLACEHOLDER = "ptmc_model_"
-ROW_KINDS = {"rigid": 0, "lockable": 1, "prescribed": 2}
-LOGICS = {"friction": 0, "one_way": 1, "dog": 2, "lash": 3}  # PTMC_LOGIC_* of the runtime
+ENGINE_HEADER = "ptmc_engine.h"  # the engine's header, beside the model's files
+ROW_KINDS = {"rigid": 0, "lockable": 1, "prescribed": 2}   # PTMC_ROW_*
 ACTIONS = {"state": 0, "engage": 1, "disengage": 2}        # PTMC_SCHEDULE_*
-# The model functions the C runtime calls (codegen's dense ``mass`` is not among them: the
-# runtime builds M by rows from ``mass_entries`` and the static mass positions).
-C_FUNCTIONS = ("mass_entries", "forces", "constraint_matrix", "constraint_motion", "powers",
-               "potential", "outputs", "initial", "breakpoints", "hybrid_values",
-               "schedule_times")
+# The model functions the engine calls, in the order of ptmc_model's function pointers
+# (codegen's dense ``mass`` and ``bounded_values`` are not among them: the engine builds M
+# by rows from ``mass_entries``; parameter sets are checked before they reach it).
+C_FUNCTIONS = ("mass_entries", "forces", "state_rates", "constraint_matrix",
+               "constraint_rate", "constraint_motion", "powers", "potential", "outputs",
+               "initial", "initial_states", "breakpoints", "event_values", "rule_when",
+               "rule_hold", "schedule_times")
 _MAX_LITERAL = 4000  # bytes; C99 compilers need only accept 4095 (-pedantic warns beyond)
 
 
@@ -117,7 +114,7 @@ class ModelPrinter(C99CodePrinter):
     def _print_Symbol(self, expr: sp.Symbol) -> str:
         if expr in self.arguments:
             array, index = self.arguments[expr]
-            return "t" if array == "t" else f"{array}[{index}]"
+            return array if index < 0 else f"{array}[{index}]"
         k = temporary_index(expr)
         if k is not None:
             return f"x{k}"
@@ -169,6 +166,12 @@ class ModelPrinter(C99CodePrinter):
             return f"({base}*{base})"
         return super()._print_Pow(expr)
 
+    def _print_BooleanTrue(self, expr) -> str:  # C99 has no 'true' without <stdbool.h>
+        return "1"
+
+    def _print_BooleanFalse(self, expr) -> str:
+        return "0"
+
     def _print_Piecewise(self, expr) -> str:
         """Nested conditional expressions on one line; NAN where no piece applies."""
         text = "NAN"
@@ -188,94 +191,187 @@ def emit_c(eqs: Equations) -> dict[str, str]:
     available = {fn.name: fn for fn in functions(eqs)}
     missing = [name for name in C_FUNCTIONS if name not in available]
     if missing:
-        raise ValueError(f"the C runtime needs the model functions {', '.join(missing)}")
+        raise ValueError(f"the C engine needs the model functions {', '.join(missing)}")
     bodies = [_function(available[name], printer) for name in C_FUNCTIONS]
     bodies.append(_derive(eqs, printer))
     parts = [
         _banner(eqs, stem),
-        f'#include "{stem}.h"\n\n'
-        "#include <math.h>\n#include <stdarg.h>\n#include <stdio.h>\n#include <stdlib.h>\n"
-        "#include <string.h>\n",
-        _sizes(eqs),
+        f'#include "{stem}.h"\n\n#include <math.h>\n#include <stddef.h>\n',
         _metadata(eqs),
         _tables(eqs, printer.used_tables),
-        "".join(f"#define PTMC_USE_{h}\n" for h in sorted(printer.used_helpers)),
-        _template(TABLES_TEMPLATE),
         "/* ==== model functions ==== */\n" + "\n".join(bodies),
-        *(_template(name) for name in RUNTIME_FILES),
+        _definition(eqs),
+        _abi(prefix),
     ]
-    source = "\n".join(p.rstrip() + "\n" for p in parts if p).replace(PLACEHOLDER, prefix)
+    source = "\n".join(p.rstrip() + "\n" for p in parts if p)
     return {f"{stem}.c": source, f"{stem}.h": _header(eqs, prefix)}
 
 
 def has_events(eqs: Equations) -> bool:
-    """Whether a run needs events (``runtime.simulate.is_hybrid`` on the equations): hybrid
-    elements other than dogs held by the gear state, synchronising dogs, or schedules."""
-    return bool(eqs.schedules) or any(h.logic != "dog" for h in eqs.hybrids)
-
-
-def _template(name: str) -> str:
-    return resources.files("ptmc.runtime").joinpath("c", name).read_text(encoding="utf-8")
+    """Whether a run needs events (``runtime.simulate.is_hybrid`` on the equations): a
+    hybrid element that changes mode by itself, or schedules."""
+    return bool(eqs.schedules) or any(h.discrete.automatic for h in eqs.hybrids)
 
 
 def _header(eqs: Equations, prefix: str) -> str:
     upper = prefix.upper()
-    n, outputs, hybrids = eqs.n, len(eqs.outputs), len(eqs.hybrids)
-    macros = "\n".join([
-        f"/* Sizes of model {comment_text(eqs.model)}. */",
+    n, nz, outputs, hybrids = eqs.n, len(eqs.element_states), len(eqs.outputs), len(eqs.hybrids)
+    return "\n".join([
+        f"/* Generated by ptmc (generator {GENERATOR_VERSION}) from model "
+        f"{comment_text(eqs.model)}. Do not edit.",
+        " *",
+        " * The model's ABI: each function calls the ptmc engine (ptmc_engine.h documents",
+        " * them, the state layout and the result rows) with this model's description. */",
+        f"#ifndef {upper}H",
+        f"#define {upper}H",
+        "",
+        f'#include "{ENGINE_HEADER}"',
+        "",
+        "#ifdef __cplusplus",
+        'extern "C" {',
+        "#endif",
+        "",
         f"#define {upper}N_COORDINATES {n}",
         f"#define {upper}N_PARAMETERS {len(eqs.parameters)}",
         f"#define {upper}N_OUTPUTS {outputs}",
         f"#define {upper}N_STATES {len(eqs.states)}",
+        f"#define {upper}N_ELEMENT_STATES {nz}",
         f"#define {upper}N_HYBRIDS {hybrids}",
-        f"#define {upper}STATE_SIZE {2 * n + 2 + hybrids}     /* q, w, W_in, E_diss, E_k */",
-        f"#define {upper}N_COLUMNS {1 + 2 * n + outputs + 4 + hybrids}     /* of a result row */",
+        f"#define {upper}STATE_SIZE {2 * n + nz + 2 + hybrids}  /* q, w, z, W_in, E_diss, E_k */",
+        f"#define {upper}N_COLUMNS {1 + 2 * n + nz + outputs + 4 + hybrids}     /* of a row */",
+        "",
+        "/* The model's description, for the engine's functions. */",
+        f"const ptmc_model *{prefix}definition(void);",
+        f"const ptmc_info *{prefix}info(void);",
+        f"const char *{prefix}mode_name(int element, int mode);",
+        f"void {prefix}derive(double *p, const int *fixed);",
+        f"int {prefix}simulate(const double *p, double t_end, double dt_out, int method,",
+        "                  double rtol, double atol, double dt, int state, long max_steps,",
+        "                  ptmc_result **result);",
+        f"void {prefix}free_result(ptmc_result *result);",
+        f"int {prefix}check(const double *p, int state, int member, char *message, size_t size);",
+        f"ptmc_system *{prefix}system_new(const double *p, int state, int *status, "
+        "char *message,",
+        "                                size_t size);",
+        f"void {prefix}system_free(ptmc_system *system);",
+        f"int {prefix}initial_state(ptmc_system *system, double *y, char *message, "
+        "size_t size);",
+        f"int {prefix}set_modes(ptmc_system *system, const double *modes, char *message,",
+        "                 size_t size);",
+        f"void {prefix}rhs(ptmc_system *system, double t, const double *y, double *dydt);",
+        f"void {prefix}outputs(ptmc_system *system, double t, const double *y, double *row);",
+        f"void {prefix}project(ptmc_system *system, double t, double *y);",
+        "",
+        "#ifdef __cplusplus",
+        "}",
+        "#endif",
+        "",
+        f"#endif /* {upper}H */",
+        "",
     ])
-    text = _template(HEADER_TEMPLATE).replace("/* @MODEL_MACROS@ */", macros)
-    text = text.replace("PTMC_MODEL_H", f"{upper}H").replace(PLACEHOLDER, prefix)
-    banner = (f"/* Generated by ptmc (generator {GENERATOR_VERSION}) from model "
-              f"{comment_text(eqs.model)}. Do not edit. */\n")
-    return banner + text
+
+
+def _abi(prefix: str) -> str:
+    """The model's ABI functions: thin calls of the engine with its description."""
+    d = "&model_definition"
+    lines = [
+        "/* ==== the model's ABI (ptmc_engine.h documents each function) ==== */",
+        f"const ptmc_model *{prefix}definition(void) {{ return {d}; }}",
+        f"const ptmc_info *{prefix}info(void) {{ return &model_info; }}",
+        f"const char *{prefix}mode_name(int element, int mode)",
+        f"{{ return ptmc_mode_name({d}, element, mode); }}",
+        f"void {prefix}derive(double *p, const int *fixed) {{ model_derive(p, fixed); }}",
+        f"int {prefix}simulate(const double *p, double t_end, double dt_out, int method,",
+        "                  double rtol, double atol, double dt, int state, long max_steps,",
+        "                  ptmc_result **result)",
+        f"{{ return ptmc_simulate({d}, p, t_end, dt_out, method, rtol, atol, dt, state, "
+        "max_steps, result); }",
+        f"void {prefix}free_result(ptmc_result *result) {{ ptmc_free_result(result); }}",
+        f"int {prefix}check(const double *p, int state, int member, char *message, size_t size)",
+        f"{{ return ptmc_check({d}, p, state, member, message, size); }}",
+        f"ptmc_system *{prefix}system_new(const double *p, int state, int *status, "
+        "char *message,",
+        "                                size_t size)",
+        f"{{ return ptmc_system_new({d}, p, state, status, message, size); }}",
+        f"void {prefix}system_free(ptmc_system *system) {{ ptmc_system_free(system); }}",
+        f"int {prefix}initial_state(ptmc_system *system, double *y, char *message, "
+        "size_t size)",
+        "{ return ptmc_initial_state(system, y, message, size); }",
+        f"int {prefix}set_modes(ptmc_system *system, const double *modes, char *message,",
+        "                 size_t size)",
+        "{ return ptmc_set_modes(system, modes, message, size); }",
+        f"void {prefix}rhs(ptmc_system *system, double t, const double *y, double *dydt)",
+        "{ ptmc_rhs(system, t, y, dydt); }",
+        f"void {prefix}outputs(ptmc_system *system, double t, const double *y, double *row)",
+        "{ ptmc_outputs(system, t, y, row); }",
+        f"void {prefix}project(ptmc_system *system, double t, double *y)",
+        "{ ptmc_project(system, t, y); }",
+        "",
+        "#ifndef PTMC_NO_MAIN",
+        f"int main(int argc, char **argv) {{ return ptmc_main({d}, argc, argv); }}",
+        "#endif",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def _definition(eqs: Equations) -> str:
+    """The model's ``ptmc_info`` and ``ptmc_model`` values (field order of ptmc_engine.h)."""
+    n, nz = eqs.n, len(eqs.element_states)
+    tables = hybrid_tables(eqs)
+    info = ", ".join([
+        "model_name", "model_description", c_string(GENERATOR_VERSION), str(n),
+        str(len(eqs.parameters)), str(len(eqs.outputs)), str(len(eqs.rows)),
+        str(len(eqs.states)), str(1 + 2 * n + nz + len(eqs.outputs) + 4 + len(eqs.hybrids)),
+        "model_coordinates", "model_parameters", "model_parameter_units", "model_defaults",
+        "model_outputs_names", "model_output_units", "model_states", str(len(eqs.hybrids)),
+        "model_hybrid_names", str(int(has_events(eqs))), str(nz), "model_element_states",
+        "model_element_state_units"])
+    sizes = [n, len(eqs.parameters), len(eqs.rows), len(eqs.hybrids), nz, len(eqs.outputs),
+             len(eqs.breakpoints), len(eqs.states), len(eqs.schedules), len(eqs.mass),
+             tables.events, len(tables.rule_target),
+             int(all(i == j for (i, j), _ in eqs.mass))]
+    fields = ["&model_info", *map(str, sizes),
+              "model_state_start", "model_state_locks", "model_row_kinds",
+              "model_row_has_angle", "model_row_varies", "model_row_elements",
+              "model_mass_rows", "model_mass_columns", "model_elimination_priority",
+              "model_given_phi", "model_given_w", "model_hybrid_rows", "model_mode_start",
+              "model_mode_locks", "model_hold_mode", "model_unlocked", "model_locked",
+              "model_mode_names", "model_event_start", "model_automatic", "model_rule_element",
+              "model_rule_command", "model_rule_source", "model_rule_target",
+              "model_rule_needs_hold",
+              "model_rule_impulsive", "model_schedule_actions", "model_schedule_targets",
+              *(f"model_{name}" for name in C_FUNCTIONS), "model_derive"]
+    body = ",\n    ".join(fields)
+    return (f"/* ==== the model, for the engine ==== */\n"
+            f"static const ptmc_info model_info = {{{info}}};\n\n"
+            f"static const ptmc_model model_definition = {{\n    {body},\n}};\n")
 
 
 def _banner(eqs: Equations, stem: str) -> str:
     lines = [f"Generated by ptmc (generator {GENERATOR_VERSION}) from model "
              f"{comment_text(eqs.model)}. Do not edit.",
              comment_text(eqs.description or ""), "",
-             "Build the standalone program (CSV on stdout; --help lists the options):",
-             f"    cc -O2 -std=c99 -o {stem} {stem}.c -lm",
+             "Build the standalone program (CSV on stdout; --help lists the options) with",
+             "ptmc's engine beside it (ptmc emit writes ptmc_engine.c and ptmc_engine.h):",
+             f"    cc -O2 -std=c99 -o {stem} {stem}.c ptmc_engine.c -lm",
              "or a shared library with the ABI of " + f"{stem}.h:",
-             f"    cc -O2 -std=c99 -shared -fPIC -DPTMC_NO_MAIN -o lib{stem}.so {stem}.c -lm",
+             f"    cc -O2 -std=c99 -shared -fPIC -DPTMC_NO_MAIN -o lib{stem}.so {stem}.c "
+             "ptmc_engine.c -lm",
              "", "Full coordinates (q[i], w[i]: angle [rad], speed [rad/s]):"]
     lines += [f"    {i:3d}  {comment_text(c)}" for i, c in enumerate(eqs.coordinates)]
     lines += ["", "Parameters (p[k], SI units, defaults):"]
     lines += [f"    {k:3d}  {comment_text(p.name)} [{comment_text(p.unit)}] = {c_double(p.value)}"
               for k, p in enumerate(eqs.parameters)] or ["    (none)"]
-    lines += ["", "Outputs (columns after q and w):"]
+    lines += ["", "Element states (z[i]):"]
+    lines += [f"    {i:3d}  {comment_text(s.column)} [{comment_text(s.unit)}]"
+              for i, s in enumerate(eqs.element_states)] or ["    (none)"]
+    lines += ["", "Outputs (columns after q, w and z):"]
     lines += [f"    {k:3d}  {comment_text(o.name)} [{comment_text(o.unit)}]"
               for k, o in enumerate(eqs.outputs)] or ["    (none)"]
     lines += ["", "States (index: name):"]
     lines += [f"    {k:3d}  {comment_text(s)}" for k, (s, _) in enumerate(eqs.states)]
     body = "\n".join((" * " + line).rstrip() for line in lines)
     return "/*\n" + body + "\n */\n"
-
-
-def _sizes(eqs: Equations) -> str:
-    return "\n".join([
-        "/* ==== model sizes ==== */",
-        f"#define PTMC_N {eqs.n}    /* nodes: full coordinates */",
-        f"#define PTMC_NP {len(eqs.parameters)}    /* parameters */",
-        f"#define PTMC_NR {len(eqs.rows)}    /* constraint rows */",
-        f"#define PTMC_NH {len(eqs.hybrids)}    /* hybrid elements (modes) */",
-        f"#define PTMC_NSCH {len(eqs.schedules)}    /* scheduled actions */",
-        f"#define PTMC_EVENTS {int(has_events(eqs))}    /* whether a run has events */",
-        f"#define PTMC_NO {len(eqs.outputs)}    /* outputs */",
-        f"#define PTMC_NB {len(eqs.breakpoints)}    /* breakpoints */",
-        f"#define PTMC_NS {len(eqs.states)}    /* states */",
-        f"#define PTMC_NM {len(eqs.mass)}    /* nonzero entries of M */",
-        f"#define PTMC_MASS_DIAGONAL {int(all(i == j for (i, j), _ in eqs.mass))}",
-        f"#define PTMC_GENERATOR {c_string(GENERATOR_VERSION)}",
-    ]) + "\n"
 
 
 def _array(ctype: str, name: str, items: list[str]) -> str:
@@ -285,7 +381,12 @@ def _array(ctype: str, name: str, items: list[str]) -> str:
     return f"static const {ctype}{name}[{len(values)}] = {{{', '.join(values)}}};"
 
 
+def _ints(name: str, values) -> str:
+    return _array("int ", name, [str(int(v)) for v in values])
+
+
 def _metadata(eqs: Equations) -> str:
+    tables = hybrid_tables(eqs)
     starts, locks = [0], []
     for _, rows in eqs.states:
         locks += [str(r) for r in rows]
@@ -308,6 +409,7 @@ def _metadata(eqs: Equations) -> str:
         "/* per constraint row: 0 rigid, 1 lockable, 2 prescribed; whether r is an angle */",
         _array("int ", "model_row_kinds", [str(ROW_KINDS[r.kind]) for r in eqs.rows]),
         _array("int ", "model_row_has_angle", [str(int(r.angle is not None)) for r in eqs.rows]),
+        _array("int ", "model_row_varies", [str(int(r.varies)) for r in eqs.rows]),
         "/* the element of each constraint row (messages) */",
         _array("char *const ", "model_row_elements", [c_string(r.element) for r in eqs.rows]),
         "/* positions (row, column) of the entries of M, by rows */",
@@ -318,11 +420,28 @@ def _metadata(eqs: Equations) -> str:
         "/* which initial angles and speeds the model gives */",
         _array("int ", "model_given_phi", [str(int(e is not None)) for e in eqs.initial_phi]),
         _array("int ", "model_given_w", [str(int(e is not None)) for e in eqs.initial_w]),
-        "/* hybrid elements: name, mode logic (PTMC_LOGIC_*), lockable row (-1: none), sync */",
-        _array("char *const ", "model_hybrid_names", [c_string(h.element) for h in eqs.hybrids]),
-        _array("int ", "model_hybrid_logic", [str(LOGICS[h.logic]) for h in eqs.hybrids]),
-        _array("int ", "model_hybrid_rows", [str(h.row) for h in eqs.hybrids]),
-        _array("int ", "model_hybrid_sync", [str(int(h.sync)) for h in eqs.hybrids]),
+        "/* element states: results columns and units */",
+        _array("char *const ", "model_element_states",
+               [c_string(s.column) for s in eqs.element_states]),
+        _array("char *const ", "model_element_state_units",
+               [c_string(s.unit) for s in eqs.element_states]),
+        "/* hybrid elements: their modes, event slots and rules (ptmc_engine.h, ptmc_model) */",
+        _array("char *const ", "model_hybrid_names", [c_string(h) for h in tables.names]),
+        _ints("model_hybrid_rows", tables.rows),
+        _ints("model_mode_start", tables.mode_start),
+        _array("char *const ", "model_mode_names", [c_string(m) for m in tables.mode_names]),
+        _ints("model_mode_locks", tables.mode_locks),
+        _ints("model_hold_mode", tables.hold_mode),
+        _ints("model_unlocked", tables.unlocked),
+        _ints("model_locked", tables.locked),
+        _ints("model_event_start", tables.event_start),
+        _ints("model_automatic", tables.automatic),
+        _ints("model_rule_element", tables.rule_element),
+        _ints("model_rule_command", tables.rule_command),
+        _ints("model_rule_source", tables.rule_source),
+        _ints("model_rule_target", tables.rule_target),
+        _ints("model_rule_needs_hold", tables.rule_needs_hold),
+        _ints("model_rule_impulsive", tables.rule_impulsive),
         "/* scheduled actions (PTMC_SCHEDULE_*) and their targets (a state, a hybrid) */",
         _array("int ", "model_schedule_actions", [str(ACTIONS[a.action]) for a in eqs.schedules]),
         _array("int ", "model_schedule_targets", [str(a.target) for a in eqs.schedules]),
@@ -346,8 +465,10 @@ def _tables(eqs: Equations, used: set[int]) -> str:
 
 
 _ARGUMENT_TYPES = {"t": "double t", "q": "const double *q", "w": "const double *w",
-                   "lam": "const double *lam", "p": "const double *p",
-                   "mode": "const double *mode"}
+                   "z": "const double *z", "lam": "const double *lam", "p": "const double *p",
+                   "mode": "const double *mode", "still": "double still",
+                   "slipped": "const double *slipped", "switched": "const double *switched",
+                   "hold": "const double *hold"}
 
 
 def _function(fn: Function, printer: ModelPrinter) -> str:

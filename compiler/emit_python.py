@@ -15,10 +15,12 @@ from sympy.printing.numpy import NumPyPrinter
 from .codegen import (
     GENERATOR_VERSION,
     Function,
+    HybridTables,
     argument_symbols,
     common_subexpressions,
     derived_parameters,
     functions,
+    hybrid_tables,
     temporary_index,
 )
 from .equations import Equations
@@ -34,7 +36,7 @@ class ModulePrinter(NumPyPrinter):
     def _print_Symbol(self, expr: sp.Symbol) -> str:
         if expr in self.arguments:
             array, index = self.arguments[expr]
-            return "t" if array == "t" else f"{array}[{index}]"
+            return array if index < 0 else f"{array}[{index}]"
         k = temporary_index(expr)
         if k is not None:
             return f"_x{k}"  # a CSE temporary
@@ -123,7 +125,14 @@ def repr_docstring(text: str) -> str:
     return f'"""{body}"""'
 
 
+# The hybrid tables (codegen.HybridTables) as module constants: HYBRIDS (the element names),
+# HYBRID_ROWS, and each other field in capitals (MODE_START, MODE_NAMES, … RULE_IMPULSIVE).
+TABLE_CONSTANTS = {field: {"names": "HYBRIDS", "rows": "HYBRID_ROWS"}.get(field, field.upper())
+                   for field in HybridTables.__dataclass_fields__}
+
+
 def _metadata(eqs: Equations) -> str:
+    hybrid = hybrid_tables(eqs)
     tables = ", ".join(
         f"(numpy.array({list(t.x)!r}), numpy.array({list(t.y)!r}), "
         + (f"numpy.array({[list(r) for r in t.z]!r})" if t.z is not None else "None") + ")"
@@ -150,10 +159,13 @@ def _metadata(eqs: Equations) -> str:
         f"N_ROWS = {len(eqs.rows)}",
         f"N_OUTPUTS = {len(eqs.outputs)}",
         f"N_BREAKPOINTS = {len(eqs.breakpoints)}",
-        f"HYBRIDS = {tuple((h.element, h.logic, h.row) for h in eqs.hybrids)!r}",
-        f"SYNC = {tuple(h.sync for h in eqs.hybrids)!r}",
+        f"ELEMENT_STATES = {tuple((s.column, s.unit) for s in eqs.element_states)!r}",
+        f"N_STATES = {len(eqs.element_states)}",
+        f"ROW_VARIES = {tuple(r.varies for r in eqs.rows)!r}",
         f"SCHEDULE = {tuple((s.action, s.target) for s in eqs.schedules)!r}",
         f"N_HYBRID = {len(eqs.hybrids)}",
+        *(f"{constant} = {getattr(hybrid, field)!r}"
+          for field, constant in TABLE_CONSTANTS.items()),
         f"BOUNDS = {tuple((b.what, b.bound, b.unit) for b in eqs.bounds)!r}",
         f"_TABLES = ({tables}{',' if len(eqs.tables) == 1 else ''})",
     ]
@@ -208,7 +220,7 @@ def _function(fn: Function, printer: ModulePrinter) -> str:
              f'    """{fn.doc}; shape (batch, {shape})."""',
              "    batch = p.shape[0]"]
     for arg in fn.args:
-        if arg != "t":
+        if arg not in ("t", "still"):
             lines.append(f"    {arg} = numpy.ascontiguousarray(numpy.asarray({arg}, "
                          f"dtype=float).T)")
     lines.append(f"    out = numpy.zeros(({shape}, batch))")

@@ -8,7 +8,10 @@ with f = −K q − C ω + the explicit forces of the elements (sources), the co
 with their prescribed motion (ṙ, r̈, and r for a prescribed angle), the outputs (every
 element's torque, then the probes), the energy terms and the initial conditions. Symbols:
 ``t``; ``NODE.phi``/``NODE.w`` for q, ω; the parameter symbols; ``ELEMENT.lambdaK`` for the
-constraint forces (outputs only). Probes that name ``ELEMENT.tau`` have it substituted.
+constraint forces (outputs only); ``ELEMENT.NAME`` for element states z, with ż given by
+their rates. The hybrid elements carry their modes and rules
+(:class:`~ptmc.elements.hybrid.Discrete`) as data, which both generators print. Probes that
+name ``ELEMENT.tau`` have it substituted.
 """
 
 from __future__ import annotations
@@ -17,15 +20,20 @@ from dataclasses import dataclass
 
 import sympy as sp
 
-from ..core.ir import Parameter, System, evaluate
-from ..core.symbols import Interp1, Interp2, Table, angle_of, speed_of, torque_of
+from ..core.ir import Parameter, System
+from ..core.symbols import TIME, Interp1, Interp2, Table, angle_of, speed_of, torque_of
 from ..elements import NODE_ATTRIBUTES, element_kind
+from ..elements.hybrid import Discrete
 from .assembly import Assembly
 
 
 @dataclass(frozen=True)
 class Row:
-    """One constraint row Σ c_i q_i = r(t). ``kind``: rigid, lockable or prescribed."""
+    """One constraint row Σ c_i q_i = r(t). ``kind``: rigid, lockable or prescribed.
+
+    A row whose coefficients vary in time (a gear ratio n(t)) ``varies``: it holds at the
+    velocity level, Σ c_i(t) ω_i = ṙ, with the ċ_i ω_i term in the accelerations; the angles
+    it connects are integrated, not constrained."""
 
     element: str
     coefficients: tuple[tuple[int, sp.Expr], ...]
@@ -34,22 +42,35 @@ class Row:
     accel: sp.Expr
     angle: sp.Expr | None
 
+    @property
+    def varies(self) -> bool:
+        return any(isinstance(c, sp.Basic) and c.has(TIME) for _, c in self.coefficients)
+
 
 @dataclass(frozen=True)
 class HybridSpec:
-    """A hybrid element: its mode logic, its lockable row (-1: none) and the quantities of
-    :class:`~ptmc.elements.base.Hybrid`."""
+    """A hybrid element: its lockable row (-1: none), its modes and rules, and the power it
+    dissipates [W] (the rate of its ``energy.dissipated.NAME``)."""
 
     element: str
-    logic: str
     row: int
-    x: sp.Expr
-    x_rate: sp.Expr
-    capacity: sp.Expr
-    peak: sp.Expr
-    half_lash: sp.Expr
+    discrete: Discrete
     dissipation: sp.Expr
-    sync: bool
+
+
+@dataclass(frozen=True)
+class StateSpec:
+    """A continuous element state: ``element.name`` (its results column), ż, z(0), unit."""
+
+    element: str
+    name: str
+    rate: sp.Expr
+    initial: sp.Expr
+    unit: str
+
+    @property
+    def column(self) -> str:
+        return f"{self.element}.{self.name}"
 
 
 @dataclass(frozen=True)
@@ -103,6 +124,7 @@ class Equations:
     hybrids: tuple[HybridSpec, ...] = ()
     schedules: tuple[ScheduleSpec, ...] = ()
     bounds: tuple[Bound, ...] = ()
+    element_states: tuple[StateSpec, ...] = ()
 
     @property
     def n(self) -> int:
@@ -137,11 +159,11 @@ def build_equations(system: System, assembly: Assembly) -> Equations:
     outputs += [Output(p.name, p.expr.xreplace(torques), p.unit) for p in system.probes]
 
     row_of = {r.element: k for k, r in enumerate(assembly.constraints) if r.lockable}
-    values = system.values()
-    hybrids = tuple(HybridSpec(name, h.logic, row_of.get(name, -1), h.x, h.x_rate, h.capacity,
-                               h.peak, h.half_lash, h.dissipation,
-                               evaluate(h.sync, values) == 1.0)
-                    for name, h in assembly.hybrids)
+    hybrids = tuple(HybridSpec(name, row_of.get(name, -1), d,
+                               assembly.element_dissipation.get(name, sp.S.Zero))
+                    for name, d in assembly.discrete)
+    element_states = tuple(StateSpec(name, s.name, s.rate, s.initial, s.unit)
+                           for name, s in assembly.states)
     hybrid_index = {h.element: k for k, h in enumerate(hybrids)}
     state_index = {s.name: k for k, s in enumerate(system.states)}
     schedules = tuple(
@@ -158,7 +180,7 @@ def build_equations(system: System, assembly: Assembly) -> Equations:
         tuple(sorted(assembly.M.items())), tuple(forces), rows,
         tuple(index[c] for c in assembly.elimination_order), states, tuple(outputs),
         assembly.power_in, assembly.dissipation, assembly.potential, initial_phi, initial_w,
-        system.breakpoints, hybrids, schedules, bounds)
+        system.breakpoints, hybrids, schedules, bounds, element_states)
 
 
 def _bounds(system: System):

@@ -46,8 +46,9 @@ CONSISTENCY_TOLERANCE = 1e-9  # a given initial value may differ from what the c
                               # it by this times max(1, |value|)
 
 # The constants the C runtime uses, as #define PTMC_<NAME>.
-C_CONSTANTS = ("MAX_STEPS", "STEP_SAFETY", "STEP_FACTOR_MIN", "STEP_FACTOR_MAX", "SLIVER",
-               "STEP_UNDERFLOW", "DIVERGENCE_BOUND", "TIME_TOLERANCE", "GRID_END_TOLERANCE",
+C_CONSTANTS = ("RTOL", "ATOL", "MAX_STEPS", "STEP_SAFETY", "STEP_FACTOR_MIN",
+               "STEP_FACTOR_MAX", "SLIVER", "STEP_UNDERFLOW", "DIVERGENCE_BOUND",
+               "TIME_TOLERANCE", "GRID_END_TOLERANCE",
                "LOCATE_TOLERANCE", "LOCATE_ROUNDING", "LOCATE_ITERATIONS", "MAX_ITERATIONS",
                "ZENO_EVENTS", "ZENO_WINDOW", "SPEED_TOLERANCE", "LASH_TOLERANCE",
                "PIVOT_TOLERANCE", "MASS_PIVOT_TOLERANCE", "PINV_CUTOFF",

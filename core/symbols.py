@@ -4,6 +4,10 @@
 - ``ELEMENT.tau`` [N·m], the torque an element passes to its b end (probes only);
 - constraint forces λ of constraint rows (element torques of gears, couplings, prescribed
   motions), which the runtime computes from the full-coordinate equations;
+- element states ``ELEMENT.NAME`` (continuous states an element integrates, such as a
+  variator's film twist) and, for the discrete behaviour of hybrid elements, the mode
+  ``ELEMENT.mode``, the holding torque ``ELEMENT.hold``, the flags ``ELEMENT.slipped`` and
+  ``ELEMENT.switched`` and the speed tolerance :data:`STILL`, which the runtime provides;
 - table look-ups, as SymPy functions that every printer knows: :class:`Interp1` (linear
   interpolation in a 1-D table, held constant beyond its ends) and :class:`Interp2`
   (bilinear in a 2-D map), with the derivative of a 1-D table, :class:`Interp1Slope`.
@@ -36,8 +40,34 @@ def torque_of(element: str) -> sp.Symbol:
 
 
 def mode_of(element: str) -> sp.Symbol:
-    """The discrete mode of a hybrid element (an integer code, see runtime.modes)."""
+    """The discrete mode of a hybrid element: the index of one of its modes."""
     return sp.Symbol(f"{element}.mode")
+
+
+def state_of(element: str, name: str) -> sp.Symbol:
+    """A continuous state of an element (``ELEMENT.NAME``, e.g. ``cvu.twist``)."""
+    return sp.Symbol(f"{element}.{name}")
+
+
+def hold_of(element: str) -> sp.Symbol:
+    """The torque [N·m] the element would pass to its b end if it were locked now (its
+    lockable row in its hold mode): what a stick-slip rule compares with the capacity."""
+    return sp.Symbol(f"{element}.hold")
+
+
+def slipped_of(element: str) -> sp.Symbol:
+    """1 when the element left a locking mode at the current instant, else 0."""
+    return sp.Symbol(f"{element}.slipped")
+
+
+def switched_of(element: str) -> sp.Symbol:
+    """1 when the element changed mode at the current instant, else 0."""
+    return sp.Symbol(f"{element}.switched")
+
+
+# Speeds within this of 0 count as 0 [rad/s]: SPEED_TOLERANCE times the largest |ω| (at
+# least 1 rad/s), which the runtime computes from the state. No model name holds an '@'.
+STILL = sp.Symbol("@still")
 
 
 def constraint_force(element: str, row: int = 0) -> sp.Symbol:

@@ -43,6 +43,7 @@ from ..core.units import (
     parse_unit,
 )
 from ..core.units import TIME as TIME_DIM
+from ..elements.dog import ENGAGED  # the mode of a dog or coupling that locks its row
 from . import ast, folding
 from .folding import OutOfRange
 
@@ -85,7 +86,6 @@ TIME_HELPERS: dict[str, tuple[int, int, tuple[Dim, ...]]] = {
 }
 
 _NODE_QUANTITIES = {"phi": (angle_of, ANGLE), "w": (speed_of, ANGULAR_SPEED)}
-ENGAGED_MODE = 3  # runtime.modes.ENGAGED
 
 
 @dataclass(frozen=True)
@@ -190,7 +190,7 @@ class ExpressionBuilder:
         if base in self.scope.torques and attr == "tau":
             return Quantity(torque_of(base), TORQUE)
         if base in self.scope.engaged and attr == "engaged":
-            engaged = sp.Piecewise((1, sp.Eq(mode_of(base), ENGAGED_MODE)), (0, True))
+            engaged = sp.Piecewise((1, sp.Eq(mode_of(base), ENGAGED)), (0, True))
             return Quantity(engaged, DIMENSIONLESS)
         if not (self.scope.nodes or self.scope.torques or self.scope.engaged):
             raise ModelError.at(node.span, f"'{base}.{attr}' is a quantity of the simulation; "

@@ -20,6 +20,7 @@ import sympy as sp
 from ..core.ir import Element
 from ..core.symbols import angle_of, speed_of
 from ..core.units import INERTIA, TORSIONAL_DAMPING, Dim
+from .hybrid import Discrete
 
 LocalMatrix = tuple[tuple[sp.Expr, ...], ...]
 
@@ -93,26 +94,16 @@ class ConstraintRow:
 
 
 @dataclass(frozen=True)
-class Hybrid:
-    """The discrete part of an element: which mode rules the runtime applies to it and the
-    quantities those rules and their event functions need (expressions of t, q, ω, the
-    parameters and the element's mode symbol).
+class ElementState:
+    """A continuous state z of an element, integrated with the motion: its name (results
+    column ``ELEMENT.NAME``; the symbol ``state_of(element, name)``), its rate ż as an
+    expression of t, angles, speeds, element states, parameters and the mode, its initial
+    value (an expression of parameters) and its SI unit."""
 
-    ``logic``: ``friction`` (clutch, brake), ``one_way``, ``dog`` (dog clutch, coupling) or
-    ``lash``. ``x``: ω_rel = ω_b − ω_a [rad/s], or for lash the deflection δ; ``x_rate``:
-    dδ/dt for lash; ``capacity`` [N·m] and the static factor ``peak`` for friction;
-    ``half_lash``: b/2; ``dissipation``: the power the element dissipates [W];
-    ``sync``: a dog that waits for ω_rel = 0 before it locks.
-    """
-
-    logic: str
-    x: sp.Expr
-    x_rate: sp.Expr = sp.Integer(0)
-    capacity: sp.Expr = sp.Integer(0)
-    peak: sp.Expr = sp.Integer(1)
-    half_lash: sp.Expr = sp.Integer(0)
-    dissipation: sp.Expr = sp.Integer(0)
-    sync: sp.Expr = sp.Integer(0)
+    name: str
+    rate: sp.Expr
+    initial: sp.Expr = sp.Integer(0)
+    unit: str = "1"
 
 
 @dataclass(frozen=True)
@@ -120,7 +111,9 @@ class Contribution:
     """What one element adds to the equations and outputs.
 
     Local M, C, K over its ports (the linear part); explicit generalized ``forces`` on nodes
-    (sources, later nonlinear laws) with their ``power_in`` [W]; constraint rows; the
+    (sources, nonlinear laws) with their ``power_in`` [W]; constraint rows; its
+    ``discrete`` behaviour (modes, events, rules: :mod:`ptmc.elements.hybrid`) and
+    continuous ``states``; the
     element's stored ``potential`` energy and ``dissipation`` power, written per element
     (½k·δ², c·δ̇²) so they keep their precision when the whole drive turns far; and
     ``torque``, the element's ``.tau`` output: the torque it applies to its b end [N·m], in
@@ -138,7 +131,8 @@ class Contribution:
     torque: sp.Expr = sp.Integer(0)
     potential: sp.Expr = sp.Integer(0)    # energy stored in the element [J]
     dissipation: sp.Expr = sp.Integer(0)  # power it dissipates [W]
-    hybrid: Hybrid | None = None
+    discrete: Discrete | None = None
+    states: tuple[ElementState, ...] = ()
     linear: bool = True  # False: M, C, K serve free vibration only; simulation uses forces
 
 

@@ -3,8 +3,12 @@
 Engaged, it is the rigid constraint θ_a = θ_b. Engaging while ω_rel = ω_b − ω_a ≠ 0 is an
 impulsive lock that conserves angular momentum (the speeds jump to the momentum-weighted
 common motion) and dissipates the kinetic energy difference, which is reported. With
-``sync = 1`` an engage command waits for synchronisation: the dog locks when ω_rel crosses
-0. Its ``.tau`` is the torque it passes to b (zero while disengaged).
+``sync = 1`` an engage command (``at T: engage NAME``, or a gear state that locks it) arms
+the dog, which waits for synchronisation: it locks when ω_rel crosses 0. Its ``.tau`` is
+the torque it passes to b (zero while disengaged).
+
+Modes: disengaged, engaged (locks), and armed — twice, for ω_rel > 0 and ω_rel < 0 when
+the command came, so that each has the one event function that crosses at ω_rel = 0.
 """
 
 from __future__ import annotations
@@ -12,10 +16,32 @@ from __future__ import annotations
 import sympy as sp
 
 from ..core.ir import Element
-from ..core.symbols import constraint_force
+from ..core.symbols import STILL, constraint_force
 from ..core.units import DIMENSIONLESS
 from . import friction
-from .base import AttributeSpec, Contribution, ElementKind, Hybrid, lock_row, register
+from .base import AttributeSpec, Contribution, ElementKind, lock_row, register
+from .hybrid import DISENGAGE, ENGAGE, Discrete, Mode, rule
+
+DISENGAGED, ENGAGED, ARMED_UP, ARMED_DOWN = range(4)
+
+
+def engageable(w_rel: sp.Expr, sync: sp.Expr) -> Discrete:
+    """The modes and rules of a dog clutch or coupling engaged by commands; ``sync`` (1 or
+    0) says whether an engage waits for ω_rel = 0."""
+    waits = sp.Eq(sync, 1)
+    modes = (Mode("disengaged"), Mode("engaged", locks=True),
+             Mode("armed", events=(w_rel,)), Mode("armed", events=(-w_rel,)))
+    rules = (
+        rule(ARMED_UP, ENGAGED, w_rel <= STILL),
+        rule(ARMED_DOWN, ENGAGED, -w_rel <= STILL),
+        rule((DISENGAGED, ARMED_UP, ARMED_DOWN), ARMED_UP, waits & (w_rel > STILL),
+             command=ENGAGE),
+        rule((DISENGAGED, ARMED_UP, ARMED_DOWN), ARMED_DOWN, waits & (w_rel < -STILL),
+             command=ENGAGE),
+        rule((DISENGAGED, ARMED_UP, ARMED_DOWN), ENGAGED, command=ENGAGE, impulsive=True),
+        rule(None, DISENGAGED, command=DISENGAGE),
+    )
+    return Discrete(modes, rules, unlocked=DISENGAGED, locked=ENGAGED)
 
 
 @register
@@ -31,7 +57,7 @@ class Dog(ElementKind):
 
     def contribute(self, element: Element) -> Contribution:
         ports = element.ports
-        row = lock_row(element)
-        hybrid = Hybrid("dog", friction.relative_speed(ports), sync=element.attr("sync"))
-        return Contribution(ports, constraints=(row,), hybrid=hybrid,
+        return Contribution(ports, constraints=(lock_row(element),),
+                            discrete=engageable(friction.relative_speed(ports),
+                                                element.attr("sync")),
                             torque=-constraint_force(element.name))

@@ -4,9 +4,10 @@ Capacity [N·m] is either a torque expression (``capacity = …``) or μ·cgeo·
 ``mu`` a constant or a 1-D table of |ω_rel| [rad/s], ``cgeo`` [m] and the normal force
 ``fn`` [N]; ``capacity`` and ``fn`` may depend on time. ``peak`` ≥ 1 scales the capacity
 that holds a stuck element. Relative speed ω_rel = ω_b − ω_a; sliding opposes it: the
-torque on b is −capacity while forward (ω_rel > 0) and +capacity while backward. The
-modes (codes of :mod:`ptmc.runtime.modes`) are free, forward, backward and stuck; stuck is
-the element's lockable constraint row θ_a = θ_b, whose force λ is then its torque.
+torque on b is −capacity while forward (ω_rel > 0) and +capacity while backward. A
+clutch's modes are free, forward, backward and stuck (indices :data:`FREE` …
+:data:`STUCK`); stuck is the element's lockable constraint row θ_a = θ_b, whose force λ is
+then its torque.
 :class:`FrictionKind` is the element kind that clutch, brake and one-way clutch share.
 """
 
@@ -25,13 +26,13 @@ from .base import (
     AttributeSpec,
     Contribution,
     ElementKind,
-    Hybrid,
     lock_row,
     speed,
     torque_pair,
 )
+from .hybrid import Discrete
 
-FORWARD, BACKWARD = 1, 2  # mode codes (runtime.modes)
+FREE, FORWARD, BACKWARD, STUCK = range(4)  # a clutch's (and brake's) modes
 
 
 def relative_speed(ports) -> sp.Expr:
@@ -101,13 +102,12 @@ def slip_power(name: str, cap: sp.Expr, w_rel: sp.Expr) -> sp.Expr:
 
 class FrictionKind(ElementKind):
     """A lockable friction element between a and b (clutch, brake, one-way clutch): the
-    capacity attributes, the lock row θ_a = θ_b (stuck: its torque is the constraint
-    torque), and, while not stuck, the torque on b and its dissipated power that each kind
-    gives by its mode logic (``logic``, see :mod:`ptmc.runtime.hybrid`)."""
+    capacity attributes, the lock row θ_a = θ_b (locked: its torque is the constraint
+    torque), and, from each kind, its modes and rules (:meth:`discrete`) and, while not
+    locked, the torque on b with its dissipated power (:meth:`unlocked_torque`)."""
 
     lockable = True
     attributes = CAPACITY_ATTRIBUTES
-    logic: ClassVar[str]
     capacity_required: ClassVar[bool] = True
 
     def check_given(self, given):
@@ -119,16 +119,20 @@ class FrictionKind(ElementKind):
     @abstractmethod
     def unlocked_torque(self, name: str, cap: sp.Expr,
                         w_rel: sp.Expr) -> tuple[sp.Expr, sp.Expr]:
-        """(torque on b [N·m], dissipated power [W]) in the modes other than stuck."""
+        """(torque on b [N·m], dissipated power [W]) in the modes that do not lock."""
+
+    @abstractmethod
+    def discrete(self, name: str, w_rel: sp.Expr, cap: sp.Expr, peak: sp.Expr) -> Discrete:
+        """The element's modes and rules (see :mod:`ptmc.elements.hybrid`)."""
 
     def contribute(self, element: Element) -> Contribution:
         ports = element.ports
         cap = capacity(element.attrs)
         w_rel = relative_speed(ports)
         torque, dissipation = self.unlocked_torque(element.name, cap, w_rel)
-        hybrid = Hybrid(self.logic, w_rel, capacity=cap, peak=element.attr("peak"),
-                        dissipation=dissipation)
         return Contribution(ports, constraints=(lock_row(element),),
-                            forces=torque_pair(ports, torque), hybrid=hybrid,
+                            forces=torque_pair(ports, torque),
+                            discrete=self.discrete(element.name, w_rel, cap,
+                                                   element.attr("peak")),
                             torque=torque - constraint_force(element.name),
                             dissipation=dissipation)

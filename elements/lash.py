@@ -19,10 +19,11 @@ from dataclasses import dataclass
 
 import sympy as sp
 
+from ..core.constants import LASH_TOLERANCE
 from ..core.symbols import mode_of
-from .base import Hybrid
+from .hybrid import Discrete, Mode, rule
 
-CONTACT_POS, CONTACT_NEG = 1, 2  # mode codes (runtime.modes)
+GAP, CONTACT_POS, CONTACT_NEG = range(3)  # its modes
 
 
 @dataclass(frozen=True)
@@ -30,7 +31,7 @@ class BacklashLaw:
     force: sp.Expr        # on the b side, positive when a pushes b
     potential: sp.Expr    # stored energy [J]
     dissipation: sp.Expr  # dissipated power [W]
-    hybrid: Hybrid
+    discrete: Discrete
 
 
 def backlash(name: str, k: sp.Expr, d: sp.Expr, delta: sp.Expr, rate: sp.Expr,
@@ -50,5 +51,22 @@ def backlash(name: str, k: sp.Expr, d: sp.Expr, delta: sp.Expr, rate: sp.Expr,
     # what the law takes from the motion beyond what the spring stores
     dissipation = sp.Piecewise(((push - spring_pos) * rate, pos),
                                ((pull - spring_neg) * rate, neg), (0, True))
-    hybrid = Hybrid("lash", delta, x_rate=rate, half_lash=half, dissipation=dissipation)
-    return BacklashLaw(force, potential, dissipation, hybrid)
+    return BacklashLaw(force, potential, dissipation, contact(delta, rate, half))
+
+
+def contact(delta: sp.Expr, rate: sp.Expr, half: sp.Expr) -> Discrete:
+    """Gap inside ±b/2, contact beyond; on a boundary (within LASH_TOLERANCE) the sign of
+    the deflection rate decides whether it enters contact or stays in the gap."""
+    tol = LASH_TOLERANCE * sp.Max(1, sp.Abs(half))
+    at_pos, at_neg = sp.Abs(delta - half) <= tol, sp.Abs(delta + half) <= tol
+    modes = (Mode("gap", events=(half - delta, delta + half)),
+             Mode("contact", events=(delta - half,)),
+             Mode("contact", events=(-half - delta,)))
+    rules = (rule(None, CONTACT_POS, at_pos & (rate > 0)),
+             rule(None, GAP, at_pos),
+             rule(None, CONTACT_NEG, at_neg & (rate < 0)),
+             rule(None, GAP, at_neg),
+             rule(None, CONTACT_POS, delta > half),
+             rule(None, CONTACT_NEG, delta < -half),
+             rule(None, GAP))
+    return Discrete(modes, rules, unlocked=GAP, locked=GAP)

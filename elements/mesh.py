@@ -82,7 +82,7 @@ class Mesh(ElementKind):
                 stiffness=line_of_action(element.attr("k") * projection, ra, rb), linear=False,
                 forces=((a, -ra * law.force), (b, rb * law.force)),
                 torque=rb * law.force, potential=law.potential, dissipation=law.dissipation,
-                hybrid=law.hybrid)
+                discrete=law.discrete)
         return Contribution(
             element.ports,
             torque=rb * force,

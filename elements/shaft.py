@@ -58,7 +58,7 @@ class Shaft(ElementKind):
                 forces=tuple((p, f) for p, f in ((a, -law.force), (b, law.force))
                              if p is not None),
                 torque=law.force, potential=law.potential, dissipation=law.dissipation,
-                hybrid=law.hybrid)
+                discrete=law.discrete)
         return Contribution(
             element.ports,
             torque=k * twist + c * rate,

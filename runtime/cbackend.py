@@ -37,20 +37,24 @@ from ..core.errors import (
 )
 from ..core.naming import content_hash, symbol_prefix
 from .cache import cache_dir, fallback_dir
+from .cengine import HEADER, engine_files
 from .files import atomic_path, write_atomic
 from .integrate import Options, Trajectory
-from .modes import mode_name
 from .results import Results
 from .simulate import _assemble, check_output, is_hybrid, output_grid
+from .system import mode_name
 
 # -ffp-contract=off: no fused multiply-adds, so the C arithmetic rounds as numpy's does.
-CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-shared", "-fPIC", "-DPTMC_NO_MAIN")
+CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-fPIC")
+LIBRARY_FLAGS = ("-shared", "-DPTMC_NO_MAIN")  # a model's library (with the engine object)
+OBJECT_FLAGS = ("-c",)                        # the engine, compiled once
 LIBS = ("-lm",)
+OBJECT_SUFFIX = ".o"
 COMPILE_TIMEOUT = 600  # s
 LIBRARY_SUFFIX = ".so"
 DIGEST_SUFFIX = ".sha256"  # beside each cached library: the SHA-256 of its bytes
 
-# Status codes of runtime/c/ptmc_model.h.
+# Status codes of runtime/c/ptmc_engine.h.
 (OK, ARGUMENT, MEMORY, DEGENERATE, SINGULAR_MASS, INCONSISTENT, STEP_UNDERFLOW, TOO_MANY, ZENO,
  DIVERGED, NOT_FINITE, EQUATIONS, TIE_UP) = range(13)
 _REASONS = {DIVERGED: "diverged", NOT_FINITE: "not finite", EQUATIONS: "equations not finite",
@@ -87,14 +91,16 @@ class _Info(ctypes.Structure):
                 ("n_columns", ctypes.c_int), ("coordinates", _Names), ("parameters", _Names),
                 ("parameter_units", _Names), ("defaults", ctypes.POINTER(ctypes.c_double)),
                 ("outputs", _Names), ("output_units", _Names), ("states", _Names),
-                ("n_hybrids", ctypes.c_int), ("hybrids", _Names),
-                ("hybrid_logic", ctypes.POINTER(ctypes.c_int)), ("events", ctypes.c_int)]
+                ("n_hybrids", ctypes.c_int), ("hybrids", _Names), ("events", ctypes.c_int),
+                ("n_element_states", ctypes.c_int), ("element_states", _Names),
+                ("element_state_units", _Names)]
 
 
 def compiler_flags() -> tuple[str, ...]:
     """CFLAGS, then ``$PTMC_CFLAGS`` (split like a shell would), e.g. ``-O3 -march=native``:
-    the flags are part of the cache key. (Not the default: a library built for one CPU may
-    not run on another that shares the cache.)"""
+    the flags are part of the cache keys of the engine and of every model library. (Not
+    the default: a library built for one CPU may not run on another that shares the
+    cache.)"""
     return CFLAGS + tuple(shlex.split(os.environ.get("PTMC_CFLAGS", "")))
 
 
@@ -125,18 +131,22 @@ def compiler_version(command: tuple[str, ...]) -> str:
     return proc.stdout
 
 
-def compile_library(files: dict[str, str], command: list[str], target: Path) -> None:
-    """Compile the generated ``.c`` (with its ``.h``) into the shared library ``target``
-    (through a temporary file renamed into place), then record its SHA-256 beside it
-    (:func:`digest_path`). A compiler that exits 0 without writing a library is a
-    :class:`CompilerError`."""
+def compile_library(files: dict[str, str], command: list[str], target: Path,
+                    objects: tuple[Path, ...] = (), flags: tuple[str, ...] = LIBRARY_FLAGS,
+                    libs: tuple[str, ...] = LIBS) -> None:
+    """Compile the generated ``.c`` (with the headers in ``files``), linked with
+    ``objects`` (the engine), into ``target`` (a shared library; an object file with
+    ``flags=OBJECT_FLAGS``), through a temporary file renamed into place, then record its
+    SHA-256 beside it (:func:`digest_path`). A compiler that exits 0 without writing its
+    output is a :class:`CompilerError`."""
     source = next(name for name in files if name.endswith(".c"))
     target.parent.mkdir(parents=True, exist_ok=True)
     with atomic_path(target) as tmp:
         with tempfile.TemporaryDirectory(prefix="ptmc-c-") as folder:
             for name, text in files.items():
                 Path(folder, name).write_text(text, encoding="utf-8")
-            argv = [*command, *compiler_flags(), "-o", str(tmp), source, *LIBS]
+            argv = [*command, *compiler_flags(), *flags, "-o", str(tmp), source,
+                    *map(str, objects), *libs]
             try:
                 proc = subprocess.run(argv, cwd=folder, capture_output=True, text=True,
                                       timeout=COMPILE_TIMEOUT)
@@ -187,6 +197,24 @@ def _discard(library: Path) -> None:
             path.unlink()
 
 
+def engine_object(command: list[str], version: str) -> Path:
+    """The engine compiled (once per engine text, compiler, version and flags) into an
+    object file in the cache, verified like every cache entry."""
+    files = engine_files()
+    key = content_hash(*(files[name] for name in sorted(files)), "\0".join(command),
+                       " ".join(compiler_flags() + OBJECT_FLAGS), version)
+    target = cache_dir() / f"ptmc_engine_{key}{OBJECT_SUFFIX}"
+    if verified(target):
+        return target
+    _discard(target)
+    try:
+        compile_library(files, command, target, flags=OBJECT_FLAGS, libs=())
+    except OSError as err:  # the cache folder takes no more files (full, quota)
+        target = fallback_dir(target.parent, err) / target.name
+        compile_library(files, command, target, flags=OBJECT_FLAGS, libs=())
+    return target
+
+
 class CLibrary:
     """A compiled model: its shared library and the ABI functions of its ``.h``."""
 
@@ -227,8 +255,10 @@ class CLibrary:
         is a :class:`CompilerError`."""
         command = compiler_command()
         version = compiler_version(tuple(command))
+        engine = engine_object(command, version)
         key = content_hash(*(files[name] for name in sorted(files)), "\0".join(command),
-                           " ".join(compiler_flags() + LIBS), version, generator)
+                           " ".join(compiler_flags() + LIBRARY_FLAGS + LIBS), version,
+                           generator, engine.stem)
         stem = Path(next(name for name in files if name.endswith(".c"))).stem
         target = cache_dir() / f"{stem}_{key}{LIBRARY_SUFFIX}"
         if verified(target):
@@ -236,11 +266,12 @@ class CLibrary:
                 return cls(target, model)
             except (OSError, AttributeError):  # complete but unusable: build it again
                 _discard(target)
+        files = {**files, HEADER: engine_files()[HEADER]}
         try:
-            compile_library(files, command, target)
+            compile_library(files, command, target, (engine,))
         except OSError as err:  # the cache folder takes no more files (full, quota)
             target = fallback_dir(target.parent, err) / target.name
-            compile_library(files, command, target)
+            compile_library(files, command, target, (engine,))
         try:
             return cls(target, model)
         except (OSError, AttributeError) as err:
@@ -351,9 +382,9 @@ class CLibrary:
     def _check_layout(self, module: ModuleType, p: np.ndarray) -> None:
         info = self.info
         if (info.n_coordinates, info.n_parameters, info.n_outputs, info.n_states,
-                info.n_hybrids, bool(info.events)) != (
+                info.n_hybrids, bool(info.events), info.n_element_states) != (
                 module.N, len(module.PARAMETERS), len(module.OUTPUTS), len(module.STATES),
-                module.N_HYBRID, is_hybrid(module)):
+                module.N_HYBRID, is_hybrid(module), module.N_STATES):
             raise RuntimeError(f"the C library {self.path} does not match the model's module")
         if p.shape[1] != info.n_parameters:
             raise ValueError(f"expected {info.n_parameters} parameters per row, got "
@@ -441,23 +472,21 @@ class _Run:
 
 def _rows(module: ModuleType, data: np.ndarray) -> dict:
     """One run's rows as ``runtime/simulate.py`` (``_member_rows``) makes them."""
-    n, n_out = module.N, len(module.OUTPUTS)
-    energy = 1 + 2 * n + n_out
+    n, nz, n_out = module.N, module.N_STATES, len(module.OUTPUTS)
+    states = 1 + 2 * n + nz
+    energy = states + n_out
     energies = {name: data[:, energy + k]
                 for k, name in enumerate(("kinetic", "potential", "dissipated", "input"))}
-    for k, (name, _, _) in enumerate(module.HYBRIDS):
+    for k, name in enumerate(module.HYBRIDS):
         energies[f"dissipated.{name}"] = data[:, energy + 4 + k]
-    return {"time": data[:, 0], "y": data[:, 1:1 + 2 * n], "outputs": data[:, 1 + 2 * n:energy],
+    return {"time": data[:, 0], "y": data[:, 1:states], "outputs": data[:, states:energy],
             "energies": energies}
 
 
 def _event_log(module: ModuleType, events) -> list[tuple[float, str, str, str]]:
-    """(time, element, from, to) with the mode names of ``runtime.modes.mode_name``."""
-    log = []
-    for t, k, old, new in events:
-        name, logic, _ = module.HYBRIDS[k]
-        log.append((float(t), name, mode_name(logic, old), mode_name(logic, new)))
-    return log
+    """(time, element, from, to) with the mode names of the model's tables."""
+    return [(float(t), module.HYBRIDS[k], mode_name(module, k, old), mode_name(module, k, new))
+            for t, k, old, new in events]
 
 
 def _array(pointer, rows: int, columns: int) -> np.ndarray:
@@ -498,9 +527,11 @@ def _error(status: int, message: str, result=None, info=None) -> Exception:
 
 def _component_label(info, i: int) -> str:
     """runtime/system.py, state_labels, from the library's metadata."""
-    n = info.n_coordinates
+    n, nz = info.n_coordinates, info.n_element_states
     if i < 2 * n:
         return info.coordinates[i % n].decode() + (".phi" if i < n else ".w")
-    if i < 2 * n + 2:
-        return ("energy.input", "energy.dissipated")[i - 2 * n]
-    return "energy.dissipated." + info.hybrids[i - 2 * n - 2].decode()
+    if i < 2 * n + nz:
+        return info.element_states[i - 2 * n].decode()
+    if i < 2 * n + nz + 2:
+        return ("energy.input", "energy.dissipated")[i - 2 * n - nz]
+    return "energy.dissipated." + info.hybrids[i - 2 * n - nz - 2].decode()

@@ -1,36 +1,29 @@
-"""Discrete behaviour: the modes of hybrid elements, their events and transitions.
+"""Discrete behaviour: one generic loop over the modes, events and rules of hybrid elements.
 
-One :class:`HybridEvents` drives one batch member (``PythonSystem`` of batch size 1). Rules
-(the classical event-driven stick-slip model; codes in :mod:`ptmc.runtime.modes`; ω_rel =
-ω_b − ω_a; τ the torque a stuck or engaged element passes to b, −λ of its row; cap its
-capacity; peak its static factor):
+Each element kind declares its modes, event functions and ordered rules as data
+(:mod:`ptmc.elements.hybrid`); the generated module prints them (``event_values``,
+``rule_when``, ``rule_hold`` and the tables HYBRIDS, MODE_*, RULE_*). This module runs them
+and knows nothing of any kind. One :class:`HybridEvents` drives one batch member
+(``PythonSystem`` of batch size 1):
 
-friction (clutch, brake)
-    free while cap ≤ 0; on becoming engaged it slides in the direction of ω_rel, or sticks
-    if ω_rel = 0 and |τ| ≤ peak·cap in the stuck configuration. Sliding, it tries to stick
-    when ω_rel crosses 0: stuck if |τ| ≤ peak·cap, else it slides on the other way (and
-    keeps a direction it was given at that instant). Stuck,
-    it slips when |τ| > peak·cap, in the direction τ cannot hold (backward for τ > 0), and
-    an element that slipped at an instant does not stick again at that instant.
-one_way
-    overrunning (free) while ω_rel > 0; locks when ω_rel reaches 0 unless the torque that
-    holds it would be negative beyond the parallel friction, τ < −peak·max(cap, 0); locked,
-    it releases when τ < −peak·max(cap, 0).
-dog (dog clutch, coupling)
-    engaged or disengaged by gear states and schedules; engaging locks at once (an
-    impulsive, momentum-conserving lock whose kinetic-energy loss is reported as the
-    element's dissipation) or, with sync, waits (armed) until ω_rel crosses 0.
-lash
-    contact on the positive side beyond +b/2, on the negative side beyond −b/2, gap between;
-    at a boundary the sign of δ̇ decides.
+- event functions stay ≥ 0 while every element's mode is valid; the integrator locates a
+  crossing and calls :meth:`HybridEvents.handle`;
+- at an event, a stop or a schedule time the rules settle: element by element, in
+  declaration order, the first automatic rule that applies from its mode, whose ``when``
+  holds (with the speed tolerance and the flags *slipped* — it left a locking mode at this
+  instant — and *switched* — it changed at this instant) and, if it has one, whose holding
+  torque condition holds (the torque it would pass if locked, from a trial configuration
+  with the element in its hold mode, computed only then), switches it; this repeats until
+  no element changes. More than MAX_ITERATIONS rounds at one instant, or more than
+  ZENO_EVENTS changes of one element within ZENO_WINDOW, is a chattering (Zeno) error that
+  names the element;
+- a scheduled ``engage``/``disengage`` applies the element's first rule for that command;
+  a scheduled gear state commands ``engage`` to every element with commands whose row it
+  locks and ``disengage`` to the others;
+- a change into a locking mode re-imposes the constraints momentum-consistently; the
+  kinetic energy an *impulsive* rule loses that way is booked to the element.
 
-Event functions are positive while a mode is valid (two per element), and each rule
-switches exactly where its event function changes sign, so a located crossing (taken on its
-far side) always switches. At an event, stop or schedule time the rules are applied one
-element at a time until nothing changes; more than
-MAX_ITERATIONS rounds at one instant, or more than ZENO_EVENTS events of one element within
-ZENO_WINDOW, is a chattering (Zeno) error naming the element. The C runtime
-(``runtime/c/ptmc_hybrid.c``) implements the same rules.
+The C runtime (``runtime/c/``) runs the same loop over the same generated tables.
 """
 
 from __future__ import annotations
@@ -38,7 +31,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.constants import (
-    LASH_TOLERANCE,
     MAX_ITERATIONS,
     SPEED_TOLERANCE,
     TIME_TOLERANCE,
@@ -46,24 +38,9 @@ from ..core.constants import (
     ZENO_WINDOW,
 )
 from ..core.errors import ConstraintError, ZenoError
-from .modes import (
-    ARMED,
-    BACKWARD,
-    CONTACT_NEG,
-    CONTACT_POS,
-    DISENGAGED,
-    ENGAGED,
-    FORWARD,
-    FREE,
-    GAP,
-    STUCK,
-    mode_name,
-)
-from .system import PythonSystem
+from .system import PythonSystem, locks, mode_name
 
-X, X_RATE, CAP, PEAK, HALF, POWER = range(6)  # columns of hybrid_values()
-
-
+AUTOMATIC, ENGAGE, DISENGAGE = 0, 1, 2  # rule commands (codegen.COMMAND_CODES)
 
 
 class HybridEvents:
@@ -74,59 +51,89 @@ class HybridEvents:
             raise ValueError("hybrid events are handled one member at a time")
         self.system = system
         self.module = mod = system.module
-        self.names = [name for name, _, _ in mod.HYBRIDS]
-        self.logic = [logic for _, logic, _ in mod.HYBRIDS]
-        self.rows = [row for _, _, row in mod.HYBRIDS]
-        self.sync = list(mod.SYNC)
+        self.names = list(mod.HYBRIDS)
         self.schedule_times = np.asarray(schedule_times, dtype=float)
-        self.arm_sign = np.ones(len(self.names))
         self.log: list[tuple[float, str, str, str]] = []
         self._recent: dict[int, list[float]] = {}
         self.n = system.n
+        count = len(self.names)
+        # the rules of each element, in order: (index, command, source mask, target, hold)
+        self.rules: list[list[tuple[int, int, int, int, bool]]] = [[] for _ in range(count)]
+        for r, k in enumerate(mod.RULE_ELEMENT):
+            self.rules[k].append((r, mod.RULE_COMMAND[r], mod.RULE_SOURCE[r],
+                                  mod.RULE_TARGET[r], mod.RULE_NEEDS_HOLD[r]))
+        self.impulsive = np.array(mod.RULE_IMPULSIVE, dtype=bool)
+        self.slipped = np.zeros((1, count))
+        self.switched = np.zeros((1, count))
 
     @property
     def modes(self) -> np.ndarray:
         return self.system.modes
 
-    # --- quantities --------------------------------------------------------------------
+    # --- what the generated functions need -------------------------------------------
 
-    def _quantities(self, t: float, y: np.ndarray):
-        """(hybrid values (n_h, 6), torque τ on b of every locked element) at (t, y)."""
-        sys, n = self.system, self.n
-        q, w = y[None, :n], y[None, n:2 * n]
+    def _arguments(self, t: float, y: np.ndarray):
+        """(t, q, ω, z, p, modes, λ of every row) at (t, y) in the current configuration."""
+        sys = self.system
+        q, w, z = sys.split(y[None])
         ts = np.array([t])
-        values = self.module.hybrid_values(ts, q, w, sys.p, sys.mode_matrix(1))[0]
-        tau = np.zeros(len(self.names))
+        lam = np.zeros((1, self.module.N_ROWS))
         if sys.config.active.size:
-            qdd, f, _ = sys.accelerations(None, ts, q, w)
-            lam_active = sys.constraint_forces(None, q, qdd, f)[0]
-            lam = np.zeros(self.module.N_ROWS)
-            lam[sys.config.active] = lam_active
-            for k, row in enumerate(self.rows):
-                if row >= 0:
-                    tau[k] = -lam[row]
-        return values, tau
+            qdd, f, _, c = sys.accelerations(None, ts, q, w, z)
+            lam[:, c.active] = sys.constraint_forces(None, q, qdd, f, c)
+        return ts, q, w, z, sys.p, sys.mode_matrix(1), lam
 
     def values(self, t: float, y: np.ndarray) -> np.ndarray:
-        """Two event functions per element, positive while its mode is valid."""
-        values, tau = self._quantities(t, y)
-        g = np.ones((len(self.names), 2))
-        for k, logic in enumerate(self.logic):
-            mode = int(self.modes[k])
-            x, cap, peak, half = values[k, X], values[k, CAP], values[k, PEAK], values[k, HALF]
-            if logic == "friction":
-                g[k] = {FREE: (-cap, 1.0), FORWARD: (x, cap), BACKWARD: (-x, cap),
-                        STUCK: (peak * cap - abs(tau[k]), cap)}[mode]
-            elif logic == "one_way":
-                g[k, 0] = x if mode == FREE else tau[k] + peak * max(cap, 0.0)
-            elif logic == "dog":
-                g[k, 0] = self.arm_sign[k] * x if mode == ARMED else 1.0
-            else:  # lash
-                g[k] = {GAP: (half - x, x + half), CONTACT_POS: (x - half, 1.0),
-                        CONTACT_NEG: (-half - x, 1.0)}[mode]
-        return g.ravel()
+        """The event functions of every element in its current mode (≥ 0 while valid)."""
+        return self.module.event_values(*self._arguments(t, y))[0]
 
-    # --- transitions -------------------------------------------------------------------
+    def _still(self, y: np.ndarray) -> np.ndarray:
+        """Speeds within this of 0 count as 0: SPEED_TOLERANCE times the largest |ω|
+        (at least 1 rad/s)."""
+        top = float(np.max(np.abs(y[self.n:2 * self.n]), initial=0.0))
+        return np.array([SPEED_TOLERANCE * max(1.0, top)])
+
+    # --- the rules ---------------------------------------------------------------------
+
+    def _next_rule(self, k: int, t: float, y: np.ndarray,
+                   command: int) -> tuple[int, int] | None:
+        """(rule index, target mode) of element k's first rule for ``command`` that applies
+        now, or None."""
+        mode = int(self.modes[k])
+        candidates = [rule for rule in self.rules[k]
+                      if rule[1] == command and rule[2] >> mode & 1]
+        if not candidates:
+            return None
+        args = self._arguments(t, y)
+        when = self.module.rule_when(*args, self._still(y), self.slipped, self.switched)[0]
+        hold = None
+        for index, _, _, target, needs_hold in candidates:
+            if not when[index]:
+                continue
+            if needs_hold:
+                if hold is None:
+                    hold = self._holding(k, t, y)
+                if not self.module.rule_hold(*args, hold)[0][index]:
+                    continue
+            return index, target
+        return None
+
+    def _holding(self, k: int, t: float, y: np.ndarray) -> np.ndarray:
+        """Holding torques (one per element; element k's filled): the torque it would pass
+        to b in its hold mode, from the trial configuration with it there."""
+        sys, mod = self.system, self.module
+        saved = self.modes.copy()
+        trial = saved.copy()
+        trial[k] = mod.HOLD_MODE[k]
+        sys.set_modes(trial)
+        try:
+            projected = sys.project(None, np.array([t]), y[None])[0]
+            lam = self._arguments(t, projected)[-1][0]
+        finally:
+            sys.set_modes(saved)
+        hold = np.zeros((1, len(self.names)))
+        hold[0, k] = -lam[mod.HYBRID_ROWS[k]]
+        return hold
 
     def handle(self, t: float, y: np.ndarray) -> np.ndarray:
         """Apply the rules at a located event."""
@@ -134,149 +141,92 @@ class HybridEvents:
 
     def at_stop(self, t: float, y: np.ndarray) -> tuple[np.ndarray, bool]:
         """Scheduled actions due at t, then the rules, then re-projection."""
-        before = self.modes.copy()
         count = len(self.log)
         due = np.abs(self.schedule_times - t) <= TIME_TOLERANCE * max(1.0, abs(t))
-        for k in np.flatnonzero(due):
-            y = self._schedule(int(k), t, y)
-        y = self.settle(t, y, initial_modes=before)
+        for index in np.flatnonzero(due):
+            y = self._schedule(int(index), t, y)
+        y = self.settle(t, y)
         y = self.system.project(None, np.array([t]), y[None])[0]
         return y, len(self.log) > count
 
     def _schedule(self, index: int, t: float, y: np.ndarray) -> np.ndarray:
-        action, target = self.module.SCHEDULE[index]
-        new = self.modes.copy()
-        if action == "state":  # engages the dogs it locks (a synchronising one waits)
-            locked = set(dict(self.module.STATES)[self.module.STATES[target][0]])
-            for k, logic in enumerate(self.logic):
-                if logic == "dog" and self.rows[k] not in locked:
-                    new[k] = DISENGAGED
-                elif logic == "dog" and int(self.modes[k]) == DISENGAGED:
-                    new[k] = ARMED if self.sync[k] else ENGAGED
-        elif action == "engage":
-            new[target] = ARMED if self.sync[target] else ENGAGED
+        """A scheduled action: the command rules of the element it names, or, for a gear
+        state, engage or disengage of every element with commands as the state locks it."""
+        mod = self.module
+        action, target = mod.SCHEDULE[index]
+        if action == "state":
+            locked = set(dict(mod.STATES)[mod.STATES[target][0]])
+            orders = [(k, ENGAGE if mod.HYBRID_ROWS[k] in locked else DISENGAGE)
+                      for k in range(len(self.names)) if self._commanded(k)]
         else:
-            new[target] = DISENGAGED
-        for k in np.flatnonzero(new != self.modes):
-            if self.logic[k] == "dog" and new[k] == ARMED:
-                values, _ = self._quantities(t, y)
-                x = values[k, X]
-                if abs(x) <= self._speed_tolerance(y):
-                    new[k] = ENGAGED  # already synchronous
-                else:
-                    self.arm_sign[k] = 1.0 if x > 0 else -1.0
+            orders = [(target, ENGAGE if action == "engage" else DISENGAGE)]
+        new = self.modes.copy()
+        rules: dict[int, int] = {}
+        for k, command in orders:
+            found = self._next_rule(k, t, y, command)
+            if found is not None:
+                rules[k], new[k] = found
         try:
-            return self._apply(t, y, new)
+            return self._apply(t, y, new, rules)
         except ConstraintError as err:  # a tie-up: located at the schedule line
-            words = self.module.STATES[target][0] if action == "state" else self.names[target]
+            words = mod.STATES[target][0] if action == "state" else self.names[target]
             err.schedule, err.time = index, t
             err.reword(f"at t = {t:.9g} s the scheduled '{action} {words}' makes {err}")
             raise
 
-    def settle(self, t: float, y: np.ndarray, initial_modes: np.ndarray | None = None,
-               log: bool = True) -> np.ndarray:
-        """Apply the rules until no element changes; returns the (projected) state."""
-        slipped: set[int] = set()
-        switched: set[int] = set()
+    def _commanded(self, k: int) -> bool:
+        return any(rule[1] != AUTOMATIC for rule in self.rules[k])
+
+    def settle(self, t: float, y: np.ndarray, log: bool = True) -> np.ndarray:
+        """Apply the automatic rules until no element changes; returns the state."""
+        self.slipped[:] = 0.0
+        self.switched[:] = 0.0
         for _ in range(MAX_ITERATIONS):
             changed = False
             for k in range(len(self.names)):
-                new = self._rule(k, t, y, slipped, switched)
-                if new is not None and new != int(self.modes[k]):
-                    if int(self.modes[k]) == STUCK and new != STUCK:
-                        slipped.add(k)
-                    switched.add(k)
-                    modes = self.modes.copy()
-                    modes[k] = new
-                    try:
-                        y = self._apply(t, y, modes, log=log)
-                    except ConstraintError as err:  # a tie-up: located at the element
-                        err.element, err.time = self.names[k], t
-                        err.reword(f"at t = {t:.9g} s '{self.names[k]}' turning "
-                                   f"{mode_name(self.logic[k], new)} makes {err}")
-                        raise
-                    changed = True
-                    break
+                found = self._next_rule(k, t, y, AUTOMATIC)
+                if found is None or found[1] == int(self.modes[k]):
+                    continue
+                index, target = found
+                if locks(self.module, k, self.modes[k]) and not locks(self.module, k, target):
+                    self.slipped[0, k] = 1.0
+                self.switched[0, k] = 1.0
+                modes = self.modes.copy()
+                modes[k] = target
+                try:
+                    y = self._apply(t, y, modes, {k: index}, log=log)
+                except ConstraintError as err:  # a tie-up: located at the element
+                    err.element, err.time = self.names[k], t
+                    err.reword(f"at t = {t:.9g} s '{self.names[k]}' turning "
+                               f"{mode_name(self.module, k, target)} makes {err}")
+                    raise
+                changed = True
+                break
             if not changed:
                 return y
         k = self._busiest()
         raise ZenoError(f"element '{self.names[k]}' keeps switching modes at t = {t:.9g} s "
-                        f"(more than {MAX_ITERATIONS} changes at one instant)", self.names[k])
+                        f"(more than {MAX_ITERATIONS} changes at one instant)", self.names[k],
+                        time=t)
 
-    def _rule(self, k: int, t: float, y: np.ndarray, slipped: set[int],
-              switched: set[int]) -> int | None:
-        logic, mode = self.logic[k], int(self.modes[k])
-        values, tau = self._quantities(t, y)
-        x, x_rate, cap, peak, half = (values[k, j] for j in (X, X_RATE, CAP, PEAK, HALF))
-        still = self._speed_tolerance(y)
-        if logic == "lash":
-            if abs(x - half) <= LASH_TOLERANCE * max(1.0, abs(half)):
-                return CONTACT_POS if x_rate > 0 else GAP
-            if abs(x + half) <= LASH_TOLERANCE * max(1.0, abs(half)):
-                return CONTACT_NEG if x_rate < 0 else GAP
-            return CONTACT_POS if x > half else (CONTACT_NEG if x < -half else GAP)
-        if logic == "dog":
-            return ENGAGED if mode == ARMED and self.arm_sign[k] * x <= still else None
-        if logic == "one_way":
-            hold = peak * max(cap, 0.0)
-            if mode == FREE and x <= still:
-                return STUCK if self._holding_torque(k, t, y) + hold >= 0 else FREE
-            if mode == STUCK and tau[k] + hold < 0:
-                return FREE
-            return None
-        # friction
-        if cap <= 0:
-            return FREE
-        if mode == STUCK:
-            # exactly the event function's sign: a located crossing always switches
-            if abs(tau[k]) > peak * cap:
-                return BACKWARD if tau[k] > 0 else FORWARD
-            return None
-        if mode == FREE and abs(x) > still:
-            return FORWARD if x > 0 else BACKWARD
-        at_rest = mode == FREE or (mode == FORWARD and x <= still) or (
-            mode == BACKWARD and x >= -still)
-        if at_rest and k not in slipped:  # try to stick; else slide on the other way
-            needed = self._holding_torque(k, t, y)
-            if abs(needed) <= peak * cap:
-                return STUCK
-            if mode == FREE:
-                return BACKWARD if needed > 0 else FORWARD
-            if k not in switched:  # ω_rel reached 0 sliding: on the other way
-                return BACKWARD if mode == FORWARD else FORWARD
-        return None
-
-    def _holding_torque(self, k: int, t: float, y: np.ndarray) -> float:
-        """τ element k would pass to b if it were locked now."""
-        saved = self.modes.copy()
-        trial = saved.copy()
-        trial[k] = STUCK
-        self.system.set_modes(trial)
-        try:
-            projected = self.system.project(None, np.array([t]), y[None])[0]
-            _, tau = self._quantities(t, projected)
-        finally:
-            self.system.set_modes(saved)
-        return float(tau[k])
-
-    def _apply(self, t: float, y: np.ndarray, modes: np.ndarray, log: bool = True) -> np.ndarray:
-        """Switch to ``modes``; locking elements conserve momentum and dissipate the kinetic
-        energy difference, booked to the elements that lock."""
-        sys, n = self.system, self.n
+    def _apply(self, t: float, y: np.ndarray, modes: np.ndarray, rules: dict[int, int],
+               log: bool = True) -> np.ndarray:
+        """Switch to ``modes`` (``rules``: element → the rule that moved it); the state is
+        re-imposed momentum-consistently, and the kinetic energy an impulsive rule loses is
+        booked to its element (the first such one)."""
+        sys, e = self.system, self.system.energy
         old = self.modes.copy()
-        locking = [k for k in np.flatnonzero(modes != old)
-                   if self.logic[k] != "lash" and int(modes[k]) == STUCK]
         kinetic_before = self._kinetic(y)
         sys.set_modes(modes)
         y = sys.project(None, np.array([t]), y[None])[0].copy()
-        if locking:
+        impulsive = [k for k, r in rules.items() if self.impulsive[r] and modes[k] != old[k]]
+        if impulsive:
             loss = max(kinetic_before - self._kinetic(y), 0.0)
-            y[2 * n + 1] += loss
-            y[2 * n + 2 + locking[0]] += loss
+            y[e + 1] += loss
+            y[e + 2 + impulsive[0]] += loss
         if log:
             for k in np.flatnonzero(modes != old):
-                a, b = mode_name(self.logic[k], int(old[k])), mode_name(self.logic[k],
-                                                                         int(modes[k]))
+                a, b = (mode_name(self.module, int(k), m) for m in (old[k], modes[k]))
                 if a != b:
                     self.log.append((t, self.names[k], a, b))
                 self._count(int(k), t)
@@ -287,10 +237,6 @@ class HybridEvents:
         M = self.system.config.M[0]
         return 0.5 * float(w @ M @ w)
 
-    def _speed_tolerance(self, y: np.ndarray) -> float:
-        top = float(np.max(np.abs(y[self.n:2 * self.n]), initial=0.0))
-        return SPEED_TOLERANCE * max(1.0, top)
-
     def _count(self, k: int, t: float) -> None:
         recent = self._recent.setdefault(k, [])
         recent.append(t)
@@ -299,7 +245,7 @@ class HybridEvents:
         if len(recent) > ZENO_EVENTS:
             raise ZenoError(f"element '{self.names[k]}' chatters: {len(recent)} mode changes "
                             f"within {ZENO_WINDOW:g} s up to t = {t:.9g} s (Zeno behaviour)",
-                            self.names[k])
+                            self.names[k], time=t)
 
     def _busiest(self) -> int:
         if not self._recent:

@@ -39,7 +39,7 @@ MAX_OUTPUT_BYTES = 2 * 1024**3
 def is_hybrid(module: ModuleType) -> bool:
     """Whether a run needs events: hybrid elements other than dogs held by the gear state,
     synchronising dogs, or schedules."""
-    return bool(module.SCHEDULE) or any(logic != "dog" for _, logic, _ in module.HYBRIDS)
+    return bool(module.SCHEDULE) or any(module.AUTOMATIC)
 
 
 def simulate(module: ModuleType, params: np.ndarray, t_end: float, *, dt_out: float | None,
@@ -161,12 +161,13 @@ def _merged_rows(system: PythonSystem, grid: np.ndarray, y: np.ndarray, modes: n
 
 def state_labels(module: ModuleType) -> tuple[str, ...]:
     """The names of the integrator's state components in messages: NODE.phi, NODE.w,
-    energy.input, energy.dissipated, energy.dissipated.ELEMENT (as the C runtime's
-    ptmc_component_label)."""
+    ELEMENT.STATE, energy.input, energy.dissipated, energy.dissipated.ELEMENT (as the C
+    runtime's ptmc_component_label)."""
     coords = module.COORDINATES
     return (tuple(f"{c}.phi" for c in coords) + tuple(f"{c}.w" for c in coords)
+            + tuple(column for column, _ in module.ELEMENT_STATES)
             + ("energy.input", "energy.dissipated")
-            + tuple(f"energy.dissipated.{name}" for name, _, _ in module.HYBRIDS))
+            + tuple(f"energy.dissipated.{name}" for name in module.HYBRIDS))
 
 
 def watch(module: ModuleType) -> Watch:
@@ -180,7 +181,7 @@ def watch(module: ModuleType) -> Watch:
 def _member_rows(system: PythonSystem, b: int, times: np.ndarray, y: np.ndarray,
                  modes: np.ndarray | None) -> dict:
     """Outputs and energies of one member's rows, each row in its own modes."""
-    mod, n = system.module, system.n
+    mod = system.module
     R = len(times)
     outputs = np.empty((R, len(mod.OUTPUTS)))
     kinetic = np.empty(R)
@@ -195,29 +196,31 @@ def _member_rows(system: PythonSystem, b: int, times: np.ndarray, y: np.ndarray,
     member = np.array([b])  # broadcasts over the rows
     for group_modes, idx in groups if R else ():
         system.set_modes(group_modes)
-        q, w = y[idx, :n], y[idx, n:2 * n]
+        q, w, z = system.split(y[idx])
         p = np.broadcast_to(system.p[b], (len(idx), system.p.shape[1]))
         mm = np.broadcast_to(system.modes, (len(idx), mod.N_HYBRID))
-        qdd, f, _ = system.accelerations(member, times[idx], q, w, p)
+        qdd, f, _, c = system.accelerations(member, times[idx], q, w, z, p)
         lam = np.zeros((len(idx), mod.N_ROWS))
-        if system.config.active.size:
-            lam[:, system.config.active] = system.constraint_forces(member, q, qdd, f)
-        outputs[idx] = mod.outputs(times[idx], q, w, lam, p, mm)
+        if c.active.size:
+            lam[:, c.active] = system.constraint_forces(member, q, qdd, f, c)
+        outputs[idx] = mod.outputs(times[idx], q, w, z, lam, p, mm)
         M = system.config.M[min(b, system.config.M.shape[0] - 1)]
         kinetic[idx] = 0.5 * np.einsum("ri,ij,rj->r", w, M, w)
-        potential[idx] = mod.potential(q, p, mm)[:, 0]
+        potential[idx] = mod.potential(q, z, p, mm)[:, 0]
     system.set_modes(saved)
-    energies = {"kinetic": kinetic, "potential": potential, "dissipated": y[:, 2 * n + 1],
-                "input": y[:, 2 * n]}
-    for k, (name, _, _) in enumerate(mod.HYBRIDS):
-        energies[f"dissipated.{name}"] = y[:, 2 * n + 2 + k]
+    e = system.energy
+    energies = {"kinetic": kinetic, "potential": potential, "dissipated": y[:, e + 1],
+                "input": y[:, e]}
+    for k, name in enumerate(mod.HYBRIDS):
+        energies[f"dissipated.{name}"] = y[:, e + 2 + k]
     return {"time": np.asarray(times), "y": y, "outputs": outputs, "energies": energies}
 
 
 def output_columns(module: ModuleType) -> int:
-    """Values per result row: time, q and ω of every node, the outputs, the energies
-    (kinetic, potential, dissipated, input and one per hybrid element)."""
-    return 1 + 2 * module.N + len(module.OUTPUTS) + 4 + module.N_HYBRID
+    """Values per result row: time, q and ω of every node, the element states, the outputs,
+    the energies (kinetic, potential, dissipated, input and one per hybrid element)."""
+    return (1 + 2 * module.N + module.N_STATES + len(module.OUTPUTS) + 4
+            + module.N_HYBRID)
 
 
 def check_output(module: ModuleType, t_end: float, dt_out: float | None,
@@ -303,6 +306,8 @@ def _assemble(module: ModuleType, p: np.ndarray, grid: np.ndarray, rows: list[di
         columns[f"{node}.phi"], units[f"{node}.phi"] = stack(lambda r, i=i: r["y"][:, i]), "rad"
         columns[f"{node}.w"], units[f"{node}.w"] = stack(lambda r, i=i: r["y"][:, n + i]), \
             "rad/s"
+    for i, (name, unit) in enumerate(mod.ELEMENT_STATES):
+        columns[name], units[name] = stack(lambda r, i=i: r["y"][:, 2 * n + i]), unit
     for k, name in enumerate(mod.OUTPUTS):
         columns[name] = stack(lambda r, k=k: r["outputs"][:, k])
         units[name] = mod.OUTPUT_UNITS[k]

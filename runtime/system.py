@@ -1,19 +1,21 @@
 """The equations of a generated module, reduced for one configuration, for a batch.
 
-The integrator state of every batch member is y = [q (n), ω (n), W_in, E_diss, E_k…]:
-every node's angle and speed, the work of the sources, the dissipated energy and the
-energy dissipated by each hybrid element. In a configuration with active constraint rows
-G q = r(t),
+The integrator state of every batch member is y = [q (n), ω (n), z (n_z), W_in, E_diss,
+E_k…]: every node's angle and speed, the element states, the work of the sources, the
+dissipated energy and the energy dissipated by each hybrid element. In a configuration with
+active constraint rows G q = r(t),
 
-    q = T q_r + U r,   (Tᵀ M T) q̈_r = Tᵀ (f − M U r̈),   q̈ = T q̈_r + U r̈,
+    q = T q_r + U r,   (Tᵀ M T) q̈_r = Tᵀ (f − M U r̈ₑ),   q̈ = T q̈_r + U r̈ₑ,   r̈ₑ = r̈ − Ġ ω,
 
 so constraints hold exactly along the solution (Runge–Kutta methods preserve linear
 invariants) and are re-imposed, momentum-consistently, at every stop and event. The
 constraint forces λ solve Gᵀ λ = M q̈ − f (least squares); they give the torques of gears,
 couplings, stuck clutches and prescribed motions, and the power of prescribed motions.
 A configuration is the set of active rows: rigid and prescribed rows always, lockable rows
-while their element is stuck or engaged. Mirrors ``runtime/c/ptmc_config.c`` and
-``ptmc_motion.c``.
+while their element is in a mode that locks them (the generated MODE_LOCKS). Rows whose
+coefficients vary in time (a gear ratio n(t)) hold at the velocity level (Ġ ≠ 0): their
+angles are integrated, not constrained, and a configuration with one is reduced again at
+every evaluation. Mirrors the C runtime (``runtime/c/``).
 """
 
 from __future__ import annotations
@@ -27,7 +29,6 @@ from ..core.constants import CONSISTENCY_TOLERANCE
 from ..core.errors import ConstraintError, SimulationError
 from ..core.numerics import mass_pivots
 from .constraints import eliminate, tie_up
-from .modes import ENGAGED, locks_row
 
 
 def shared(a: np.ndarray) -> np.ndarray:
@@ -66,6 +67,7 @@ class Configuration:
     lam: np.ndarray | None     # (·, m, n): pinv(Gᵀ), λ = lam (M q̈ − f)
     prescribed: np.ndarray  # positions (within active) of prescribed rows
     has_angle: np.ndarray   # per active row: r is a known angle
+    varies: bool = False    # some active row's coefficients vary in time: reduce at each t
 
 
 def mass_matrix(module: ModuleType, p: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
@@ -85,34 +87,44 @@ def mass_matrix(module: ModuleType, p: np.ndarray) -> tuple[np.ndarray, np.ndarr
 
 
 def state_modes(module: ModuleType, state: str) -> np.ndarray:
-    """Initial modes from a gear state: dogs and couplings engaged as it locks them; the
-    other hybrid elements start free (their physics settles them at t = 0)."""
+    """Initial modes from a gear state: each hybrid element's mode for a state that locks
+    it (LOCKED: a dog engaged) or does not (UNLOCKED: a clutch free); the rules settle
+    them at t = 0."""
     states = dict(module.STATES)
     if state not in states:
         raise SimulationError(f"no state '{state}' (states: {', '.join(states)})")
     locked = set(states[state])
-    modes = np.zeros(module.N_HYBRID)
-    for k, (_, logic, row) in enumerate(module.HYBRIDS):
-        if logic == "dog" and row in locked:
-            modes[k] = ENGAGED
-    return modes
+    return np.array([module.LOCKED[k] if row >= 0 and row in locked else module.UNLOCKED[k]
+                     for k, row in enumerate(module.HYBRID_ROWS)], dtype=float)
+
+
+def locks(module: ModuleType, k: int, mode: float) -> bool:
+    """Whether hybrid element k's lockable row is active in this mode."""
+    return bool(module.MODE_LOCKS[module.MODE_START[k] + int(mode)])
+
+
+def mode_name(module: ModuleType, k: int, mode: float) -> str:
+    """The name of hybrid element k's mode in event logs."""
+    return module.MODE_NAMES[module.MODE_START[k] + int(mode)]
 
 
 def active_rows(module: ModuleType, modes: np.ndarray) -> tuple[int, ...]:
-    """Rigid and prescribed rows, and the lockable rows of stuck or engaged elements."""
-    locked = {row for (_, logic, row), mode in zip(module.HYBRIDS, modes, strict=True)
-              if locks_row(logic, int(mode))}
+    """Rigid and prescribed rows, and the lockable rows of elements in a locking mode."""
+    locked = {row for k, (row, mode) in enumerate(zip(module.HYBRID_ROWS, modes, strict=True))
+              if row >= 0 and locks(module, k, mode)}
     return tuple(k for k, kind in enumerate(module.ROW_KINDS)
                  if kind != "lockable" or k in locked)
 
 
 def configure(module: ModuleType, p: np.ndarray, rows: tuple[int, ...],
-              state: str = "") -> Configuration:
-    """Reduce the given active rows for every member of ``p``; ``state`` words messages."""
+              state: str = "", t: np.ndarray | float = 0.0) -> Configuration:
+    """Reduce the given active rows for every member of ``p`` at time ``t`` (it matters only
+    when a row's coefficients vary in time); ``state`` words messages."""
     active = np.array(rows, dtype=int)
     kinds = tuple(module.ROW_KINDS[k] for k in active)
     prescribed = np.array([k for k, kind in enumerate(kinds) if kind == "prescribed"], dtype=int)
     has_angle = np.array([module.ROW_HAS_ANGLE[k] for k in active], dtype=bool)
+    varies = any(module.ROW_VARIES[k] for k in active)
     M, diagonal = mass_matrix(module, p)
     n = module.N
     if not active.size:
@@ -121,7 +133,9 @@ def configure(module: ModuleType, p: np.ndarray, rows: tuple[int, ...],
         reduce = np.linalg.inv(M) if diagonal is None else None
         return Configuration(active, np.arange(n), kinds, M, inverse, None, None, None,
                              reduce, None, prescribed, has_angle)
-    G = shared(module.constraint_matrix(p)[:, active, :])
+    times = np.broadcast_to(np.asarray(t, dtype=float), (len(p),))
+    G = module.constraint_matrix(times, p)[:, active, :]
+    G = G if varies else shared(G)
     elim = eliminate(G, module.ELIMINATION_PRIORITY)
     jam = tie_up(G[0], elim.fixing)
     if jam is not None:
@@ -135,7 +149,7 @@ def configure(module: ModuleType, p: np.ndarray, rows: tuple[int, ...],
     reduce = np.linalg.solve(Mr, np.broadcast_to(Tt, (Mr.shape[0], *Tt.shape[1:])))
     lam = np.linalg.pinv(np.swapaxes(G, 1, 2))
     return Configuration(active, elim.survivors, kinds, M, None, T, U, M @ U, reduce, lam,
-                         prescribed, has_angle)
+                         prescribed, has_angle, varies)
 
 
 def tie_up_message(module: ModuleType, rows: list[int], nodes: list[int]) -> str:
@@ -171,14 +185,25 @@ class PythonSystem:
         self.module = module
         self.p = p
         self.n = module.N
+        self.nz = module.N_STATES
         self.state = state
         self._configs: dict[tuple[int, ...], Configuration] = {}
         self.set_modes(state_modes(module, state))
 
     @property
     def size(self) -> int:
-        """Length of y: q, ω, input work, dissipated energy, one energy per hybrid."""
-        return 2 * self.n + 2 + self.module.N_HYBRID
+        """Length of y: q, ω, z, input work, dissipated energy, one energy per hybrid."""
+        return 2 * self.n + self.nz + 2 + self.module.N_HYBRID
+
+    @property
+    def energy(self) -> int:
+        """Index of the first energy state (input work) in y."""
+        return 2 * self.n + self.nz
+
+    def split(self, y: np.ndarray):
+        """(q, ω, z) of rows of y."""
+        n, nz = self.n, self.nz
+        return y[:, :n], y[:, n:2 * n], y[:, 2 * n:2 * n + nz]
 
     def set_modes(self, modes: np.ndarray) -> None:
         """Switch the modes and the configuration they imply (reductions are cached). When
@@ -202,65 +227,85 @@ class PythonSystem:
     def _params(self, members) -> np.ndarray:
         return self.p if members is None else self.p[members]
 
-    def accelerations(self, members, t, q, w, p=None):
-        """(q̈, f, motion of the active rows or None) at (t, q, ω); ``p`` defaults to the
-        members' parameters (one row per row of q)."""
-        c, mod = self.config, self.module
+    def at(self, members, t) -> Configuration:
+        """The configuration at time t: the cached one, or, when a row's coefficients vary
+        in time, its reduction at t for these members."""
+        c = self.config
+        if not c.varies:
+            return c
+        return configure(self.module, self._params(members), tuple(c.active), self.state, t)
+
+    def accelerations(self, members, t, q, w, z, p=None):
+        """(q̈, f, motion of the active rows or None, configuration) at (t, q, ω, z); ``p``
+        defaults to the members' parameters (one row per row of q)."""
+        mod = self.module
+        c = self.at(members, t)
         p = self._params(members) if p is None else p
-        f = mod.forces(t, q, w, p, self.mode_matrix(len(q)))
+        f = mod.forces(t, q, w, z, p, self.mode_matrix(len(q)))
         if c.T is None:
             if c.inverse_mass is not None:
-                return f * take(c.inverse_mass, members), f, None
-            return matvec(take(c.reduce, members), f), f, None
+                return f * take(c.inverse_mass, members), f, None, c
+            return matvec(take(c.reduce, members), f), f, None, c
+        member = None if c.varies else members  # (a fresh reduction holds just these)
         motion = mod.constraint_motion(t, p)[:, :, c.active]
         rdd = motion[:, 2]
-        g = f - matvec(take(c.MU, members), rdd)
-        ar = matvec(take(c.reduce, members), g)
-        qdd = matvec(take(c.T, members), ar) + matvec(take(c.U, members), rdd)
-        return qdd, f, motion
+        if c.varies:  # the velocity-level rows' Ġ ω term
+            rdd = rdd - matvec(mod.constraint_rate(t, p)[:, c.active, :], w)
+        g = f - matvec(take(c.MU, member), rdd)
+        ar = matvec(take(c.reduce, member), g)
+        qdd = matvec(take(c.T, member), ar) + matvec(take(c.U, member), rdd)
+        return qdd, f, motion, c
 
-    def constraint_forces(self, members, q, qdd, f):
-        c = self.config
+    def constraint_forces(self, members, q, qdd, f, c: Configuration | None = None):
+        c = self.config if c is None else c
         if c.lam is None:
             return np.zeros((len(q), 0))
-        return matvec(take(c.lam, members), matvec(take(c.M, members), qdd) - f)
+        member = None if c.varies else members
+        return matvec(take(c.lam, member), matvec(take(c.M, member), qdd) - f)
 
     def rhs(self, members, t, y):
-        n = self.n
+        n, nz, e = self.n, self.nz, self.energy
         if members is not None and len(members) == len(self.p):
             members = None  # everyone, in order: no per-member copies
-        q, w = y[:, :n], y[:, n:2 * n]
-        qdd, f, motion = self.accelerations(members, t, q, w)
+        q, w, z = self.split(y)
+        qdd, f, motion, c = self.accelerations(members, t, q, w, z)
         p, modes = self._params(members), self.mode_matrix(len(y))
         dy = np.empty_like(y)
         dy[:, :n] = w
         dy[:, n:2 * n] = qdd
+        if nz:
+            dy[:, 2 * n:e] = self.module.state_rates(t, q, w, z, p, modes)
         # the energy states' rates: input, dissipated, then per hybrid element
-        dy[:, 2 * n:] = self.module.powers(t, q, w, p, modes)
-        if motion is not None and self.config.prescribed.size:
-            lam = self.constraint_forces(members, q, qdd, f)
-            k = self.config.prescribed
-            dy[:, 2 * n] += np.sum(lam[:, k] * motion[:, 1, k], axis=1)
+        dy[:, e:] = self.module.powers(t, q, w, z, p, modes)
+        if motion is not None and c.prescribed.size:
+            lam = self.constraint_forces(members, q, qdd, f, c)
+            k = c.prescribed
+            dy[:, e] += np.sum(lam[:, k] * motion[:, 1, k], axis=1)
         return dy
 
     def project(self, members, t, y):
         """Re-impose the constraints on positions and speeds, momentum-consistently:
-        q_r = (TᵀMT)⁻¹TᵀM(q − U r), q = T q_r + U r (likewise for ω with ṙ)."""
-        c, n = self.config, self.n
+        q_r = (TᵀMT)⁻¹TᵀM(q − U r), q = T q_r + U r (likewise for ω with ṙ). A row
+        without a known angle keeps its current value G q (so rows that hold only at the
+        velocity level leave the angles as they are)."""
+        n = self.n
+        c = self.at(members, t)
         if c.T is None:
             return y
         p = self._params(members)
-        motion = self.module.constraint_motion(t, p)[:, :, c.active]
-        G = self.module.constraint_matrix(p)[:, c.active, :]
+        times = np.broadcast_to(np.asarray(t, dtype=float), (len(p),))
+        motion = self.module.constraint_motion(times, p)[:, :, c.active]
+        G = self.module.constraint_matrix(times, p)[:, c.active, :]
         q, w = y[:, :n], y[:, n:2 * n]
         r = np.where(c.has_angle[None, :], motion[:, 0], matvec(G, q))
+        member = None if c.varies else members
         out = y.copy()
-        out[:, :n] = self._project(members, q, r)
-        out[:, n:2 * n] = self._project(members, w, motion[:, 1])
+        out[:, :n] = self._project(c, member, q, r)
+        out[:, n:2 * n] = self._project(c, member, w, motion[:, 1])
         return out
 
-    def _project(self, members, values, target):
-        c = self.config
+    @staticmethod
+    def _project(c: Configuration, members, values, target):
         U = take(c.U, members)
         base = values - matvec(U, target)
         reduced = matvec(take(c.reduce, members), matvec(take(c.M, members), base))
@@ -270,21 +315,26 @@ class PythonSystem:
 def initial_state(system: PythonSystem) -> np.ndarray:
     """y at t = 0: the reduced coordinates take their initial conditions (0 where none is
     given); eliminated ones follow from the constraints. A given value that contradicts
-    them is an error naming the node."""
-    mod, c, n = system.module, system.config, system.n
+    them is an error naming the node. Element states start at their initial values."""
+    mod, n = system.module, system.n
     batch = len(system.p)
+    c = system.at(None, np.zeros(batch))
     given = mod.initial(system.p)
     phi0, w0 = given[:, 0], given[:, 1]
     y = np.zeros((batch, system.size))
+    if system.nz:
+        y[:, 2 * n:system.energy] = mod.initial_states(system.p)
     if c.T is None:
         y[:, :n], y[:, n:2 * n] = phi0, w0
         return y
     motion = mod.constraint_motion(np.zeros(batch), system.p)[:, :, c.active]
-    G = mod.constraint_matrix(system.p)[:, c.active, :]
+    G = mod.constraint_matrix(np.zeros(batch), system.p)[:, c.active, :]
     prescribed = np.array([kind == "prescribed" for kind in c.kinds], dtype=bool)
-    # the angle of a prescribed speed starts at the node's own initial angle
+    # the angle of a prescribed speed starts at the node's own initial angle; a row that
+    # holds only at the velocity level leaves the angles as given
+    keep = prescribed | np.array([mod.ROW_VARIES[k] for k in c.active], dtype=bool)
     r = np.where(c.has_angle[None, :], motion[:, 0],
-                 np.where(prescribed[None, :], matvec(G, phi0), 0.0))
+                 np.where(keep[None, :], matvec(G, phi0), 0.0))
     for k, (values, mask, target, what) in enumerate((
             (phi0, mod.GIVEN_PHI, r, "angle"), (w0, mod.GIVEN_W, motion[:, 1], "speed"))):
         full = matvec(c.T, values[:, c.survivors]) + matvec(c.U, target)

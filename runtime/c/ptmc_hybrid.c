@@ -1,143 +1,121 @@
-/* ==== ptmc runtime, part 4 (runtime/c/ptmc_hybrid.c): modes, events, transitions ====
+/* ==== ptmc engine, part 4 (runtime/c/ptmc_hybrid.c): one loop over modes and rules ====
  *
- * runtime/hybrid.py for one parameter set, rule for rule (the rules are documented
- * there). Two event functions per hybrid element are positive while its
- * mode is valid. At a located event, a stop or a schedule time the rules are applied one
- * element at a time until nothing changes; a switch that locks an element projects the
- * state momentum-consistently and books the kinetic energy lost to that element. More
- * than PTMC_MAX_ITERATIONS changes at one instant, or more than PTMC_ZENO_EVENTS changes
- * of one element within PTMC_ZENO_WINDOW, is a chattering (Zeno) error naming it.
+ * runtime/hybrid.py for one parameter set, step for step. Every hybrid element's modes,
+ * event functions and ordered rules come from the model (its tables and its event_values,
+ * rule_when and rule_hold functions); nothing here knows an element kind. At a located
+ * event, a stop or a schedule time the rules are applied element by element until nothing
+ * changes; a change into a locking mode projects the state momentum-consistently and books
+ * the kinetic energy an impulsive rule loses to its element. More than
+ * PTMC_MAX_ITERATIONS rounds at one instant, or more than PTMC_ZENO_EVENTS changes of one
+ * element within PTMC_ZENO_WINDOW, is a chattering (Zeno) error naming it.
  */
-
-#define PTMC_MAX_ITERATIONS 50
-#define PTMC_ZENO_EVENTS 100
-#define PTMC_ZENO_WINDOW 1e-6      /* [s] */
-#define PTMC_X 0                   /* columns of model_hybrid_values() */
-#define PTMC_X_RATE 1
-#define PTMC_CAP 2
-#define PTMC_PEAK 3
-#define PTMC_HALF 4
-#define PTMC_NG (2 * PTMC_DIM(PTMC_NH))   /* event functions: two per element */
-#define PTMC_SCHEDULE_STATE 0
-#define PTMC_SCHEDULE_ENGAGE 1
-#define PTMC_SCHEDULE_DISENGAGE 2
 
 /* The discrete state of one run besides the modes (which the system holds). */
 typedef struct {
-    double schedule[PTMC_DIM(PTMC_NSCH)];    /* times of the scheduled actions [s] */
-    double arm_sign[PTMC_DIM(PTMC_NH)];      /* sign of w_rel when a dog was armed */
+    double *schedule;                  /* times of the scheduled actions [s] */
     /* the recent mode changes of each element, a ring buffer of times (Zeno guard) */
-    double recent[PTMC_DIM(PTMC_NH)][PTMC_ZENO_EVENTS + 1];
-    int recent_first[PTMC_DIM(PTMC_NH)], recent_count[PTMC_DIM(PTMC_NH)];
-    long seen[PTMC_DIM(PTMC_NH)];            /* order of each element's first change */
+    double *recent;                    /* nh x (PTMC_ZENO_EVENTS + 1) */
+    int *recent_first, *recent_count;
+    long *seen;                        /* order of each element's first change */
     long n_seen;
-    ptmc_model_event *log;                   /* the event log */
+    ptmc_event *log;                   /* the event log */
     long n_log, log_capacity;
+    double *slipped, *switched;        /* per element: at this instant */
     /* scratch */
-    double values[6 * PTMC_DIM(PTMC_NH)], tau[PTMC_DIM(PTMC_NH)];
-    double trial_values[6 * PTMC_DIM(PTMC_NH)], trial_tau[PTMC_DIM(PTMC_NH)];
-    double modes[PTMC_DIM(PTMC_NH)], saved[PTMC_DIM(PTMC_NH)], old[PTMC_DIM(PTMC_NH)];
-    double y[PTMC_NY];
+    double *when, *holding, *modes, *saved, *old, *y, *g;
+    int *rule;                         /* per element: the rule that moved it (-1: none) */
 } ptmc_hybrid;
 
-static void ptmc_hybrid_init(ptmc_hybrid *h, const double *p)
+static void ptmc_hybrid_free(ptmc_hybrid *h)
 {
+    if (h == NULL)
+        return;
+    free(h->schedule);
+    free(h->recent);
+    free(h->recent_first);
+    free(h->recent_count);
+    free(h->seen);
+    free(h->log);
+    free(h->slipped);
+    free(h->switched);
+    free(h->when);
+    free(h->holding);
+    free(h->modes);
+    free(h->saved);
+    free(h->old);
+    free(h->y);
+    free(h->g);
+    free(h->rule);
+    free(h);
+}
+
+static ptmc_hybrid *ptmc_hybrid_new(const ptmc_system *s)
+{
+    const ptmc_model *d = s->d;
+    size_t nh = (size_t)d->nh;
     int k;
-    model_schedule_times(p, h->schedule);
-    for (k = 0; k < PTMC_NH; ++k) {
-        h->arm_sign[k] = 1.0;
-        h->seen[k] = -1;
+    ptmc_hybrid *h = calloc(1, sizeof *h);
+    if (h == NULL)
+        return NULL;
+    h->schedule = ptmc_doubles((size_t)d->nsch);
+    h->recent = ptmc_doubles(nh * (PTMC_ZENO_EVENTS + 1));
+    h->recent_first = ptmc_ints(nh);
+    h->recent_count = ptmc_ints(nh);
+    h->seen = calloc(nh > 0 ? nh : 1, sizeof(long));
+    h->slipped = ptmc_doubles(nh);
+    h->switched = ptmc_doubles(nh);
+    h->when = ptmc_doubles((size_t)d->n_rules);
+    h->holding = ptmc_doubles(nh);
+    h->modes = ptmc_doubles(nh);
+    h->saved = ptmc_doubles(nh);
+    h->old = ptmc_doubles(nh);
+    h->y = ptmc_doubles((size_t)s->ny);
+    h->g = ptmc_doubles((size_t)d->n_rules);
+    h->rule = ptmc_ints(nh);
+    if (h->schedule == NULL || h->recent == NULL || h->recent_first == NULL
+        || h->recent_count == NULL || h->seen == NULL || h->slipped == NULL
+        || h->switched == NULL || h->when == NULL || h->holding == NULL || h->modes == NULL
+        || h->saved == NULL || h->old == NULL || h->y == NULL || h->g == NULL
+        || h->rule == NULL) {
+        ptmc_hybrid_free(h);
+        return NULL;
     }
+    d->schedule_times(s->p, h->schedule);
+    for (k = 0; k < d->nh; ++k)
+        h->seen[k] = -1;
+    return h;
 }
 
-/* The name of a mode in event logs (runtime/modes.py, mode_name). */
-static const char *ptmc_mode_name(int logic, int mode)
+const char *ptmc_mode_name(const ptmc_model *d, int element, int mode)
 {
-    static const char *const friction[5] = {"free", "forward", "backward", "stuck", "armed"};
-    if (logic == PTMC_LOGIC_LASH)
-        return mode == PTMC_FREE ? "gap" : "contact";
-    if (logic == PTMC_LOGIC_DOG)
-        return mode == PTMC_STUCK ? "engaged" : (mode == PTMC_ARMED ? "armed" : "disengaged");
-    if (logic == PTMC_LOGIC_ONE_WAY)
-        return mode == PTMC_STUCK ? "stuck" : "free";
-    return mode >= 0 && mode < 5 ? friction[mode] : "unknown";
+    if (element < 0 || element >= d->nh || mode < 0
+        || mode >= d->mode_start[element + 1] - d->mode_start[element])
+        return "unknown";
+    return d->mode_names[d->mode_start[element] + mode];
 }
 
-/* max(x, 0.0) as Python's max: x unless 0 is larger (NaN stays NaN). */
-static double ptmc_positive_part(double x)
-{
-    return 0.0 > x ? 0.0 : x;
-}
-
-/* Speeds within this of 0 count as 0: 1e-10 of the largest speed (at least 1 rad/s). */
-static double ptmc_speed_tolerance(const double *y)
+/* Speeds within this of 0 count as 0: PTMC_SPEED_TOLERANCE of the largest speed (at least
+ * 1 rad/s). */
+static double ptmc_still(const ptmc_system *s, const double *y)
 {
     double top = 0.0;
-    int i, nan = 0;
-    for (i = 0; i < PTMC_N; ++i) {
-        double a = fabs(y[PTMC_N + i]);
-        if (a != a)
-            nan = 1;
-        else if (a > top)
+    int i;
+    for (i = 0; i < s->n; ++i) {
+        double a = fabs(y[s->n + i]);
+        if (a > top)
             top = a;
     }
-    return 1e-10 * (nan || !(top > 1.0) ? 1.0 : top);
+    return PTMC_SPEED_TOLERANCE * (top > 1.0 ? top : 1.0);
 }
 
-/* (hybrid values (NH x 6), torque tau on b of every locked element) at (t, y). */
-static void ptmc_quantities(ptmc_model_system *s, double t, const double *y, double *values,
-                            double *tau)
-{
-    int k;
-    model_hybrid_values(t, y, y + PTMC_N, s->p, s->mode, values);
-    for (k = 0; k < PTMC_NH; ++k)
-        tau[k] = 0.0;
-    if (s->c->m == 0)
-        return;
-    ptmc_constraint_forces(s, t, y, y + PTMC_N);
-    for (k = 0; k < PTMC_NH; ++k)
-        if (model_hybrid_rows[k] >= 0)
-            tau[k] = -s->lam_all[model_hybrid_rows[k]];
-}
-
-/* The two event functions of every element at (t, y), positive while its mode is valid. */
-static void ptmc_event_values(ptmc_model_system *s, ptmc_hybrid *h, double t, const double *y,
+/* The event functions of every element in its current mode at (t, y). */
+static void ptmc_event_values(ptmc_system *s, ptmc_hybrid *h, double t, const double *y,
                               double *g)
 {
-    int k;
-    ptmc_quantities(s, t, y, h->values, h->tau);
-    for (k = 0; k < PTMC_NH; ++k) {
-        const double *v = h->values + 6 * k;
-        double x = v[PTMC_X], cap = v[PTMC_CAP], peak = v[PTMC_PEAK], half = v[PTMC_HALF];
-        double g0 = 1.0, g1 = 1.0;
-        int mode = (int)s->mode[k];
-        switch (model_hybrid_logic[k]) {
-        case PTMC_LOGIC_FRICTION:
-            if (mode == PTMC_FREE) {
-                g0 = -cap;
-            } else {
-                g0 = mode == PTMC_FORWARD ? x : (mode == PTMC_BACKWARD ? -x
-                                                 : peak * cap - fabs(h->tau[k]));
-                g1 = cap;
-            }
-            break;
-        case PTMC_LOGIC_ONE_WAY:
-            g0 = mode == PTMC_FREE ? x : h->tau[k] + peak * ptmc_positive_part(cap);
-            break;
-        case PTMC_LOGIC_DOG:
-            g0 = mode == PTMC_ARMED ? h->arm_sign[k] * x : 1.0;
-            break;
-        default:   /* lash */
-            if (mode == PTMC_FREE) {
-                g0 = half - x;
-                g1 = x + half;
-            } else {
-                g0 = mode == PTMC_FORWARD ? x - half : -half - x;
-            }
-        }
-        g[2 * k] = g0;
-        g[2 * k + 1] = g1;
-    }
+    const double *q = y, *w = y + s->n, *z = y + 2 * s->n;
+    (void)h;
+    ptmc_constraint_forces(s, t, q, w, z);
+    s->d->event_values(t, q, w, z, s->p, s->mode, s->lam_all, g);
 }
 
 /* ---- the event log and the Zeno guard -------------------------------------------------- */
@@ -147,7 +125,7 @@ static int ptmc_log_event(ptmc_hybrid *h, double t, int k, int from, int to, cha
 {
     if (h->n_log == h->log_capacity) {
         long capacity = h->log_capacity > 0 ? 2 * h->log_capacity : 16;
-        ptmc_model_event *grown = realloc(h->log, sizeof *grown * (size_t)capacity);
+        ptmc_event *grown = realloc(h->log, sizeof *grown * (size_t)capacity);
         if (grown == NULL)
             return ptmc_fail(message, size, PTMC_ERROR_MEMORY, "out of memory");
         h->log = grown;
@@ -162,11 +140,11 @@ static int ptmc_log_event(ptmc_hybrid *h, double t, int k, int from, int to, cha
 }
 
 /* Record a mode change of element k at t; too many within the window is a Zeno error. */
-static int ptmc_count(ptmc_model_system *s, ptmc_hybrid *h, int k, double t, char *message,
+static int ptmc_count(ptmc_system *s, ptmc_hybrid *h, int k, double t, char *message,
                       size_t size)
 {
     const int capacity = PTMC_ZENO_EVENTS + 1;
-    double *recent = h->recent[k];
+    double *recent = h->recent + (size_t)k * capacity;
     if (h->seen[k] < 0)
         h->seen[k] = h->n_seen++;
     recent[(h->recent_first[k] + h->recent_count[k]) % capacity] = t;
@@ -180,16 +158,16 @@ static int ptmc_count(ptmc_model_system *s, ptmc_hybrid *h, int k, double t, cha
         s->failure.element = k;
         return ptmc_fail(message, size, PTMC_ERROR_ZENO, "element '%s' chatters: %d mode "
                          "changes within %g s up to t = %.9g s (Zeno behaviour)",
-                         model_hybrid_names[k], h->recent_count[k], PTMC_ZENO_WINDOW, t);
+                         s->d->info->hybrids[k], h->recent_count[k], PTMC_ZENO_WINDOW, t);
     }
     return PTMC_OK;
 }
 
 /* The element with the most recent changes (the first counted among equals; 0 if none). */
-static int ptmc_busiest(const ptmc_hybrid *h)
+static int ptmc_busiest(const ptmc_system *s, const ptmc_hybrid *h)
 {
     int k, best = -1;
-    for (k = 0; k < PTMC_NH; ++k)
+    for (k = 0; k < s->d->nh; ++k)
         if (h->seen[k] >= 0 && (best < 0 || h->recent_count[k] > h->recent_count[best]
                                 || (h->recent_count[k] == h->recent_count[best]
                                     && h->seen[k] < h->seen[best])))
@@ -199,33 +177,37 @@ static int ptmc_busiest(const ptmc_hybrid *h)
 
 /* ---- transitions ----------------------------------------------------------------------- */
 
-/* Switch to modes; locking elements conserve momentum (the projection) and the kinetic
- * energy lost is booked to the first of them. Logs and counts the changes when log. */
-static int ptmc_apply(ptmc_model_system *s, ptmc_hybrid *h, double t, double *y,
-                      const double *modes, int log, char *message, size_t size)
+/* Switch to modes (rule[k]: the rule that moved element k, -1 for none); the state is
+ * re-imposed momentum-consistently, and the kinetic energy an impulsive rule loses is
+ * booked to its element (the first such one). Logs and counts the changes when log. */
+static int ptmc_apply(ptmc_system *s, ptmc_hybrid *h, double t, double *y,
+                      const double *modes, const int *rule, int log, char *message,
+                      size_t size)
 {
+    const ptmc_model *d = s->d;
     double before, loss;
-    int k, locking = -1, status;
-    for (k = 0; k < PTMC_NH; ++k) {
+    int k, impulsive = -1, status, e = 2 * s->n + d->nz;
+    for (k = 0; k < d->nh; ++k) {
         h->old[k] = s->mode[k];
-        if (locking < 0 && modes[k] != s->mode[k] && model_hybrid_logic[k] != PTMC_LOGIC_LASH
-            && (int)modes[k] == PTMC_STUCK)
-            locking = k;
+        if (impulsive < 0 && rule[k] >= 0 && d->rule_impulsive[rule[k]]
+            && modes[k] != s->mode[k])
+            impulsive = k;
     }
-    before = ptmc_kinetic(s, y + PTMC_N);
-    if ((status = ptmc_set_modes(s, modes, message, size)) != PTMC_OK)
+    before = ptmc_kinetic(s, y + s->n);
+    if ((status = ptmc_switch(s, modes, t, message, size)) != PTMC_OK)
         return status;
-    ptmc_model_project(s, t, y);
-    if (locking >= 0) {
-        loss = ptmc_positive_part(before - ptmc_kinetic(s, y + PTMC_N));
-        y[2 * PTMC_N + 1] += loss;
-        y[2 * PTMC_N + 2 + locking] += loss;
+    ptmc_project(s, t, y);
+    if (impulsive >= 0) {
+        loss = before - ptmc_kinetic(s, y + s->n);
+        loss = 0.0 > loss ? 0.0 : loss;
+        y[e + 1] += loss;
+        y[e + 2 + impulsive] += loss;
     }
-    for (k = 0; log && k < PTMC_NH; ++k) {
-        int from = (int)h->old[k], to = (int)s->mode[k], logic = model_hybrid_logic[k];
+    for (k = 0; log && k < d->nh; ++k) {
+        int from = (int)h->old[k], to = (int)s->mode[k];
         if (h->old[k] == s->mode[k])
             continue;
-        if (strcmp(ptmc_mode_name(logic, from), ptmc_mode_name(logic, to)) != 0
+        if (strcmp(ptmc_mode_name(d, k, from), ptmc_mode_name(d, k, to)) != 0
             && (status = ptmc_log_event(h, t, k, from, to, message, size)) != PTMC_OK)
             return status;
         if ((status = ptmc_count(s, h, k, t, message, size)) != PTMC_OK)
@@ -234,218 +216,179 @@ static int ptmc_apply(ptmc_model_system *s, ptmc_hybrid *h, double t, double *y,
     return PTMC_OK;
 }
 
-/* The torque tau element k would pass to b if it were locked now. */
-static int ptmc_holding_torque(ptmc_model_system *s, ptmc_hybrid *h, int k, double t,
-                               const double *y, double *tau, char *message, size_t size)
+/* h->holding[k]: the torque element k would pass to b in its hold mode, from the trial
+ * configuration with it there. */
+static int ptmc_holding(ptmc_system *s, ptmc_hybrid *h, int k, double t, const double *y,
+                        char *message, size_t size)
 {
+    const ptmc_model *d = s->d;
     int status, restored;
-    memcpy(h->saved, s->mode, sizeof h->saved);
-    memcpy(h->modes, s->mode, sizeof h->modes);
-    h->modes[k] = PTMC_STUCK;
-    status = ptmc_set_modes(s, h->modes, message, size);
+    memcpy(h->saved, s->mode, sizeof(double) * (size_t)d->nh);
+    memcpy(h->modes, s->mode, sizeof(double) * (size_t)d->nh);
+    h->modes[k] = d->hold_mode[k];
+    status = ptmc_switch(s, h->modes, t, message, size);
     if (status == PTMC_OK) {
-        memcpy(h->y, y, sizeof h->y);
-        ptmc_model_project(s, t, h->y);
-        ptmc_quantities(s, t, h->y, h->trial_values, h->trial_tau);
-        *tau = h->trial_tau[k];
+        memcpy(h->y, y, sizeof(double) * (size_t)s->ny);
+        ptmc_project(s, t, h->y);
+        ptmc_constraint_forces(s, t, h->y, h->y + s->n, h->y + 2 * s->n);
+        h->holding[k] = -s->lam_all[d->hybrid_rows[k]];
     }
-    restored = ptmc_set_modes(s, h->saved, status == PTMC_OK ? message : NULL, size);
+    restored = ptmc_switch(s, h->saved, t, status == PTMC_OK ? message : NULL, size);
     return status != PTMC_OK ? status : restored;
 }
 
-/* The mode a lash takes: contact beyond +-b/2, gap between; on a boundary the sign of
- * the deflection rate decides. */
-static int ptmc_lash_rule(double x, double x_rate, double half)
+/* *index and *target of element k's first rule for `command` that applies now, or -1. */
+static int ptmc_next_rule(ptmc_system *s, ptmc_hybrid *h, int k, double t, const double *y,
+                          int command, int *index, int *target, char *message, size_t size)
 {
-    double tol = 1e-12 * (fabs(half) > 1.0 ? fabs(half) : 1.0);
-    if (fabs(x - half) <= tol)
-        return x_rate > 0 ? PTMC_FORWARD : PTMC_FREE;
-    if (fabs(x + half) <= tol)
-        return x_rate < 0 ? PTMC_BACKWARD : PTMC_FREE;
-    return x > half ? PTMC_FORWARD : (x < -half ? PTMC_BACKWARD : PTMC_FREE);
-}
-
-/* The rule of a one-way clutch: locks at w_rel = 0 unless the holding torque is negative
- * beyond the parallel friction; locked, releases when it is. */
-static int ptmc_one_way_rule(ptmc_model_system *s, ptmc_hybrid *h, int k, double t,
-                             const double *y, int *result, char *message, size_t size)
-{
-    const double *v = h->values + 6 * k;
-    double hold = v[PTMC_PEAK] * ptmc_positive_part(v[PTMC_CAP]), needed = 0.0;
-    int mode = (int)s->mode[k], status;
-    if (mode == PTMC_FREE && v[PTMC_X] <= ptmc_speed_tolerance(y)) {
-        if ((status = ptmc_holding_torque(s, h, k, t, y, &needed, message, size)) != PTMC_OK)
-            return status;
-        *result = needed + hold >= 0 ? PTMC_STUCK : PTMC_FREE;
-    } else if (mode == PTMC_STUCK && h->tau[k] + hold < 0) {
-        *result = PTMC_FREE;
+    const ptmc_model *d = s->d;
+    const double *q = y, *w = y + s->n, *z = y + 2 * s->n;
+    int r, mode = (int)s->mode[k], evaluated = 0, held = 0, status;
+    *index = *target = -1;
+    for (r = 0; r < d->n_rules; ++r) {
+        if (d->rule_element[r] != k || d->rule_command[r] != command
+            || !(d->rule_source[r] >> mode & 1))
+            continue;
+        if (!evaluated) {
+            ptmc_constraint_forces(s, t, q, w, z);
+            d->rule_when(t, q, w, z, s->p, s->mode, s->lam_all, ptmc_still(s, y), h->slipped,
+                         h->switched, h->when);
+            evaluated = 1;
+        }
+        if (!h->when[r])
+            continue;
+        if (d->rule_needs_hold[r]) {
+            if (!held) {
+                memset(h->holding, 0, sizeof(double) * (size_t)d->nh);
+                if ((status = ptmc_holding(s, h, k, t, y, message, size)) != PTMC_OK)
+                    return status;
+                ptmc_constraint_forces(s, t, q, w, z);
+                d->rule_hold(t, q, w, z, s->p, s->mode, s->lam_all, h->holding, h->g);
+                held = 1;
+            }
+            if (!h->g[r])
+                continue;
+        }
+        *index = r;
+        *target = d->rule_target[r];
+        return PTMC_OK;
     }
     return PTMC_OK;
 }
 
-/* The stick-slip rule of a clutch or brake. */
-static int ptmc_friction_rule(ptmc_model_system *s, ptmc_hybrid *h, int k, double t,
-                              const double *y, const int *slipped, const int *switched,
-                              int *result, char *message, size_t size)
-{
-    const double *v = h->values + 6 * k;
-    double x = v[PTMC_X], cap = v[PTMC_CAP], peak = v[PTMC_PEAK], tau = h->tau[k];
-    double still = ptmc_speed_tolerance(y), needed = 0.0;
-    int mode = (int)s->mode[k], at_rest, status;
-    if (cap <= 0) {
-        *result = PTMC_FREE;
-        return PTMC_OK;
-    }
-    if (mode == PTMC_STUCK) {
-        if (fabs(tau) > peak * cap)   /* it slips the way tau cannot hold */
-            *result = tau > 0 ? PTMC_BACKWARD : PTMC_FORWARD;
-        return PTMC_OK;
-    }
-    if (mode == PTMC_FREE && fabs(x) > still) {
-        *result = x > 0 ? PTMC_FORWARD : PTMC_BACKWARD;
-        return PTMC_OK;
-    }
-    at_rest = mode == PTMC_FREE || (mode == PTMC_FORWARD && x <= still)
-              || (mode == PTMC_BACKWARD && x >= -still);
-    if (at_rest && !slipped[k]) {   /* try to stick; else slide on the other way */
-        if ((status = ptmc_holding_torque(s, h, k, t, y, &needed, message, size)) != PTMC_OK)
-            return status;
-        if (fabs(needed) <= peak * cap)
-            *result = PTMC_STUCK;
-        else if (mode == PTMC_FREE)
-            *result = needed > 0 ? PTMC_BACKWARD : PTMC_FORWARD;
-        else if (!switched[k])   /* w_rel reached 0 sliding: on the other way */
-            *result = mode == PTMC_FORWARD ? PTMC_BACKWARD : PTMC_FORWARD;
-    }
-    return PTMC_OK;
-}
-
-/* The mode element k should take now (-1: no opinion), from h->values and h->tau;
- * slipped[k]: it slipped at this instant, switched[k]: it changed at this instant. */
-static int ptmc_rule(ptmc_model_system *s, ptmc_hybrid *h, int k, double t, const double *y,
-                     const int *slipped, const int *switched, int *result, char *message,
-                     size_t size)
-{
-    const double *v = h->values + 6 * k;
-    *result = -1;
-    switch (model_hybrid_logic[k]) {
-    case PTMC_LOGIC_LASH:
-        *result = ptmc_lash_rule(v[PTMC_X], v[PTMC_X_RATE], v[PTMC_HALF]);
-        return PTMC_OK;
-    case PTMC_LOGIC_DOG:
-        if ((int)s->mode[k] == PTMC_ARMED
-            && h->arm_sign[k] * v[PTMC_X] <= ptmc_speed_tolerance(y))
-            *result = PTMC_STUCK;
-        return PTMC_OK;
-    case PTMC_LOGIC_ONE_WAY:
-        return ptmc_one_way_rule(s, h, k, t, y, result, message, size);
-    default:
-        return ptmc_friction_rule(s, h, k, t, y, slipped, switched, result, message, size);
-    }
-}
-
-/* Apply the rules one element at a time until none changes (y is updated in place). */
-static int ptmc_settle(ptmc_model_system *s, ptmc_hybrid *h, double t, double *y, int log,
+/* Apply the automatic rules until no element changes (y is updated in place). */
+static int ptmc_settle(ptmc_system *s, ptmc_hybrid *h, double t, double *y, int log,
                        char *message, size_t size)
 {
-    int slipped[PTMC_DIM(PTMC_NH)], switched[PTMC_DIM(PTMC_NH)], round, k, status;
-    for (k = 0; k < PTMC_NH; ++k)
-        slipped[k] = switched[k] = 0;
+    const ptmc_model *d = s->d;
+    int round, k, j, status;
+    for (k = 0; k < d->nh; ++k)
+        h->slipped[k] = h->switched[k] = 0.0;
     for (round = 0; round < PTMC_MAX_ITERATIONS; ++round) {
         int changed = 0;
-        ptmc_quantities(s, t, y, h->values, h->tau);
-        for (k = 0; k < PTMC_NH && !changed; ++k) {
-            int result;
-            if ((status = ptmc_rule(s, h, k, t, y, slipped, switched, &result, message,
-                                    size)))
+        for (k = 0; k < d->nh && !changed; ++k) {
+            int index, target;
+            if ((status = ptmc_next_rule(s, h, k, t, y, PTMC_RULE_AUTOMATIC, &index, &target,
+                                         message, size)) != PTMC_OK)
                 return status;
-            if (result < 0 || result == (int)s->mode[k])
+            if (index < 0 || target == (int)s->mode[k])
                 continue;
-            if ((int)s->mode[k] == PTMC_STUCK && result != PTMC_STUCK)
-                slipped[k] = 1;
-            switched[k] = 1;
-            memcpy(h->modes, s->mode, sizeof h->modes);
-            h->modes[k] = result;
-            if ((status = ptmc_apply(s, h, t, y, h->modes, log, message, size)) != PTMC_OK) {
-                if (status == PTMC_ERROR_TIE_UP) {   /* located at the element */
-                    char prefix[PTMC_MESSAGE_SIZE];
-                    snprintf(prefix, sizeof prefix, "at t = %.9g s '%s' turning %s makes ", t,
-                             model_hybrid_names[k],
-                             ptmc_mode_name(model_hybrid_logic[k], result));
-                    ptmc_prepend(message, size, prefix);
-                    s->failure.time = t;
-                    s->failure.element = k;
-                }
-                return status;
+            if (ptmc_locks(d, k, s->mode[k]) && !ptmc_locks(d, k, target))
+                h->slipped[k] = 1.0;
+            h->switched[k] = 1.0;
+            memcpy(h->modes, s->mode, sizeof(double) * (size_t)d->nh);
+            h->modes[k] = target;
+            for (j = 0; j < d->nh; ++j)
+                h->rule[j] = j == k ? index : -1;
+            status = ptmc_apply(s, h, t, y, h->modes, h->rule, log, message, size);
+            if (status == PTMC_ERROR_TIE_UP) {   /* located at the element */
+                char prefix[PTMC_MESSAGE_SIZE];
+                snprintf(prefix, sizeof prefix, "at t = %.9g s '%s' turning %s makes ", t,
+                         d->info->hybrids[k], ptmc_mode_name(d, k, target));
+                ptmc_prepend(message, size, prefix);
+                s->failure.time = t;
+                s->failure.element = k;
             }
+            if (status != PTMC_OK)
+                return status;
             changed = 1;
         }
         if (!changed)
             return PTMC_OK;
     }
     s->failure.time = t;
-    s->failure.element = ptmc_busiest(h);
+    s->failure.element = ptmc_busiest(s, h);
     return ptmc_fail(message, size, PTMC_ERROR_ZENO, "element '%s' keeps switching modes at "
                      "t = %.9g s (more than %d changes at one instant)",
-                     model_hybrid_names[ptmc_busiest(h)], t, PTMC_MAX_ITERATIONS);
+                     d->info->hybrids[ptmc_busiest(s, h)], t, PTMC_MAX_ITERATIONS);
 }
 
 /* Whether gear state `state` locks constraint row `row`. */
-static int ptmc_state_locks(int state, int row)
+static int ptmc_state_locks(const ptmc_model *d, int state, int row)
 {
     int j;
-    for (j = model_state_start[state]; j < model_state_start[state + 1]; ++j)
-        if (model_state_locks[j] == row)
+    for (j = d->state_start[state]; j < d->state_start[state + 1]; ++j)
+        if (d->state_locks[j] == row)
             return 1;
     return 0;
 }
 
-/* The scheduled action `index` at t: a gear state engages and disengages the dogs; an
- * engage of a synchronising dog arms it (or locks it at once when already synchronous). */
-static int ptmc_schedule(ptmc_model_system *s, ptmc_hybrid *h, int index, double t, double *y,
+/* Whether element k answers commands (engage, disengage). */
+static int ptmc_commanded(const ptmc_model *d, int k)
+{
+    int r;
+    for (r = 0; r < d->n_rules; ++r)
+        if (d->rule_element[r] == k && d->rule_command[r] != PTMC_RULE_AUTOMATIC)
+            return 1;
+    return 0;
+}
+
+/* The scheduled action `index` at t: the command rules of the element it names, or, for a
+ * gear state, engage or disengage of every element with commands as the state locks it. */
+static int ptmc_schedule(ptmc_system *s, ptmc_hybrid *h, int index, double t, double *y,
                          char *message, size_t size)
 {
-    int action = model_schedule_actions[index], target = model_schedule_targets[index], k;
-    int evaluated = 0, status;
-    double *modes = h->modes;
-    memcpy(modes, s->mode, sizeof h->modes);
-    if (action == PTMC_SCHEDULE_STATE) {   /* engages the dogs it locks (a synchronising
-                                             * one waits) */
-        for (k = 0; k < PTMC_NH; ++k) {
-            if (model_hybrid_logic[k] != PTMC_LOGIC_DOG)
+    const ptmc_model *d = s->d;
+    int action = d->schedule_actions[index], target = d->schedule_targets[index], k, status;
+    double *modes = h->old;   /* (free until ptmc_apply copies the modes into it) */
+    double *planned = ptmc_doubles((size_t)d->nh);
+    if (planned == NULL)
+        return ptmc_fail(message, size, PTMC_ERROR_MEMORY, "out of memory");
+    memcpy(planned, s->mode, sizeof(double) * (size_t)d->nh);
+    for (k = 0; k < d->nh; ++k)
+        h->rule[k] = -1;
+    for (k = 0; k < d->nh; ++k) {
+        int command, rule, next;
+        if (action == PTMC_SCHEDULE_STATE) {
+            if (!ptmc_commanded(d, k))
                 continue;
-            if (!ptmc_state_locks(target, model_hybrid_rows[k]))
-                modes[k] = PTMC_FREE;
-            else if ((int)s->mode[k] == PTMC_FREE)
-                modes[k] = model_hybrid_sync[k] ? PTMC_ARMED : PTMC_STUCK;
-        }
-    } else if (action == PTMC_SCHEDULE_ENGAGE) {
-        modes[target] = model_hybrid_sync[target] ? PTMC_ARMED : PTMC_STUCK;
-    } else {
-        modes[target] = PTMC_FREE;
-    }
-    for (k = 0; k < PTMC_NH; ++k) {
-        double x;
-        if (modes[k] == s->mode[k] || model_hybrid_logic[k] != PTMC_LOGIC_DOG
-            || (int)modes[k] != PTMC_ARMED)
+            command = ptmc_state_locks(d, target, d->hybrid_rows[k]) ? PTMC_RULE_ENGAGE
+                                                                      : PTMC_RULE_DISENGAGE;
+        } else if (k == target) {
+            command = action == PTMC_SCHEDULE_ENGAGE ? PTMC_RULE_ENGAGE : PTMC_RULE_DISENGAGE;
+        } else {
             continue;
-        if (!evaluated)
-            ptmc_quantities(s, t, y, h->values, h->tau);
-        evaluated = 1;
-        x = h->values[6 * k + PTMC_X];
-        if (fabs(x) <= ptmc_speed_tolerance(y))
-            modes[k] = PTMC_STUCK;   /* already synchronous */
-        else
-            h->arm_sign[k] = x > 0 ? 1.0 : -1.0;
+        }
+        if ((status = ptmc_next_rule(s, h, k, t, y, command, &rule, &next, message, size))
+            != PTMC_OK) {
+            free(planned);
+            return status;
+        }
+        if (rule >= 0) {
+            h->rule[k] = rule;
+            planned[k] = next;
+        }
     }
-    status = ptmc_apply(s, h, t, y, modes, 1, message, size);
+    (void)modes;
+    status = ptmc_apply(s, h, t, y, planned, h->rule, 1, message, size);
+    free(planned);
     if (status == PTMC_ERROR_TIE_UP) {   /* located at the schedule line */
         char prefix[PTMC_MESSAGE_SIZE];
         snprintf(prefix, sizeof prefix, "at t = %.9g s the scheduled '%s %s' makes ", t,
                  action == PTMC_SCHEDULE_STATE ? "state" : (action == PTMC_SCHEDULE_ENGAGE
                                                             ? "engage" : "disengage"),
-                 action == PTMC_SCHEDULE_STATE ? model_states[target]
-                                               : model_hybrid_names[target]);
+                 action == PTMC_SCHEDULE_STATE ? d->info->states[target]
+                                               : d->info->hybrids[target]);
         ptmc_prepend(message, size, prefix);
         s->failure.time = t;
         s->failure.schedule = index;
@@ -455,19 +398,19 @@ static int ptmc_schedule(ptmc_model_system *s, ptmc_hybrid *h, int index, double
 
 /* At a stop before the end: the actions scheduled at t, the rules, re-projection.
  * *changed says whether the log grew (an event to record with rows before and after). */
-static int ptmc_at_stop(ptmc_model_system *s, ptmc_hybrid *h, double t, double *y,
-                        int *changed, char *message, size_t size)
+static int ptmc_at_stop(ptmc_system *s, ptmc_hybrid *h, double t, double *y, int *changed,
+                        char *message, size_t size)
 {
     long count = h->n_log;
-    double tol = 1e-12 * (fabs(t) > 1.0 ? fabs(t) : 1.0);
+    double tol = PTMC_TIME_TOLERANCE * (fabs(t) > 1.0 ? fabs(t) : 1.0);
     int k, status;
-    for (k = 0; k < PTMC_NSCH; ++k)
+    for (k = 0; k < s->d->nsch; ++k)
         if (fabs(h->schedule[k] - t) <= tol
             && (status = ptmc_schedule(s, h, k, t, y, message, size)) != PTMC_OK)
             return status;
     if ((status = ptmc_settle(s, h, t, y, 1, message, size)) != PTMC_OK)
         return status;
-    ptmc_model_project(s, t, y);
+    ptmc_project(s, t, y);
     *changed = h->n_log > count;
     return PTMC_OK;
 }

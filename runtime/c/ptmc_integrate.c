@@ -1,4 +1,4 @@
-/* ==== ptmc runtime, part 5 (runtime/c/ptmc_integrate.c): the integrators ====
+/* ==== ptmc engine, part 5 (runtime/c/ptmc_integrate.c): the integrators ====
  *
  * runtime/integrate.py for one parameter set: Dormand-Prince 5(4) with Hairer's error
  * norm, step-size control, starting step and dense output, and fixed-step RK4 that lands
@@ -27,9 +27,6 @@ static const double ptmc_dp_d[7] = {-12715105075.0 / 11282082432.0, 0.0,
                                     -10690763975.0 / 1880347072.0,
                                     701980252875.0 / 199316789632.0,
                                     -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0};
-#define PTMC_SAFETY 0.9
-#define PTMC_FAC_MIN 0.2
-#define PTMC_FAC_MAX 10.0
 
 typedef struct {
     int method;
@@ -37,26 +34,85 @@ typedef struct {
     long max_steps;
 } ptmc_settings;
 
-#define PTMC_LOCATE_TOLERANCE 1e-12   /* [s]: events are located to this in time */
 
 /* The integrator's vectors, allocated once per run (no allocation inside the step loop). */
 typedef struct {
-    double y[PTMC_NY], f[PTMC_NY], y_new[PTMC_NY], stage[PTMC_NY], scale[PTMC_NY];
-    double k[7][PTMC_NY];
-    double dense[5][PTMC_NY];
-    double row_state[PTMC_NY];
-    double g_prev[PTMC_NG], g_new[PTMC_NG], g_trial[PTMC_NG];   /* event functions */
-    double row_before[PTMC_NC], row_after[PTMC_NC];             /* an event's rows */
+    int ny, ng, nc;                                  /* state, event functions, row */
+    double *y, *f, *y_new, *stage, *scale;
+    double *k[7];
+    double *dense[5];
+    double *row_state;
+    double *g_prev, *g_new, *g_trial;                /* event functions */
+    double *row_before, *row_after;                  /* an event's rows */
     int limiting;        /* the component with the largest error in the last attempt */
     int nonfinite_step;  /* the last attempt's stages were not finite */
 } ptmc_work;
+
+static void ptmc_work_free(ptmc_work *w)
+{
+    int j;
+    if (w == NULL)
+        return;
+    free(w->y);
+    free(w->f);
+    free(w->y_new);
+    free(w->stage);
+    free(w->scale);
+    for (j = 0; j < 7; ++j)
+        free(w->k[j]);
+    for (j = 0; j < 5; ++j)
+        free(w->dense[j]);
+    free(w->row_state);
+    free(w->g_prev);
+    free(w->g_new);
+    free(w->g_trial);
+    free(w->row_before);
+    free(w->row_after);
+    free(w);
+}
+
+/* The integrator's vectors for a system, allocated once per run. */
+static ptmc_work *ptmc_work_new(const ptmc_system *s)
+{
+    ptmc_work *w = calloc(1, sizeof *w);
+    size_t ny = (size_t)s->ny, ng = (size_t)s->d->n_events, nc = (size_t)s->nc;
+    int j, ok;
+    if (w == NULL)
+        return NULL;
+    w->ny = s->ny;
+    w->ng = s->d->n_events;
+    w->nc = s->nc;
+    w->y = ptmc_doubles(ny);
+    w->f = ptmc_doubles(ny);
+    w->y_new = ptmc_doubles(ny);
+    w->stage = ptmc_doubles(ny);
+    w->scale = ptmc_doubles(ny);
+    w->row_state = ptmc_doubles(ny);
+    w->g_prev = ptmc_doubles(ng);
+    w->g_new = ptmc_doubles(ng);
+    w->g_trial = ptmc_doubles(ng);
+    w->row_before = ptmc_doubles(nc);
+    w->row_after = ptmc_doubles(nc);
+    ok = w->y && w->f && w->y_new && w->stage && w->scale && w->row_state && w->g_prev
+         && w->g_new && w->g_trial && w->row_before && w->row_after;
+    for (j = 0; j < 7; ++j)
+        ok = (w->k[j] = ptmc_doubles(ny)) != NULL && ok;
+    for (j = 0; j < 5; ++j)
+        ok = (w->dense[j] = ptmc_doubles(ny)) != NULL && ok;
+    if (!ok) {
+        ptmc_work_free(w);
+        return NULL;
+    }
+    return w;
+}
 
 /* The output of one run: rows on the grid, event rows, step statistics. */
 typedef struct {
     const double *grid;
     long n_grid, next;   /* next: the first grid row not yet written */
-    double *data;        /* n_grid x PTMC_NC */
-    double *event_rows;  /* at every event a row before and a row after it, PTMC_NC each */
+    int nc;              /* values per row */
+    double *data;        /* n_grid x nc */
+    double *event_rows;  /* at every event a row before and a row after it, nc each */
     long n_event_rows, event_capacity;
     long steps, rejected, evaluations;
 } ptmc_output;
@@ -101,20 +157,20 @@ static double ptmc_pairwise_sum(const double *a, long n)
 }
 
 /* sqrt(mean((x / scale)^2)): Hairer's error norm. */
-static double ptmc_norm(const double *x, const double *scale, double *squares)
+static double ptmc_norm(int ny, const double *x, const double *scale, double *squares)
 {
     int i;
-    for (i = 0; i < PTMC_NY; ++i) {
+    for (i = 0; i < ny; ++i) {
         double v = x[i] / scale[i];
         squares[i] = v * v;
     }
-    return sqrt(ptmc_pairwise_sum(squares, PTMC_NY) / PTMC_NY);
+    return sqrt(ptmc_pairwise_sum(squares, ny) / ny);
 }
 
 /* acc = sum_j coef[j] k[j] over the nonzero coefficients, in order (j outermost, so the
  * inner loops run over contiguous state components and vectorise). */
-static void ptmc_weighted_sum(const double *coef, int count,
-                              const double (*restrict k)[PTMC_NY], double *restrict acc)
+static void ptmc_weighted_sum(int ny, const double *coef, int count, double *const *k,
+                              double *restrict acc)
 {
     int i, j, first = 1;
     for (j = 0; j < count; ++j) {
@@ -122,47 +178,47 @@ static void ptmc_weighted_sum(const double *coef, int count,
         if (c == 0.0)
             continue;
         if (first) {
-            for (i = 0; i < PTMC_NY; ++i)
+            for (i = 0; i < ny; ++i)
                 acc[i] = c * k[j][i];
             first = 0;
         } else {
-            for (i = 0; i < PTMC_NY; ++i)
+            for (i = 0; i < ny; ++i)
                 acc[i] += c * k[j][i];
         }
     }
     if (first)
-        for (i = 0; i < PTMC_NY; ++i)
+        for (i = 0; i < ny; ++i)
             acc[i] = 0.0;
 }
 
 /* out = y + h * sum_j coef[j] k[j]; out must not alias y or k. */
-static void ptmc_combine(const double *y, double h, const double *coef, int count,
-                         double (*k)[PTMC_NY], double *out)
+static void ptmc_combine(int ny, const double *y, double h, const double *coef, int count,
+                         double *const *k, double *out)
 {
     int i;
-    ptmc_weighted_sum(coef, count, (const double (*)[PTMC_NY])k, out);
-    for (i = 0; i < PTMC_NY; ++i)
+    ptmc_weighted_sum(ny, coef, count, k, out);
+    for (i = 0; i < ny; ++i)
         out[i] = y[i] + h * out[i];
 }
 
 /* Hairer's starting step size (Solving ODE I, II.4). */
-static double ptmc_initial_step(ptmc_model_system *s, ptmc_work *w, double t, double span,
+static double ptmc_initial_step(ptmc_system *s, ptmc_work *w, double t, double span,
                                 const ptmc_settings *o)
 {
     double d0, d1, d2, h0, h1, top, *f1 = w->k[1], *squares = w->k[2];
     int i;
-    for (i = 0; i < PTMC_NY; ++i)
+    for (i = 0; i < w->ny; ++i)
         w->scale[i] = o->atol + o->rtol * fabs(w->y[i]);
-    d0 = ptmc_norm(w->y, w->scale, squares);
-    d1 = ptmc_norm(w->f, w->scale, squares);
+    d0 = ptmc_norm(w->ny, w->y, w->scale, squares);
+    d1 = ptmc_norm(w->ny, w->f, w->scale, squares);
     h0 = (d0 < 1e-5 || d1 < 1e-5) ? 1e-6 : 0.01 * d0 / (d1 > 0 ? d1 : 1.0);
     h0 = ptmc_minimum(h0, span);
-    for (i = 0; i < PTMC_NY; ++i)
+    for (i = 0; i < w->ny; ++i)
         w->stage[i] = w->y[i] + h0 * w->f[i];
-    ptmc_model_rhs(s, t + h0, w->stage, f1);
-    for (i = 0; i < PTMC_NY; ++i)
+    ptmc_rhs(s, t + h0, w->stage, f1);
+    for (i = 0; i < w->ny; ++i)
         w->stage[i] = f1[i] - w->f[i];
-    d2 = ptmc_norm(w->stage, w->scale, squares) / h0;
+    d2 = ptmc_norm(w->ny, w->stage, w->scale, squares) / h0;
     top = ptmc_maximum(d1, d2);
     h1 = top <= 1e-15 ? ptmc_maximum(1e-6, h0 * 1e-3) : pow(0.01 / (top > 0 ? top : 1.0), 0.2);
     return ptmc_minimum(ptmc_minimum(100 * h0, h1), span);
@@ -172,27 +228,27 @@ static double ptmc_initial_step(ptmc_model_system *s, ptmc_work *w, double t, do
  * output coefficients; returns the error norm. Stage times are clamped to t_limit, the
  * left neighbour of a stop that the step ends at (+inf otherwise), so that a source that
  * jumps at the stop does not leak into this step. */
-static double ptmc_dopri_step(ptmc_model_system *s, ptmc_work *w, double t, double h,
+static double ptmc_dopri_step(ptmc_system *s, ptmc_work *w, double t, double h,
                               double t_limit, const ptmc_settings *o)
 {
     int i, stage;
     double *err = w->stage;
-    memcpy(w->k[0], w->f, sizeof w->f);
+    memcpy(w->k[0], w->f, sizeof(double) * (size_t)w->ny);
     for (stage = 1; stage < 7; ++stage) {
-        ptmc_combine(w->y, h, ptmc_dp_a[stage], stage, w->k, w->stage);
-        ptmc_model_rhs(s, ptmc_minimum(t + ptmc_dp_c[stage] * h, t_limit), w->stage,
+        ptmc_combine(w->ny, w->y, h, ptmc_dp_a[stage], stage, w->k, w->stage);
+        ptmc_rhs(s, ptmc_minimum(t + ptmc_dp_c[stage] * h, t_limit), w->stage,
                        w->k[stage]);
     }
-    ptmc_combine(w->y, h, ptmc_dp_a[6], 6, w->k, w->y_new);
-    ptmc_weighted_sum(ptmc_dp_e, 7, (const double (*)[PTMC_NY])w->k, err);
-    for (i = 0; i < PTMC_NY; ++i) {
+    ptmc_combine(w->ny, w->y, h, ptmc_dp_a[6], 6, w->k, w->y_new);
+    ptmc_weighted_sum(w->ny, ptmc_dp_e, 7, w->k, err);
+    for (i = 0; i < w->ny; ++i) {
         err[i] = h * err[i];
         w->scale[i] = o->atol + o->rtol * ptmc_maximum(fabs(w->y[i]), fabs(w->y_new[i]));
     }
     w->limiting = 0;
     {   /* the component that limits the step (the first non-finite one, if any) */
         double top = -1.0;
-        for (i = 0; i < PTMC_NY; ++i) {
+        for (i = 0; i < w->ny; ++i) {
             double ratio = fabs(err[i] / w->scale[i]);
             if (!(ratio <= HUGE_VAL))
                 ratio = HUGE_VAL;
@@ -202,8 +258,8 @@ static double ptmc_dopri_step(ptmc_model_system *s, ptmc_work *w, double t, doub
             }
         }
     }
-    ptmc_weighted_sum(ptmc_dp_d, 7, (const double (*)[PTMC_NY])w->k, w->dense[4]);
-    for (i = 0; i < PTMC_NY; ++i) {
+    ptmc_weighted_sum(w->ny, ptmc_dp_d, 7, w->k, w->dense[4]);
+    for (i = 0; i < w->ny; ++i) {
         double ydiff = w->y_new[i] - w->y[i], bspl = h * w->k[0][i] - ydiff;
         w->dense[0][i] = w->y[i];
         w->dense[1][i] = ydiff;
@@ -211,37 +267,37 @@ static double ptmc_dopri_step(ptmc_model_system *s, ptmc_work *w, double t, doub
         w->dense[3][i] = ydiff - h * w->k[6][i] - bspl;
         w->dense[4][i] = h * w->dense[4][i];
     }
-    return ptmc_norm(err, w->scale, w->row_state);
+    return ptmc_norm(w->ny, err, w->scale, w->row_state);
 }
 
 /* One classical RK4 step: y_new and k[6] = f(t + h, y_new). */
-static void ptmc_rk4_step(ptmc_model_system *s, ptmc_work *w, double t, double h,
+static void ptmc_rk4_step(ptmc_system *s, ptmc_work *w, double t, double h,
                           double t_limit)
 {
     int i;
     double *k1 = w->f, *k2 = w->k[1], *k3 = w->k[2], *k4 = w->k[3];
-    for (i = 0; i < PTMC_NY; ++i)
+    for (i = 0; i < w->ny; ++i)
         w->stage[i] = w->y[i] + h / 2 * k1[i];
-    ptmc_model_rhs(s, ptmc_minimum(t + h / 2, t_limit), w->stage, k2);
-    for (i = 0; i < PTMC_NY; ++i)
+    ptmc_rhs(s, ptmc_minimum(t + h / 2, t_limit), w->stage, k2);
+    for (i = 0; i < w->ny; ++i)
         w->stage[i] = w->y[i] + h / 2 * k2[i];
-    ptmc_model_rhs(s, ptmc_minimum(t + h / 2, t_limit), w->stage, k3);
-    for (i = 0; i < PTMC_NY; ++i)
+    ptmc_rhs(s, ptmc_minimum(t + h / 2, t_limit), w->stage, k3);
+    for (i = 0; i < w->ny; ++i)
         w->stage[i] = w->y[i] + h * k3[i];
-    ptmc_model_rhs(s, ptmc_minimum(t + h, t_limit), w->stage, k4);
-    for (i = 0; i < PTMC_NY; ++i)
+    ptmc_rhs(s, ptmc_minimum(t + h, t_limit), w->stage, k4);
+    for (i = 0; i < w->ny; ++i)
         w->y_new[i] = w->y[i] + h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
-    ptmc_model_rhs(s, ptmc_minimum(t + h, t_limit), w->y_new, w->k[6]);
+    ptmc_rhs(s, ptmc_minimum(t + h, t_limit), w->y_new, w->k[6]);
 }
 
 /* ---- output rows ------------------------------------------------------------------- */
 
 /* Rows for grid times equal to t (to rounding), from the state y at t. */
-static void ptmc_fill_at(ptmc_model_system *s, ptmc_output *out, double t, const double *y)
+static void ptmc_fill_at(ptmc_system *s, ptmc_output *out, double t, const double *y)
 {
-    double tol = 1e-12 * (fabs(t) > 1.0 ? fabs(t) : 1.0);
+    double tol = PTMC_TIME_TOLERANCE * (fabs(t) > 1.0 ? fabs(t) : 1.0);
     while (out->next < out->n_grid && fabs(out->grid[out->next] - t) <= tol) {
-        ptmc_model_outputs(s, out->grid[out->next], y, out->data + out->next * PTMC_NC);
+        ptmc_outputs(s, out->grid[out->next], y, out->data + out->next * out->nc);
         out->next += 1;
     }
 }
@@ -254,7 +310,7 @@ static void ptmc_interpolate(const ptmc_work *w, int rk4, double t0, double h, d
     double th = (t - t0) / h, h00, h10, h01, h11;
     int i;
     if (!rk4) {
-        for (i = 0; i < PTMC_NY; ++i)
+        for (i = 0; i < w->ny; ++i)
             out[i] = w->dense[0][i] + th * (w->dense[1][i] + (1 - th) * (
                 w->dense[2][i] + th * (w->dense[3][i] + (1 - th) * w->dense[4][i])));
         return;
@@ -263,19 +319,19 @@ static void ptmc_interpolate(const ptmc_work *w, int rk4, double t0, double h, d
     h10 = th * ((1 - th) * (1 - th));
     h01 = (th * th) * (3 - 2 * th);
     h11 = (th * th) * (th - 1);
-    for (i = 0; i < PTMC_NY; ++i)
+    for (i = 0; i < w->ny; ++i)
         out[i] = h00 * w->y[i] + h10 * h * w->f[i] + h01 * w->y_new[i] + h11 * h * w->k[6][i];
 }
 
 /* Rows for grid times strictly before t1 within the step [t0, t0 + h], interpolated. */
-static void ptmc_fill_between(ptmc_model_system *s, ptmc_work *w, ptmc_output *out, int rk4,
+static void ptmc_fill_between(ptmc_system *s, ptmc_work *w, ptmc_output *out, int rk4,
                               double t0, double h, double t1)
 {
-    double tol = 1e-12 * (fabs(t1) > 1.0 ? fabs(t1) : 1.0);
+    double tol = PTMC_TIME_TOLERANCE * (fabs(t1) > 1.0 ? fabs(t1) : 1.0);
     while (out->next < out->n_grid && out->grid[out->next] < t1 - tol) {
         ptmc_interpolate(w, rk4, t0, h, out->grid[out->next], w->row_state);
-        ptmc_model_outputs(s, out->grid[out->next], w->row_state,
-                           out->data + out->next * PTMC_NC);
+        ptmc_outputs(s, out->grid[out->next], w->row_state,
+                           out->data + out->next * out->nc);
         out->next += 1;
     }
 }
@@ -285,15 +341,16 @@ static int ptmc_keep_event_rows(ptmc_work *w, ptmc_output *out, char *message, s
 {
     if (out->n_event_rows + 2 > out->event_capacity) {
         long capacity = out->event_capacity > 0 ? 2 * out->event_capacity : 32;
-        double *grown = realloc(out->event_rows, sizeof(double) * (size_t)capacity * PTMC_NC);
+        double *grown = realloc(out->event_rows, sizeof(double) * (size_t)capacity * out->nc);
         if (grown == NULL)
             return ptmc_fail(message, size, PTMC_ERROR_MEMORY, "out of memory");
         out->event_rows = grown;
         out->event_capacity = capacity;
     }
-    memcpy(out->event_rows + out->n_event_rows * PTMC_NC, w->row_before, sizeof w->row_before);
-    memcpy(out->event_rows + (out->n_event_rows + 1) * PTMC_NC, w->row_after,
-           sizeof w->row_after);
+    memcpy(out->event_rows + out->n_event_rows * out->nc, w->row_before,
+           sizeof(double) * (size_t)out->nc);
+    memcpy(out->event_rows + (out->n_event_rows + 1) * out->nc, w->row_after,
+           sizeof(double) * (size_t)out->nc);
     out->n_event_rows += 2;
     return PTMC_OK;
 }
@@ -304,11 +361,11 @@ static int ptmc_keep_event_rows(ptmc_work *w, ptmc_output *out, char *message, s
  * decides on a boundary by a rate (a lash at delta = b/2 separating), so its mode's event
  * function may start a rounding amount below 0; counted from 0, a return across the
  * boundary within the next step is still a crossing (as integrate._restart_values). */
-static void ptmc_restart_values(ptmc_model_system *s, ptmc_hybrid *hy, double t, ptmc_work *w)
+static void ptmc_restart_values(ptmc_system *s, ptmc_hybrid *hy, double t, ptmc_work *w)
 {
     int j;
     ptmc_event_values(s, hy, t, w->y, w->g_prev);
-    for (j = 0; j < 2 * PTMC_NH; ++j)
+    for (j = 0; j < w->ng; ++j)
         if (w->g_prev[j] < 0)
             w->g_prev[j] = 0.0;
 }
@@ -320,7 +377,7 @@ static int ptmc_crossed(double g0, double g1)
 }
 
 /* Event function j at time t of the step [t0, t0 + h], on its interpolant. */
-static double ptmc_event_at(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w, int rk4,
+static double ptmc_event_at(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w, int rk4,
                             double t0, double h, double t, int j)
 {
     ptmc_interpolate(w, rk4, t0, h, t, w->row_state);
@@ -331,13 +388,13 @@ static double ptmc_event_at(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
 /* The time at which event function j crosses within [ta, tb], g_j(ta) = ga on the valid
  * side, by the Illinois method; returns the crossed side's end, where g_j < 0 if it is
  * anywhere (a value of exactly 0 is still valid: the rules switch below it). */
-static double ptmc_locate(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w, int rk4,
+static double ptmc_locate(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w, int rk4,
                           double t0, double h, int j, double ta, double tb, double ga)
 {
     double gb = ptmc_event_at(s, hy, w, rk4, t0, h, tb, j);
     int side = 0, iteration;
-    for (iteration = 0; iteration < 200; ++iteration) {
-        double tol = 4e-16 * fabs(tb), tm, gm;
+    for (iteration = 0; iteration < PTMC_LOCATE_ITERATIONS; ++iteration) {
+        double tol = PTMC_LOCATE_ROUNDING * fabs(tb), tm, gm;
         if (tb - ta <= (tol > PTMC_LOCATE_TOLERANCE ? tol : PTMC_LOCATE_TOLERANCE))
             break;
         tm = gb != ga ? tb - gb * (tb - ta) / (gb - ga) : 0.5 * (ta + tb);
@@ -364,13 +421,13 @@ static double ptmc_locate(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w, i
 /* An accepted step [*t, *t + h] (event functions checked up to t_end) in which some event
  * function crossed: cut it at the earliest crossing, apply the rules there, keep the rows
  * before and after and restart from the new state. */
-static int ptmc_step_event(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
+static int ptmc_step_event(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w,
                            ptmc_output *out, int rk4, double *t, double h, double t_end,
                            char *message, size_t size)
 {
     double t0 = *t, t_event = t_end;
     int j, found = 0, status;
-    for (j = 0; j < 2 * PTMC_NH; ++j)
+    for (j = 0; j < w->ng; ++j)
         if (ptmc_crossed(w->g_prev[j], w->g_new[j])) {
             double tj = ptmc_locate(s, hy, w, rk4, t0, h, j, t0, t_end, w->g_prev[j]);
             if (!found || tj < t_event)
@@ -379,15 +436,15 @@ static int ptmc_step_event(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
         }
     ptmc_interpolate(w, rk4, t0, h, t_event, w->stage);
     ptmc_fill_between(s, w, out, rk4, t0, h, t_event);
-    ptmc_model_outputs(s, t_event, w->stage, w->row_before);
-    memcpy(w->y, w->stage, sizeof w->y);
+    ptmc_outputs(s, t_event, w->stage, w->row_before);
+    memcpy(w->y, w->stage, sizeof(double) * (size_t)w->ny);
     if ((status = ptmc_settle(s, hy, t_event, w->y, 1, message, size)) != PTMC_OK)
         return status;
-    ptmc_model_outputs(s, t_event, w->y, w->row_after);
+    ptmc_outputs(s, t_event, w->y, w->row_after);
     if ((status = ptmc_keep_event_rows(w, out, message, size)) != PTMC_OK)
         return status;
     *t = t_event;
-    ptmc_model_rhs(s, t_event, w->y, w->f);
+    ptmc_rhs(s, t_event, w->y, w->f);
     out->evaluations += 1;
     out->steps += 1;
     ptmc_fill_at(s, out, t_event, w->y);
@@ -397,15 +454,15 @@ static int ptmc_step_event(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
 
 /* At a stop before the end with events: the scheduled actions and the rules; the rows
  * before and after when something happened. */
-static int ptmc_stop_event(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
+static int ptmc_stop_event(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w,
                            ptmc_output *out, double t, char *message, size_t size)
 {
     int changed = 0, status;
-    ptmc_model_outputs(s, t, w->y, w->row_before);
+    ptmc_outputs(s, t, w->y, w->row_before);
     if ((status = ptmc_at_stop(s, hy, t, w->y, &changed, message, size)) != PTMC_OK)
         return status;
     if (changed) {
-        ptmc_model_outputs(s, t, w->y, w->row_after);
+        ptmc_outputs(s, t, w->y, w->row_after);
         if ((status = ptmc_keep_event_rows(w, out, message, size)) != PTMC_OK)
             return status;
     }
@@ -417,7 +474,7 @@ static int ptmc_stop_event(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
 static int ptmc_any_crossed(const ptmc_work *w)
 {
     int j;
-    for (j = 0; j < 2 * PTMC_NH; ++j)
+    for (j = 0; j < w->ng; ++j)
         if (ptmc_crossed(w->g_prev[j], w->g_new[j]))
             return 1;
     return 0;
@@ -428,18 +485,18 @@ static int ptmc_any_crossed(const ptmc_work *w)
 /* A state that is not finite or has passed its bound (angles and speeds beyond
  * PTMC_DIVERGENCE_BOUND): the error that says when and where (runtime/integrate.py,
  * _Checks.state). */
-static int ptmc_check_state(ptmc_model_system *s, double t, const double *y, char *message,
+static int ptmc_check_state(ptmc_system *s, double t, const double *y, char *message,
                             size_t size)
 {
     char label[160];
     int i;
-    for (i = 0; i < PTMC_NY; ++i) {
-        double bound = i < 2 * PTMC_N ? PTMC_DIVERGENCE_BOUND : HUGE_VAL;
+    for (i = 0; i < s->ny; ++i) {
+        double bound = i < 2 * s->n ? PTMC_DIVERGENCE_BOUND : HUGE_VAL;
         if (y[i] - y[i] == 0.0 && fabs(y[i]) <= bound)
             continue;
         s->failure.time = t;
         s->failure.component = i;
-        ptmc_component_label(i, label, sizeof label);
+        ptmc_component_label(s->d, i, label, sizeof label);
         if (y[i] - y[i] == 0.0)   /* finite */
             return ptmc_fail(message, size, PTMC_ERROR_DIVERGED, "the solution diverges: %s "
                              "reached %.3g at t = %.9g s (beyond %g, which no powertrain "
@@ -451,17 +508,17 @@ static int ptmc_check_state(ptmc_model_system *s, double t, const double *y, cha
 }
 
 /* Rates (dy/dt) that are not finite: the equations give NaN or inf there. */
-static int ptmc_check_rates(ptmc_model_system *s, double t, const double *f, char *message,
+static int ptmc_check_rates(ptmc_system *s, double t, const double *f, char *message,
                             size_t size)
 {
     char label[160];
     int i;
-    for (i = 0; i < PTMC_NY; ++i) {
+    for (i = 0; i < s->ny; ++i) {
         if (f[i] - f[i] == 0.0)
             continue;
         s->failure.time = t;
         s->failure.component = i;
-        ptmc_component_label(i, label, sizeof label);
+        ptmc_component_label(s->d, i, label, sizeof label);
         return ptmc_fail(message, size, PTMC_ERROR_EQUATIONS, "the equations are not finite "
                          "at t = %.9g s: the rate of %s is %s", t, label,
                          ptmc_nonfinite_name(f[i]));
@@ -470,13 +527,13 @@ static int ptmc_check_rates(ptmc_model_system *s, double t, const double *f, cha
 }
 
 /* The step size fell below rounding: why, in words (runtime/integrate.py, underflow). */
-static int ptmc_underflow(ptmc_model_system *s, const ptmc_work *w, double t, double h,
+static int ptmc_underflow(ptmc_system *s, const ptmc_work *w, double t, double h,
                           char *message, size_t size)
 {
     char label[160];
     s->failure.time = t;
     s->failure.component = w->limiting;
-    ptmc_component_label(w->limiting, label, sizeof label);
+    ptmc_component_label(s->d, w->limiting, label, sizeof label);
     if (w->nonfinite_step)
         return ptmc_fail(message, size, PTMC_ERROR_EQUATIONS, "the equations are not finite "
                          "near t = %.9g s (every step tried gave non-finite values, down to "
@@ -493,7 +550,7 @@ static int ptmc_underflow(ptmc_model_system *s, const ptmc_work *w, double t, do
  * constraints, or, with events (hy != NULL), the scheduled actions and the rules apply.
  * w->y holds the initial state on entry.
  */
-static int ptmc_integrate(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
+static int ptmc_integrate(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w,
                           ptmc_output *out, const double *stops, int n_stops,
                           const ptmc_settings *o, char *message, size_t size)
 {
@@ -503,8 +560,10 @@ static int ptmc_integrate(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
 
     if ((status = ptmc_check_state(s, t, w->y, message, size)) != PTMC_OK)
         return status;
-    ptmc_model_rhs(s, t, w->y, w->f);
+    ptmc_rhs(s, t, w->y, w->f);
     out->evaluations += 1;
+    if (s->status != PTMC_OK)
+        return ptmc_fail(message, size, s->status, "%s", s->message);
     if ((status = ptmc_check_rates(s, t, w->f, message, size)) != PTMC_OK)
         return status;
     ptmc_fill_at(s, out, t, w->y);
@@ -523,7 +582,7 @@ static int ptmc_integrate(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
             char label[160];
             s->failure.time = t;
             s->failure.component = w->limiting;
-            ptmc_component_label(w->limiting, label, sizeof label);
+            ptmc_component_label(s->d, w->limiting, label, sizeof label);
             return ptmc_fail(message, size, PTMC_ERROR_TOO_MANY_STEPS, "more than %ld steps: "
                              "stopped at t = %.9g s of %g s with steps of %.3g s (limited by "
                              "%s)", o->max_steps, t, t_end, h, label);
@@ -532,10 +591,10 @@ static int ptmc_integrate(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
          * end at the next stop */
         h_i = ptmc_minimum(h, t_target - t);
         /* a step that would leave a sliver before the target goes all the way to it */
-        hits = (t_target - t) - h_i <= 1e-8 * h_i;
+        hits = (t_target - t) - h_i <= PTMC_SLIVER * h_i;
         if (hits)
             h_i = t_target - t;
-        if (!(h_i > 1e-14 * scale_t))
+        if (!(h_i > PTMC_STEP_UNDERFLOW * scale_t))
             return ptmc_underflow(s, w, t, h_i, message, size);
         if (hits && t_target == t_stop)
             t_limit = nextafter(t_stop, -HUGE_VAL);   /* see the equations before the stop */
@@ -549,15 +608,17 @@ static int ptmc_integrate(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
             w->nonfinite_step = !finite;
             /* a step whose stages are not finite is rejected and shortened the most */
             accept = finite && err <= 1.0;
-            fac = PTMC_SAFETY * pow(err > 0 ? err : 1e-10, -0.2);
-            fac = ptmc_minimum(ptmc_maximum(fac, PTMC_FAC_MIN), PTMC_FAC_MAX);
+            fac = PTMC_STEP_SAFETY * pow(err > 0 ? err : 1e-10, -0.2);
+            fac = ptmc_minimum(ptmc_maximum(fac, PTMC_STEP_FACTOR_MIN), PTMC_STEP_FACTOR_MAX);
             if (!finite)
-                fac = PTMC_FAC_MIN;
+                fac = PTMC_STEP_FACTOR_MIN;
             if (accept && just_rejected)
                 fac = ptmc_minimum(fac, 1.0);   /* no growth right after a rejection */
             h = h_i * fac;
             just_rejected = !accept;
         }
+        if (s->status != PTMC_OK)   /* a reduction that failed inside the right-hand side */
+            return ptmc_fail(message, size, s->status, "%s", s->message);
         if (!accept) {
             out->rejected += 1;
             continue;
@@ -577,22 +638,22 @@ static int ptmc_integrate(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
                     return status;
                 continue;
             }
-            memcpy(w->g_prev, w->g_new, sizeof w->g_prev);
+            memcpy(w->g_prev, w->g_new, sizeof(double) * (size_t)w->ng);
         }
         ptmc_fill_between(s, w, out, rk4, t, h_i, t_new);
         t = t_new;
-        memcpy(w->y, w->y_new, sizeof w->y);
-        memcpy(w->f, w->k[6], sizeof w->f);
+        memcpy(w->y, w->y_new, sizeof(double) * (size_t)w->ny);
+        memcpy(w->f, w->k[6], sizeof(double) * (size_t)w->ny);
         out->steps += 1;
         if (hits && t_target == t_stop) {
             if (stop_k == n_stops - 1) {
                 done = 1;
             } else {
                 if (hy == NULL)
-                    ptmc_model_project(s, t, w->y);
+                    ptmc_project(s, t, w->y);
                 else if ((status = ptmc_stop_event(s, hy, w, out, t, message, size)))
                     return status;
-                ptmc_model_rhs(s, t, w->y, w->f);
+                ptmc_rhs(s, t, w->y, w->f);
                 out->evaluations += 1;
                 if ((status = ptmc_check_rates(s, t, w->f, message, size)) != PTMC_OK)
                     return status;

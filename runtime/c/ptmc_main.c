@@ -1,15 +1,17 @@
-/* ==== standalone program (runtime/c/ptmc_main.c): CSV on stdout ====
+/* ==== ptmc engine, part 7 (runtime/c/ptmc_main.c): the standalone program ====
  *
- * Compiled unless PTMC_NO_MAIN is defined. The CSV is that of ptmc's Results.to_csv():
- * header "time", then NODE.phi,NODE.w per node, then the outputs (optionally the
- * energies, with the energy each hybrid element dissipated), SI units, numbers that read
- * back to the same doubles; two rows at every event time. --events FILE writes the event
- * log as Results.events_csv() does: time,element,from,to.
+ * ptmc_main() is a model's main(): CSV on stdout, that of ptmc's Results.to_csv(): header
+ * "time", then NODE.phi,NODE.w per node, the element states, then the outputs (optionally
+ * the energies, with the energy each hybrid element dissipated), SI units, numbers that
+ * read back to the same doubles; two rows at every event time. --events FILE writes the
+ * event log as Results.events_csv() does: time,element,from,to.
  */
-#ifndef PTMC_NO_MAIN
 
-static void ptmc_usage(FILE *to, const char *program)
+
+
+static void ptmc_usage(const ptmc_model *d, FILE *to, const char *program)
 {
+    const ptmc_info *info = d->info;
     int k;
     fprintf(to, "usage: %s --t-end T [--dt-out H] [--method dopri5|rk4] [--rtol R] "
             "[--atol A]\n          [--dt H] [--state NAME] [-p NAME=VALUE]... [--energies] "
@@ -23,13 +25,13 @@ static void ptmc_usage(FILE *to, const char *program)
             "  -p NAME=V    parameter value in SI units (repeatable)\n"
             "  --energies   add the energy columns\n"
             "  --events F   write the event log to file F (CSV time,element,from,to)\n",
-            program, model_name, model_states[0]);
+            program, info->model, info->states[0]);
     fprintf(to, "states:");
-    for (k = 0; k < PTMC_NS; ++k)
-        fprintf(to, " %s", model_states[k]);
+    for (k = 0; k < d->ns; ++k)
+        fprintf(to, " %s", info->states[k]);
     fprintf(to, "\nparameters:");
-    for (k = 0; k < PTMC_NP; ++k)
-        fprintf(to, " %s [%s]", model_parameters[k], model_parameter_units[k]);
+    for (k = 0; k < d->np; ++k)
+        fprintf(to, " %s [%s]", info->parameters[k], info->parameter_units[k]);
     fprintf(to, "\n");
 }
 
@@ -61,40 +63,43 @@ static int ptmc_number_argument(const char *text, double *value)
     return end != text && *end == '\0' && isfinite(*value);
 }
 
-static void ptmc_write_csv(const ptmc_model_result *r, int energies)
+static void ptmc_write_csv(const ptmc_model *d, const ptmc_result *r, int energies)
 {
     static const char *const energy_names[4] = {"kinetic", "potential", "dissipated", "input"};
+    const ptmc_info *info = d->info;
     long row;
-    int i, k;
+    int i, k, n = d->n;
     fputs("time", stdout);
-    for (i = 0; i < PTMC_N; ++i)
-        printf(",%s.phi,%s.w", model_coordinates[i], model_coordinates[i]);
-    for (k = 0; k < PTMC_NO; ++k)
-        printf(",%s", model_outputs_names[k]);
+    for (i = 0; i < n; ++i)
+        printf(",%s.phi,%s.w", info->coordinates[i], info->coordinates[i]);
+    for (k = 0; k < d->nz; ++k)
+        printf(",%s", info->element_states[k]);
+    for (k = 0; k < d->no; ++k)
+        printf(",%s", info->outputs[k]);
     for (k = 0; energies && k < 4; ++k)
         printf(",energy.%s", energy_names[k]);
-    for (k = 0; energies && k < PTMC_NH; ++k)
-        printf(",energy.dissipated.%s", model_hybrid_names[k]);
+    for (k = 0; energies && k < d->nh; ++k)
+        printf(",energy.dissipated.%s", info->hybrids[k]);
     fputs("\n", stdout);
     for (row = 0; row < r->rows; ++row) {
         const double *v = r->data + row * r->columns;
         ptmc_print_number(stdout, v[0]);
-        for (i = 0; i < PTMC_N; ++i) {
+        for (i = 0; i < n; ++i) {
             putchar(',');
             ptmc_print_number(stdout, v[1 + i]);
             putchar(',');
-            ptmc_print_number(stdout, v[1 + PTMC_N + i]);
+            ptmc_print_number(stdout, v[1 + n + i]);
         }
-        for (k = 0; k < PTMC_NO + (energies ? 4 + PTMC_NH : 0); ++k) {
+        for (k = 0; k < d->nz + d->no + (energies ? 4 + d->nh : 0); ++k) {
             putchar(',');
-            ptmc_print_number(stdout, v[1 + 2 * PTMC_N + k]);
+            ptmc_print_number(stdout, v[1 + 2 * n + k]);
         }
         putchar('\n');
     }
 }
 
 /* The event log as CSV (Results.events_csv()); returns 0 when the file cannot be written. */
-static int ptmc_write_events(const ptmc_model_result *r, const char *path)
+static int ptmc_write_events(const ptmc_model *d, const ptmc_result *r, const char *path)
 {
     FILE *to = fopen(path, "w");
     long k;
@@ -103,19 +108,20 @@ static int ptmc_write_events(const ptmc_model_result *r, const char *path)
         return 0;
     fputs("time,element,from,to\n", to);
     for (k = 0; k < r->n_events; ++k) {
-        const ptmc_model_event *e = r->events + k;
+        const ptmc_event *e = r->events + k;
         ptmc_print_number(to, e->time);
-        fprintf(to, ",%s,%s,%s\n", model_hybrid_names[e->element],
-                ptmc_model_mode_name(e->element, e->from),
-                ptmc_model_mode_name(e->element, e->to));
+        fprintf(to, ",%s,%s,%s\n", d->info->hybrids[e->element],
+                ptmc_mode_name(d, e->element, e->from), ptmc_mode_name(d, e->element, e->to));
     }
     ok = !ferror(to);
     return fclose(to) == 0 && ok;
 }
 
 /* -p NAME=VALUE: set parameter NAME; returns 0 (with a message on stderr) when it cannot. */
-static int ptmc_set_parameter(const char *program, const char *item, double *p, int *fixed)
+static int ptmc_set_parameter(const ptmc_model *d, const char *program, const char *item,
+                              double *p, int *fixed)
 {
+    const char *const *names = d->info->parameters;
     const char *equal = strchr(item, '=');
     double value;
     int k;
@@ -124,17 +130,17 @@ static int ptmc_set_parameter(const char *program, const char *item, double *p, 
         fprintf(stderr, "%s: error: -p expects NAME=VALUE, got '%s'\n", program, item);
         return 0;
     }
-    for (k = 0; k < PTMC_NP; ++k)
-        if (strlen(model_parameters[k]) == length && strncmp(model_parameters[k], item, length) == 0)
+    for (k = 0; k < d->np; ++k)
+        if (strlen(names[k]) == length && strncmp(names[k], item, length) == 0)
             break;
-    if (k == PTMC_NP) {
+    if (k == d->np) {
         fprintf(stderr, "%s: error: the model has no parameter '%.*s'\n", program, (int)length,
                 item);
         return 0;
     }
     if (!ptmc_number_argument(equal + 1, &value)) {
         fprintf(stderr, "%s: error: parameter '%s': expected a finite SI number, got '%s'\n",
-                program, model_parameters[k], equal + 1);
+                program, names[k], equal + 1);
         return 0;
     }
     p[k] = value;
@@ -142,22 +148,23 @@ static int ptmc_set_parameter(const char *program, const char *item, double *p, 
     return 1;
 }
 
-int main(int argc, char **argv)
+/* The program with p, fixed already allocated (runtime defaults filled in here). */
+static int ptmc_program(const ptmc_model *d, int argc, char **argv, double *p, int *fixed)
 {
-    double p[PTMC_DIM(PTMC_NP)], t_end = 0.0, dt_out = 0.0, rtol = 1e-6, atol = 1e-9, dt = 0.0;
-    int fixed[PTMC_DIM(PTMC_NP)], method = PTMC_DOPRI5, state = 0, energies = 0, k, status;
+    double t_end = 0.0, dt_out = 0.0, rtol = PTMC_RTOL, atol = PTMC_ATOL, dt = 0.0;
+    int method = PTMC_DOPRI5, state = 0, energies = 0, k, status;
     const char *program = argc > 0 ? argv[0] : "model", *events = NULL;
-    ptmc_model_result *r = NULL;
+    ptmc_result *r = NULL;
 
-    for (k = 0; k < PTMC_NP; ++k) {
-        p[k] = model_defaults[k];
+    for (k = 0; k < d->np; ++k) {
+        p[k] = d->info->defaults[k];
         fixed[k] = 0;
     }
     for (k = 1; k < argc; ++k) {
         const char *option = argv[k], *value = k + 1 < argc ? argv[k + 1] : NULL;
         double *number = NULL;
         if (strcmp(option, "--help") == 0 || strcmp(option, "-h") == 0) {
-            ptmc_usage(stdout, program);
+            ptmc_usage(d, stdout, program);
             return 0;
         }
         if (strcmp(option, "--energies") == 0) {
@@ -183,16 +190,16 @@ int main(int argc, char **argv)
                 return 2;
             }
         } else if (strcmp(option, "--state") == 0) {
-            for (state = 0; state < PTMC_NS && strcmp(model_states[state], value) != 0;)
+            for (state = 0; state < d->ns && strcmp(d->info->states[state], value) != 0;)
                 ++state;
-            if (state == PTMC_NS) {
+            if (state == d->ns) {
                 fprintf(stderr, "%s: error: no state '%s' (see --help)\n", program, value);
                 return 2;
             }
         } else if (strcmp(option, "--events") == 0) {
             events = value;
         } else if (strcmp(option, "-p") == 0 || strcmp(option, "--param") == 0) {
-            if (!ptmc_set_parameter(program, value, p, fixed))
+            if (!ptmc_set_parameter(d, program, value, p, fixed))
                 return 2;
         } else {
             fprintf(stderr, "%s: error: unknown option '%s' (see --help)\n", program, option);
@@ -211,21 +218,21 @@ int main(int argc, char **argv)
         fprintf(stderr, "%s: error: the rk4 method needs a step: --dt\n", program);
         return 2;
     }
-    ptmc_model_derive(p, fixed);
-    status = ptmc_model_simulate(p, t_end, dt_out, method, rtol, atol, dt, state, 0, &r);
+    d->derive(p, fixed);
+    status = ptmc_simulate(d, p, t_end, dt_out, method, rtol, atol, dt, state, 0, &r);
     if (status != PTMC_OK) {
         fprintf(stderr, "%s: error: simulation failed: %s\n", program,
                 r != NULL ? r->message : "out of memory");
-        ptmc_model_free_result(r);
+        ptmc_free_result(r);
         return 1;
     }
-    ptmc_write_csv(r, energies);
-    if (events != NULL && !ptmc_write_events(r, events)) {
+    ptmc_write_csv(d, r, energies);
+    if (events != NULL && !ptmc_write_events(d, r, events)) {
         fprintf(stderr, "%s: error: cannot write the event log to '%s'\n", program, events);
-        ptmc_model_free_result(r);
+        ptmc_free_result(r);
         return 1;
     }
-    ptmc_model_free_result(r);
+    ptmc_free_result(r);
     if (fflush(stdout) != 0 || ferror(stdout)) {
         fprintf(stderr, "%s: error: cannot write the results\n", program);
         return 1;
@@ -233,4 +240,17 @@ int main(int argc, char **argv)
     return 0;
 }
 
-#endif /* PTMC_NO_MAIN */
+int ptmc_main(const ptmc_model *d, int argc, char **argv)
+{
+    double *p = ptmc_doubles((size_t)d->np);
+    int *fixed = ptmc_ints((size_t)d->np), code;
+    if (p == NULL || fixed == NULL) {
+        fprintf(stderr, "%s: error: out of memory\n", argc > 0 ? argv[0] : "model");
+        code = 1;
+    } else {
+        code = ptmc_program(d, argc, argv, p, fixed);
+    }
+    free(p);
+    free(fixed);
+    return code;
+}

@@ -1,74 +1,95 @@
-/* ==== ptmc runtime, part 3 (runtime/c/ptmc_motion.c): equations of motion ====
+/* ==== ptmc engine, part 3 (runtime/c/ptmc_motion.c): equations of motion ====
  *
- * The right-hand side in the current configuration (accelerations, constraint forces,
- * powers), the projection onto the constraints, output rows and the initial state
- * (runtime/system.py, runtime/simulate.py).
+ * The right-hand side in the current configuration (accelerations, element-state rates,
+ * constraint forces, powers), the projection onto the constraints, output rows and the
+ * initial state (runtime/system.py, runtime/simulate.py).
  */
 
-/* ---- equations of motion ------------------------------------------------------------ */
-
-/* q'' and f at (t, q, w) into s->qdd and s->f; returns whether s->motion was evaluated
- * (only when some row is active). */
-static int ptmc_accelerations(ptmc_model_system *s, double t, const double *q, const double *w)
+/* The current configuration at time t; a failure to reduce it there (possible only when a
+ * row's coefficients vary in time) is kept in s->status for the integrator to report. */
+static const ptmc_config *ptmc_current(ptmc_system *s, double t)
 {
-    const ptmc_config *c = s->c;
-    int i, j, m = c->m;
-    model_forces(t, q, w, s->p, s->mode, s->f);
+    if (s->status == PTMC_OK)
+        s->status = ptmc_at(s, t, s->message, sizeof s->message);
+    return s->c;
+}
+
+/* q'' and f at (t, q, w, z) into s->qdd and s->f; returns whether s->motion was evaluated
+ * (only when some row is active). */
+static int ptmc_accelerations(ptmc_system *s, double t, const double *q, const double *w,
+                              const double *z)
+{
+    const ptmc_model *d = s->d;
+    const ptmc_config *c = ptmc_current(s, t);
+    int i, j, m = c->m, n = s->n;
+    d->forces(t, q, w, z, s->p, s->mode, s->f);
     if (c->diagonal) {
-        for (i = 0; i < PTMC_N; ++i)
+        for (i = 0; i < n; ++i)
             s->qdd[i] = s->f[i] * s->inv_mass[i];
         return 0;
     }
     if (m == 0) {   /* T = I: q'' = M^-1 f */
-        memcpy(s->qdd, s->f, sizeof s->f);
+        memcpy(s->qdd, s->f, sizeof(double) * (size_t)n);
         ptmc_cholesky_solve(c, s->qdd);
         return 0;
     }
-    model_constraint_motion(t, s->p, s->motion);
-    for (i = 0; i < PTMC_N; ++i) {   /* g = f - M U r'' */
+    d->constraint_motion(t, s->p, s->motion);
+    for (j = 0; j < m; ++j)   /* r''_e = r'' (- G' w for rows that vary in time) */
+        s->target[j] = s->motion[2 * d->nr + c->active[j]];
+    if (c->varies) {
+        d->constraint_rate(t, s->p, s->rate_all);
+        for (j = 0; j < m; ++j) {
+            double acc = 0.0;
+            for (i = 0; i < n; ++i)
+                acc += s->rate_all[c->active[j] * n + i] * w[i];
+            s->target[j] -= acc;
+        }
+    }
+    for (i = 0; i < n; ++i) {   /* g = f - M U r''_e */
         double acc = 0.0;
         for (j = 0; j < m; ++j)
-            acc += c->MU[i * m + j] * s->motion[2 * PTMC_NR + c->active[j]];
+            acc += c->MU[i * m + j] * s->target[j];
         s->g[i] = s->f[i] - acc;
     }
-    ptmc_t_transpose_times(c, s->g, s->x);
+    ptmc_t_transpose_times(s, c, s->g, s->x);
     ptmc_cholesky_solve(c, s->x);
-    ptmc_t_times(c, s->x, s->qdd);
-    for (i = 0; i < c->n_eliminated; ++i) {   /* + U r'' (U is zero on survivors) */
+    ptmc_t_times(s, c, s->x, s->qdd);
+    for (i = 0; i < c->n_eliminated; ++i) {   /* + U r''_e (U is zero on survivors) */
         int e = c->eliminated[i];
         double acc = 0.0;
         for (j = 0; j < m; ++j)
-            acc += c->U[e * m + j] * s->motion[2 * PTMC_NR + c->active[j]];
+            acc += c->U[e * m + j] * s->target[j];
         s->qdd[e] += acc;
     }
     return 1;
 }
 
-/* lambda_k = pinv(G')_k (M q'' - f) for active row k, after ptmc_accelerations. */
-static void ptmc_residual(ptmc_model_system *s)
+/* M q'' - f, after ptmc_accelerations. */
+static void ptmc_residual(ptmc_system *s)
 {
     int i;
     ptmc_m_times(s, s->qdd, s->res);
-    for (i = 0; i < PTMC_N; ++i)
+    for (i = 0; i < s->n; ++i)
         s->res[i] -= s->f[i];
 }
 
-static double ptmc_constraint_force(const ptmc_model_system *s, int k)
+/* lambda_k = pinv(G')_k (M q'' - f) for active row k, after ptmc_residual. */
+static double ptmc_constraint_force(const ptmc_system *s, int k)
 {
     int i;
     double acc = 0.0;
-    for (i = 0; i < PTMC_N; ++i)
-        acc += s->c->lam[k * PTMC_N + i] * s->res[i];
+    for (i = 0; i < s->n; ++i)
+        acc += s->c->lam[k * s->n + i] * s->res[i];
     return acc;
 }
 
-/* Every row's constraint force into s->lam_all (0 for inactive rows) at (t, q, w). */
-static void ptmc_constraint_forces(ptmc_model_system *s, double t, const double *q,
-                                   const double *w)
+/* Every row's constraint force into s->lam_all (0 for inactive rows) at (t, q, w, z). */
+static void ptmc_constraint_forces(ptmc_system *s, double t, const double *q, const double *w,
+                                   const double *z)
 {
     int k;
-    ptmc_accelerations(s, t, q, w);
-    for (k = 0; k < PTMC_NR; ++k)
+    ptmc_accelerations(s, t, q, w, z);
+    for (k = 0; k < s->d->nr; ++k)
         s->lam_all[k] = 0.0;
     if (s->c->m > 0) {
         ptmc_residual(s);
@@ -77,44 +98,48 @@ static void ptmc_constraint_forces(ptmc_model_system *s, double t, const double 
     }
 }
 
-void ptmc_model_rhs(ptmc_model_system *s, double t, const double *y, double *dydt)
+void ptmc_rhs(ptmc_system *s, double t, const double *y, double *dydt)
 {
-    const ptmc_config *c = s->c;
-    const double *q = y, *w = y + PTMC_N;
+    const ptmc_model *d = s->d;
+    const ptmc_config *c;
+    const double *q = y, *w = y + s->n, *z = y + 2 * s->n;
     double prescribed_power = 0.0;
-    int i, k, moving = ptmc_accelerations(s, t, q, w);
+    int i, k, n = s->n, e = 2 * s->n + d->nz, moving = ptmc_accelerations(s, t, q, w, z);
+    c = s->c;
+    if (d->nz > 0)
+        d->state_rates(t, q, w, z, s->p, s->mode, dydt + 2 * n);
     /* the energy states' rates: input, dissipated, then per hybrid element */
-    model_powers(t, q, w, s->p, s->mode, dydt + 2 * PTMC_N);
+    d->powers(t, q, w, z, s->p, s->mode, dydt + e);
     if (moving && c->n_prescribed > 0) {   /* the power of the prescribed motions */
         ptmc_residual(s);
         for (k = 0; k < c->m; ++k)
             if (c->prescribed[k])
                 prescribed_power += ptmc_constraint_force(s, k)
-                                    * s->motion[PTMC_NR + c->active[k]];
-        dydt[2 * PTMC_N] = dydt[2 * PTMC_N] + prescribed_power;
+                                    * s->motion[d->nr + c->active[k]];
+        dydt[e] = dydt[e] + prescribed_power;
     }
-    for (i = 0; i < PTMC_N; ++i) {
+    for (i = 0; i < n; ++i) {
         dydt[i] = w[i];
-        dydt[PTMC_N + i] = s->qdd[i];
+        dydt[n + i] = s->qdd[i];
     }
 }
 
 /* v <- T (T'MT)^-1 T'M (v - U target) + U target: the momentum-consistent projection. */
-static void ptmc_project_values(ptmc_model_system *s, double *v, const double *target)
+static void ptmc_project_values(ptmc_system *s, double *v, const double *target)
 {
     const ptmc_config *c = s->c;
-    int i, j, m = c->m;
-    for (i = 0; i < PTMC_N; ++i) {
+    int i, j, m = c->m, n = s->n;
+    for (i = 0; i < n; ++i) {
         double acc = 0.0;
         for (j = 0; j < m; ++j)
             acc += c->U[i * m + j] * target[j];
         s->base[i] = v[i] - acc;
     }
     ptmc_m_times(s, s->base, s->g);
-    ptmc_t_transpose_times(c, s->g, s->x);
+    ptmc_t_transpose_times(s, c, s->g, s->x);
     ptmc_cholesky_solve(c, s->x);
-    ptmc_t_times(c, s->x, v);
-    for (i = 0; i < PTMC_N; ++i) {
+    ptmc_t_times(s, c, s->x, v);
+    for (i = 0; i < n; ++i) {
         double acc = 0.0;
         for (j = 0; j < m; ++j)
             acc += c->U[i * m + j] * target[j];
@@ -122,71 +147,73 @@ static void ptmc_project_values(ptmc_model_system *s, double *v, const double *t
     }
 }
 
-void ptmc_model_project(ptmc_model_system *s, double t, double *y)
+void ptmc_project(ptmc_system *s, double t, double *y)
 {
-    const ptmc_config *c = s->c;
-    double r[PTMC_DIM(PTMC_NR)], rate[PTMC_DIM(PTMC_NR)];
-    int k, i;
+    const ptmc_model *d = s->d;
+    const ptmc_config *c = ptmc_current(s, t);
+    int k, i, n = s->n;
     if (c->m == 0)
         return;
-    model_constraint_motion(t, s->p, s->motion);
+    d->constraint_motion(t, s->p, s->motion);
     for (k = 0; k < c->m; ++k) {
         /* rows without a known angle keep their current value G q */
         double acc = 0.0;
-        for (i = 0; i < PTMC_N; ++i)
-            acc += c->G[k * PTMC_N + i] * y[i];
-        r[k] = c->has_angle[k] ? s->motion[c->active[k]] : acc;
-        rate[k] = s->motion[PTMC_NR + c->active[k]];
+        for (i = 0; i < n; ++i)
+            acc += c->G[k * n + i] * y[i];
+        s->target[k] = c->has_angle[k] ? s->motion[c->active[k]] : acc;
+        s->rate[k] = s->motion[d->nr + c->active[k]];
     }
-    ptmc_project_values(s, y, r);
-    ptmc_project_values(s, y + PTMC_N, rate);
+    ptmc_project_values(s, y, s->target);
+    ptmc_project_values(s, y + n, s->rate);
 }
 
-void ptmc_model_outputs(ptmc_model_system *s, double t, const double *y, double *row)
+void ptmc_outputs(ptmc_system *s, double t, const double *y, double *row)
 {
-    const double *q = y, *w = y + PTMC_N;
+    const ptmc_model *d = s->d;
+    const double *q = y, *w = y + s->n, *z = y + 2 * s->n;
     double potential[1];
-    int i, k;
+    int i, k, n = s->n, e = 2 * s->n + d->nz, at = 1 + 2 * s->n + d->nz + d->no;
     row[0] = t;
-    for (i = 0; i < 2 * PTMC_N; ++i)
+    for (i = 0; i < e; ++i)
         row[1 + i] = y[i];
-    ptmc_constraint_forces(s, t, q, w);
-    model_outputs(t, q, w, s->lam_all, s->p, s->mode, row + 1 + 2 * PTMC_N);
-    model_potential(q, s->p, s->mode, potential);
-    row[1 + 2 * PTMC_N + PTMC_NO] = ptmc_kinetic(s, w);
-    row[2 + 2 * PTMC_N + PTMC_NO] = potential[0];
-    row[3 + 2 * PTMC_N + PTMC_NO] = y[2 * PTMC_N + 1];
-    row[4 + 2 * PTMC_N + PTMC_NO] = y[2 * PTMC_N];
-    for (k = 0; k < PTMC_NH; ++k)   /* the energy each hybrid element dissipated */
-        row[5 + 2 * PTMC_N + PTMC_NO + k] = y[2 * PTMC_N + 2 + k];
+    ptmc_constraint_forces(s, t, q, w, z);
+    d->outputs(t, q, w, z, s->lam_all, s->p, s->mode, row + 1 + e);
+    d->potential(q, z, s->p, s->mode, potential);
+    row[at] = ptmc_kinetic(s, w);
+    row[at + 1] = potential[0];
+    row[at + 2] = y[e + 1];
+    row[at + 3] = y[e];
+    for (k = 0; k < d->nh; ++k)   /* the energy each hybrid element dissipated */
+        row[at + 4 + k] = y[e + 2 + k];
+    (void)n;
 }
 
 /* ---- initial state ---------------------------------------------------------------- */
 
-static int ptmc_check_given(const double *values, const double *full, const int *given,
-                            const char *what, char *message, size_t size)
+static int ptmc_check_given(const ptmc_system *s, const double *values, const double *full,
+                            const int *given, const char *what, char *message, size_t size)
 {
     int i;
-    for (i = 0; i < PTMC_N; ++i) {
+    for (i = 0; i < s->n; ++i) {
         double scale = fabs(full[i]) > 1.0 ? fabs(full[i]) : 1.0;
-        if (given[i] && fabs(full[i] - values[i]) > 1e-9 * scale)
+        if (given[i] && fabs(full[i] - values[i]) > PTMC_CONSISTENCY_TOLERANCE * scale)
             return ptmc_fail(message, size, PTMC_ERROR_INCONSISTENT, "the initial %s of '%s' "
                              "(%.6g) contradicts the constraints, which make it %.6g", what,
-                             model_coordinates[i], values[i], full[i]);
+                             s->d->info->coordinates[i], values[i], full[i]);
     }
     return PTMC_OK;
 }
 
 /* values of the full coordinates from those of the survivors and the row targets */
-static void ptmc_complete(ptmc_model_system *s, const double *values, const double *target,
+static void ptmc_complete(ptmc_system *s, const double *values, const double *target,
                           double *full)
 {
     const ptmc_config *c = s->c;
     int i, j, k;
     for (k = 0; k < c->nr; ++k)
         s->x[k] = values[c->survivors[k]];
-    ptmc_t_times(c, s->x, full);
-    for (i = 0; i < PTMC_N; ++i) {
+    ptmc_t_times(s, c, s->x, full);
+    for (i = 0; i < s->n; ++i) {
         double acc = 0.0;
         for (j = 0; j < c->m; ++j)
             acc += c->U[i * c->m + j] * target[j];
@@ -198,30 +225,43 @@ static void ptmc_complete(ptmc_model_system *s, const double *values, const doub
  * y at t = 0: the reduced coordinates take their initial conditions (0 where none is
  * given); the eliminated ones follow from the constraints. A given value that
  * contradicts them is an error naming the node. The angle of a prescribed speed starts
- * at its node's own initial angle.
+ * at its node's own initial angle, and rows that hold only at the velocity level leave
+ * the angles as given. Element states start at their initial values.
  */
-int ptmc_model_initial_state(ptmc_model_system *s, double *y, char *message, size_t size)
+int ptmc_initial_state(ptmc_system *s, double *y, char *message, size_t size)
 {
-    const ptmc_config *c = s->c;
-    double given[2 * PTMC_DIM(PTMC_N)] = {0.0}, r[PTMC_DIM(PTMC_NR)], rate[PTMC_DIM(PTMC_NR)];
-    int k, i, status;
-    model_initial(s->p, given);
-    model_constraint_motion(0.0, s->p, s->motion);
+    const ptmc_model *d = s->d;
+    const ptmc_config *c = ptmc_current(s, 0.0);
+    double *given = ptmc_doubles(2 * (size_t)s->n);
+    int k, i, status, n = s->n;
+    if (s->status != PTMC_OK) {
+        free(given);
+        return ptmc_fail(message, size, s->status, "%s", s->message);
+    }
+    if (given == NULL)
+        return ptmc_fail(message, size, PTMC_ERROR_MEMORY, "out of memory");
+    d->initial(s->p, given);
+    d->constraint_motion(0.0, s->p, s->motion);
     for (k = 0; k < c->m; ++k) {
         double acc = 0.0;
-        for (i = 0; i < PTMC_N; ++i)
-            acc += c->G[k * PTMC_N + i] * given[i];
-        r[k] = c->has_angle[k] ? s->motion[c->active[k]] : (c->prescribed[k] ? acc : 0.0);
-        rate[k] = s->motion[PTMC_NR + c->active[k]];
+        int keep = c->prescribed[k] || d->row_varies[c->active[k]];
+        for (i = 0; i < n; ++i)
+            acc += c->G[k * n + i] * given[i];
+        s->target[k] = c->has_angle[k] ? s->motion[c->active[k]] : (keep ? acc : 0.0);
+        s->rate[k] = s->motion[d->nr + c->active[k]];
     }
-    ptmc_complete(s, given, r, y);
-    if ((status = ptmc_check_given(given, y, model_given_phi, "angle", message, size)))
+    ptmc_complete(s, given, s->target, y);
+    status = ptmc_check_given(s, given, y, d->given_phi, "angle", message, size);
+    if (status == PTMC_OK) {
+        ptmc_complete(s, given + n, s->rate, y + n);
+        status = ptmc_check_given(s, given + n, y + n, d->given_w, "speed", message, size);
+    }
+    free(given);
+    if (status != PTMC_OK)
         return status;
-    ptmc_complete(s, given + PTMC_N, rate, y + PTMC_N);
-    if ((status = ptmc_check_given(given + PTMC_N, y + PTMC_N, model_given_w, "speed",
-                                   message, size)))
-        return status;
-    for (k = 2 * PTMC_N; k < PTMC_NY; ++k)   /* energy accumulators start at 0 */
+    if (d->nz > 0)
+        d->initial_states(s->p, y + 2 * n);
+    for (k = 2 * n + d->nz; k < s->ny; ++k)   /* energy accumulators start at 0 */
         y[k] = 0.0;
     return PTMC_OK;
 }

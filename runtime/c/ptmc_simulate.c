@@ -1,4 +1,4 @@
-/* ==== ptmc runtime, part 6 (runtime/c/ptmc_simulate.c): simulation and metadata ==== */
+/* ==== ptmc engine, part 6 (runtime/c/ptmc_simulate.c): simulation and results ==== */
 
 /* 0, dt_out, 2 dt_out, ... and t_end (dt_out 0: t_end / 500). */
 static int ptmc_output_grid(double t_end, double dt_out, double **grid, long *n_grid,
@@ -8,7 +8,7 @@ static int ptmc_output_grid(double t_end, double dt_out, double **grid, long *n_
     long k, n;
     if (!(dt > 0))
         return ptmc_fail(message, size, PTMC_ERROR_ARGUMENT, "dt_out must be positive");
-    count = floor(t_end / dt * (1 + 1e-12));
+    count = floor(t_end / dt * (1 + PTMC_TIME_TOLERANCE));
     if (!(count < 1e9))
         return ptmc_fail(message, size, PTMC_ERROR_ARGUMENT, "dt_out is too small for t_end "
                          "(%.6g output rows)", count + 1);
@@ -18,7 +18,7 @@ static int ptmc_output_grid(double t_end, double dt_out, double **grid, long *n_
         return ptmc_fail(message, size, PTMC_ERROR_MEMORY, "out of memory");
     for (k = 0; k < n; ++k)
         (*grid)[k] = (double)k * dt;
-    if (t_end - (*grid)[n - 1] > 1e-9 * dt)
+    if (t_end - (*grid)[n - 1] > PTMC_GRID_END_TOLERANCE * dt)
         (*grid)[n++] = t_end;
     *n_grid = n;
     return PTMC_OK;
@@ -32,14 +32,14 @@ static int ptmc_compare(const void *a, const void *b)
 
 /* The breakpoints and schedule times strictly inside (0, t_end), sorted and unique, then
  * t_end. */
-static int ptmc_stop_times(const double *p, double t_end, double *stops)
+static int ptmc_stop_times(const ptmc_model *d, const double *p, double t_end, double *stops,
+                           double *times)
 {
-    double times[PTMC_DIM(PTMC_NB + PTMC_NSCH)];
     int k, n = 0, unique;
-    model_breakpoints(p, times);
-    model_schedule_times(p, times + PTMC_NB);
-    for (k = 0; k < PTMC_NB + PTMC_NSCH; ++k)
-        if (times[k] > 0 && times[k] < t_end * (1 - 1e-12))
+    d->breakpoints(p, times);
+    d->schedule_times(p, times + d->nb);
+    for (k = 0; k < d->nb + d->nsch; ++k)
+        if (times[k] > 0 && times[k] < t_end * (1 - PTMC_TIME_TOLERANCE))
             stops[n++] = times[k];
     qsort(stops, (size_t)n, sizeof(double), ptmc_compare);
     for (k = 0, unique = 0; k < n; ++k)
@@ -77,8 +77,8 @@ static void ptmc_mark_event_times(const ptmc_output *out, unsigned char *replace
 {
     long e, k;
     for (e = 0; e < out->n_event_rows; e += 2) {
-        double te = out->event_rows[e * PTMC_NC];
-        double tol = 1e-12 * (fabs(te) > 1.0 ? fabs(te) : 1.0), lo = te - 2 * tol;
+        double te = out->event_rows[e * out->nc];
+        double tol = PTMC_TIME_TOLERANCE * (fabs(te) > 1.0 ? fabs(te) : 1.0), lo = te - 2 * tol;
         long first = 0, last = out->n_grid;
         while (first < last) {   /* the first grid time >= lo */
             long mid = first + (last - first) / 2;
@@ -96,7 +96,7 @@ static void ptmc_mark_event_times(const ptmc_output *out, unsigned char *replace
 /* The result's rows: the grid rows and the event rows in order of time, at one time the
  * row before an event first, then the row after it, then a grid row (runtime/simulate.py,
  * _hybrid_member). */
-static int ptmc_merge_rows(const ptmc_output *out, ptmc_model_result *r)
+static int ptmc_merge_rows(const ptmc_output *out, ptmc_result *r)
 {
     long total = out->n_grid + out->n_event_rows, n = 0, k;
     ptmc_row_key *keys;
@@ -115,7 +115,7 @@ static int ptmc_merge_rows(const ptmc_output *out, ptmc_model_result *r)
     }
     keys = malloc(sizeof *keys * (size_t)total);
     replaced = calloc((size_t)(out->n_grid > 0 ? out->n_grid : 1), 1);
-    r->data = malloc(sizeof(double) * (size_t)total * PTMC_NC);
+    r->data = malloc(sizeof(double) * (size_t)total * out->nc);
     if (keys == NULL || replaced == NULL || r->data == NULL || r->kinds == NULL) {
         status = ptmc_fail(r->message, sizeof r->message, PTMC_ERROR_MEMORY, "out of memory");
         goto done;
@@ -123,21 +123,21 @@ static int ptmc_merge_rows(const ptmc_output *out, ptmc_model_result *r)
     ptmc_mark_event_times(out, replaced);
     for (k = 0; k < out->n_grid; ++k)
         if (!replaced[k]) {
-            keys[n].time = out->data[k * PTMC_NC];
+            keys[n].time = out->data[k * out->nc];
             keys[n].kind = PTMC_ROW_GRID;
             keys[n++].index = k;
         }
     for (k = 0; k < out->n_event_rows; ++k) {
-        keys[n].time = out->event_rows[k * PTMC_NC];
+        keys[n].time = out->event_rows[k * out->nc];
         keys[n].kind = k % 2 == 0 ? PTMC_ROW_BEFORE : PTMC_ROW_AFTER;
         keys[n++].index = out->n_grid + k;
     }
     qsort(keys, (size_t)n, sizeof *keys, ptmc_compare_rows);
     for (k = 0; k < n; ++k) {
         long i = keys[k].index;
-        const double *row = i < out->n_grid ? out->data + i * PTMC_NC
-                                             : out->event_rows + (i - out->n_grid) * PTMC_NC;
-        memcpy(r->data + k * PTMC_NC, row, sizeof(double) * PTMC_NC);
+        const double *row = i < out->n_grid ? out->data + i * out->nc
+                                             : out->event_rows + (i - out->n_grid) * out->nc;
+        memcpy(r->data + k * out->nc, row, sizeof(double) * out->nc);
         r->kinds[k] = keys[k].kind;
     }
     r->rows = n;
@@ -150,39 +150,39 @@ done:
 /* ---- simulation ------------------------------------------------------------------- */
 
 /* The state at t = 0 in the configuration of the settled modes. */
-static int ptmc_start(ptmc_model_system *s, ptmc_hybrid *hy, double *y, char *message,
+static int ptmc_start(ptmc_system *s, ptmc_hybrid *hy, double *y, char *message,
                       size_t size)
 {
-    int status = ptmc_model_initial_state(s, y, message, size);
+    int status = ptmc_initial_state(s, y, message, size);
     if (status != PTMC_OK || hy == NULL)
         return status;
     if ((status = ptmc_settle(s, hy, 0.0, y, 0, message, size)) != PTMC_OK)
         return status;
-    ptmc_model_project(s, 0.0, y);
+    ptmc_project(s, 0.0, y);
     return PTMC_OK;
 }
 
 /* Scheduled actions due at 0 act on the start, with event rows and log entries (as
  * runtime/simulate.py). */
-static int ptmc_start_actions(ptmc_model_system *s, ptmc_hybrid *hy, ptmc_work *w,
+static int ptmc_start_actions(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w,
                               ptmc_output *out, char *message, size_t size)
 {
     int k;
-    for (k = 0; k < PTMC_NSCH; ++k)
-        if (fabs(hy->schedule[k]) <= 1e-12)
+    for (k = 0; k < s->d->nsch; ++k)
+        if (fabs(hy->schedule[k]) <= PTMC_TIME_TOLERANCE)
             return ptmc_stop_event(s, hy, w, out, 0.0, message, size);
     return PTMC_OK;
 }
 
-static int ptmc_run(const double *p, double t_end, double dt_out, const ptmc_settings *o,
-                    int state, ptmc_model_result *r)
+static int ptmc_run(const ptmc_model *d, const double *p, double t_end, double dt_out,
+                    const ptmc_settings *o, int state, ptmc_result *r)
 {
-    ptmc_model_system *s = NULL;
+    ptmc_system *s = NULL;
     ptmc_work *w = NULL;
     ptmc_hybrid *hy = NULL;
     ptmc_output out;
-    double *grid = NULL, stops[PTMC_NB + PTMC_NSCH + 1];
-    int status, n_stops, merged;
+    double *grid = NULL, *stops = NULL, *times = NULL;
+    int status, n_stops, merged, events = d->info->events;
     long k;
     size_t size = sizeof r->message;
 
@@ -194,28 +194,29 @@ static int ptmc_run(const double *p, double t_end, double dt_out, const ptmc_set
                          "unknown method %d (dopri5 or rk4)", o->method);
     if (o->method == PTMC_RK4 && !(o->dt > 0))
         return ptmc_fail(r->message, size, PTMC_ERROR_ARGUMENT, "rk4 needs a positive step dt");
-    s = ptmc_system_create(p, state, 0, &status, r->message, size);
+    s = ptmc_system_create(d, p, state, 0, &status, r->message, size);
     if (s == NULL)
         return status;
-    w = calloc(1, sizeof *w);
-    hy = PTMC_EVENTS ? calloc(1, sizeof *hy) : NULL;
-    if (w == NULL || (PTMC_EVENTS && hy == NULL)) {
+    out.nc = s->nc;
+    w = ptmc_work_new(s);
+    hy = events ? ptmc_hybrid_new(s) : NULL;
+    stops = ptmc_doubles((size_t)(d->nb + d->nsch + 1));
+    times = ptmc_doubles((size_t)(d->nb + d->nsch));
+    if (w == NULL || (events && hy == NULL) || stops == NULL || times == NULL) {
         status = ptmc_fail(r->message, size, PTMC_ERROR_MEMORY, "out of memory");
         goto done;
     }
-    if (hy != NULL)
-        ptmc_hybrid_init(hy, s->p);
     if ((status = ptmc_start(s, hy, w->y, r->message, size)) != PTMC_OK)
         goto done;
     if ((status = ptmc_output_grid(t_end, dt_out, &grid, &out.n_grid, r->message, size)))
         goto done;
-    n_stops = ptmc_stop_times(s->p, t_end, stops);
-    out.data = malloc(sizeof(double) * (size_t)out.n_grid * PTMC_NC);
+    n_stops = ptmc_stop_times(d, s->p, t_end, stops, times);
+    out.data = malloc(sizeof(double) * (size_t)out.n_grid * (size_t)out.nc);
     if (out.data == NULL) {
         status = ptmc_fail(r->message, size, PTMC_ERROR_MEMORY, "out of memory");
         goto done;
     }
-    for (k = 0; k < out.n_grid * PTMC_NC; ++k)
+    for (k = 0; k < out.n_grid * out.nc; ++k)
         out.data[k] = NAN;   /* rows that an error leaves unreached */
     out.grid = grid;
     status = hy != NULL ? ptmc_start_actions(s, hy, w, &out, r->message, size) : PTMC_OK;
@@ -224,7 +225,7 @@ static int ptmc_run(const double *p, double t_end, double dt_out, const ptmc_set
     r->steps = out.steps;
     r->rejected = out.rejected;
     r->evaluations = out.evaluations;
-    r->columns = PTMC_NC;
+    r->columns = out.nc;
     if (status != PTMC_OK)
         out.n_grid = out.next;   /* a failed run keeps the rows it reached */
     merged = ptmc_merge_rows(&out, r);
@@ -246,21 +247,21 @@ done:
         r->fail_schedule = s->failure.schedule;
     }
     free(grid);
+    free(stops);
+    free(times);
     free(out.data);
     free(out.event_rows);
-    if (hy != NULL)
-        free(hy->log);
-    free(hy);
-    free(w);
-    ptmc_model_system_free(s);
+    ptmc_hybrid_free(hy);
+    ptmc_work_free(w);
+    ptmc_system_free(s);
     return status;
 }
 
-int ptmc_model_simulate(const double *p, double t_end, double dt_out, int method,
-                        double rtol, double atol, double dt, int state, long max_steps,
-                        ptmc_model_result **result)
+int ptmc_simulate(const ptmc_model *m, const double *p, double t_end, double dt_out,
+                  int method, double rtol, double atol, double dt, int state, long max_steps,
+                  ptmc_result **result)
 {
-    ptmc_model_result *r = calloc(1, sizeof *r);
+    ptmc_result *r = calloc(1, sizeof *r);
     ptmc_settings o;
     *result = r;
     if (r == NULL)
@@ -271,12 +272,12 @@ int ptmc_model_simulate(const double *p, double t_end, double dt_out, int method
     o.rtol = rtol;
     o.atol = atol;
     o.dt = dt;
-    o.max_steps = max_steps > 0 ? max_steps : PTMC_DEFAULT_MAX_STEPS;
-    r->status = ptmc_run(p, t_end, dt_out, &o, state, r);
+    o.max_steps = max_steps > 0 ? max_steps : PTMC_MAX_STEPS;
+    r->status = ptmc_run(m, p, t_end, dt_out, &o, state, r);
     return r->status;
 }
 
-void ptmc_model_free_result(ptmc_model_result *result)
+void ptmc_free_result(ptmc_result *result)
 {
     if (result != NULL) {
         if (result->grid_data != result->data)
@@ -288,40 +289,18 @@ void ptmc_model_free_result(ptmc_model_result *result)
     free(result);
 }
 
-int ptmc_model_check(const double *p, int state, int member, char *message, size_t size)
+int ptmc_check(const ptmc_model *m, const double *p, int state, int member, char *message,
+               size_t size)
 {
-    double y[PTMC_NY];
+    double *y;
     int status;
-    ptmc_model_system *s = ptmc_system_create(p, state, member, &status, message, size);
+    ptmc_system *s = ptmc_system_create(m, p, state, member, &status, message, size);
     if (s == NULL)
         return status;
-    status = ptmc_model_initial_state(s, y, message, size);
-    ptmc_model_system_free(s);
+    y = ptmc_doubles((size_t)s->ny);
+    status = y == NULL ? ptmc_fail(message, size, PTMC_ERROR_MEMORY, "out of memory")
+                       : ptmc_initial_state(s, y, message, size);
+    free(y);
+    ptmc_system_free(s);
     return status;
-}
-
-/* ---- metadata ---------------------------------------------------------------------- */
-
-static const ptmc_model_model_info ptmc_info = {
-    model_name, model_description, PTMC_GENERATOR, PTMC_N, PTMC_NP, PTMC_NO, PTMC_NR, PTMC_NS,
-    PTMC_NC, model_coordinates, model_parameters, model_parameter_units, model_defaults,
-    model_outputs_names, model_output_units, model_states, PTMC_NH, model_hybrid_names,
-    model_hybrid_logic, PTMC_EVENTS,
-};
-
-const char *ptmc_model_mode_name(int element, int mode)
-{
-    if (element < 0 || element >= PTMC_NH)
-        return "unknown";
-    return ptmc_mode_name(model_hybrid_logic[element], mode);
-}
-
-const ptmc_model_model_info *ptmc_model_info(void)
-{
-    return &ptmc_info;
-}
-
-void ptmc_model_derive(double *p, const int *fixed)
-{
-    model_derive(p, fixed);
 }

@@ -1,6 +1,5 @@
-/* ---- table look-ups (runtime/c/ptmc_tables.c; the emitter defines which are used) ---- */
+/* ==== ptmc engine, part 1 (runtime/c/ptmc_tables.c): table look-ups ==== */
 
-#if defined(PTMC_USE_INTERP1) || defined(PTMC_USE_INTERP1_SLOPE) || defined(PTMC_USE_INTERP2)
 /* The segment of increasing xs[0..n) that contains x: the largest j <= n - 2 with
  * xs[j] <= x, or 0 when x < xs[1] (also for NaN). Needs n >= 2. */
 static int ptmc_segment(const double *xs, int n, double x)
@@ -15,11 +14,9 @@ static int ptmc_segment(const double *xs, int n, double x)
     }
     return lo;
 }
-#endif
 
-#ifdef PTMC_USE_INTERP1
 /* y(x) of the table (xs, ys): linear, constant beyond the ends (as numpy.interp). */
-static double ptmc_interp1(const double *xs, const double *ys, int n, double x)
+double ptmc_interp1(const double *xs, const double *ys, int n, double x)
 {
     int j;
     double slope, y;
@@ -41,11 +38,9 @@ static double ptmc_interp1(const double *xs, const double *ys, int n, double x)
     }
     return y;
 }
-#endif
 
-#ifdef PTMC_USE_INTERP1_SLOPE
 /* dy/dx of the table: the slope of the segment containing x, 0 beyond the ends. */
-static double ptmc_interp1_slope(const double *xs, const double *ys, int n, double x)
+double ptmc_interp1_slope(const double *xs, const double *ys, int n, double x)
 {
     int j;
     if (n < 2 || !(x >= xs[0]) || x >= xs[n - 1])
@@ -53,9 +48,7 @@ static double ptmc_interp1_slope(const double *xs, const double *ys, int n, doub
     j = ptmc_segment(xs, n, x);
     return (ys[j + 1] - ys[j]) / (xs[j + 1] - xs[j]);
 }
-#endif
 
-#ifdef PTMC_USE_INTERP2
 /* One axis of a map: the clamped coordinate, its cell [i, i1] and the weight d of i1. */
 static void ptmc_axis(const double *xs, int n, double x, int *i, int *i1, double *d)
 {
@@ -66,7 +59,7 @@ static void ptmc_axis(const double *xs, int n, double x, int *i, int *i1, double
 }
 
 /* z(x, y) of the map (xs[nx], ys[ny], zs[nx][ny] row-major): bilinear, clamped. */
-static double ptmc_interp2(const double *xs, int nx, const double *ys, int ny,
+double ptmc_interp2(const double *xs, int nx, const double *ys, int ny,
                            const double *zs, double x, double y)
 {
     int i, i1, j, j1;
@@ -76,4 +69,3 @@ static double ptmc_interp2(const double *xs, int nx, const double *ys, int ny,
     return ((1 - dx) * (1 - dy) * zs[i * ny + j] + dx * (1 - dy) * zs[i1 * ny + j]
             + (1 - dx) * dy * zs[i * ny + j1] + dx * dy * zs[i1 * ny + j1]);
 }
-#endif
