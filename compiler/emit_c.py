@@ -150,6 +150,17 @@ class ModelPrinter(C99CodePrinter):
     def _print_Float(self, expr) -> str:
         return c_double(float(expr))
 
+    def _logic(self, expr, operator: str) -> str:
+        # every operand in parentheses: no reliance on && binding tighter than || (and no
+        # -Wparentheses warning)
+        return f" {operator} ".join(f"({self._print(a)})" for a in expr.args)
+
+    def _print_And(self, expr) -> str:
+        return self._logic(expr, "&&")
+
+    def _print_Or(self, expr) -> str:
+        return self._logic(expr, "||")
+
     def _print_Integer(self, expr) -> str:
         value = int(expr)
         return str(value) if abs(value) < 2**31 else c_double(float(value))
@@ -240,27 +251,13 @@ def _header(eqs: Equations, prefix: str) -> str:
         f"#define {upper}STATE_SIZE {2 * n + nz + 2 + hybrids}  /* q, w, z, W_in, E_diss, E_k */",
         f"#define {upper}N_COLUMNS {1 + 2 * n + nz + outputs + 4 + hybrids}     /* of a row */",
         "",
-        "/* The model's description, for the engine's functions. */",
-        f"const ptmc_model *{prefix}definition(void);",
-        f"const ptmc_info *{prefix}info(void);",
-        f"const char *{prefix}mode_name(int element, int mode);",
-        f"void {prefix}derive(double *p, const int *fixed);",
-        f"int {prefix}simulate(const double *p, double t_end, double dt_out, int method,",
-        "                  double rtol, double atol, double dt, int state, long max_steps,",
-        "                  ptmc_result **result);",
-        f"void {prefix}free_result(ptmc_result *result);",
-        f"int {prefix}check(const double *p, int state, int member, char *message, size_t size);",
-        f"ptmc_system *{prefix}system_new(const double *p, int state, int *status, "
-        "char *message,",
-        "                                size_t size);",
-        f"void {prefix}system_free(ptmc_system *system);",
-        f"int {prefix}initial_state(ptmc_system *system, double *y, char *message, "
-        "size_t size);",
-        f"int {prefix}set_modes(ptmc_system *system, const double *modes, char *message,",
-        "                 size_t size);",
-        f"void {prefix}rhs(ptmc_system *system, double t, const double *y, double *dydt);",
-        f"void {prefix}outputs(ptmc_system *system, double t, const double *y, double *row);",
-        f"void {prefix}project(ptmc_system *system, double t, double *y);",
+        "/* The model's description and its entry points into the engine. */",
+        "/* (the engine's types under this model's names, as before the engine was shared) */",
+        f"typedef ptmc_info {prefix}model_info;",
+        f"typedef ptmc_result {prefix}result;",
+        f"typedef ptmc_system {prefix}system;",
+        *(_signature(prefix, returns, name, parameters) + ";"
+          for returns, name, parameters, _ in ABI),
         "",
         "#ifdef __cplusplus",
         "}",
@@ -271,46 +268,62 @@ def _header(eqs: Equations, prefix: str) -> str:
     ])
 
 
+# The model's ABI: (return type, name after the prefix, parameters, body). Each is a thin
+# call of the engine with the model's description (D); ptmc_engine.h documents them.
+D = "&model_definition"
+ABI = (
+    ("const ptmc_model *", "definition", "void", f"return {D};"),
+    ("const ptmc_info *", "info", "void", "return &model_info;"),
+    ("const char *", "mode_name", "int element, int mode",
+     f"return ptmc_mode_name({D}, element, mode);"),
+    ("void ", "derive", "double *p, const int *fixed", "model_derive(p, fixed);"),
+    ("int ", "simulate", "const double *p, double t_end, double dt_out, int method, "
+     "double rtol, double atol, double dt, int state, long max_steps, ptmc_result **result",
+     f"return ptmc_simulate({D}, p, t_end, dt_out, method, rtol, atol, dt,\n"
+     "                         state, max_steps, result);"),
+    ("void ", "free_result", "ptmc_result *result", "ptmc_free_result(result);"),
+    ("int ", "check", "const double *p, int state, int member, char *message, size_t size",
+     f"return ptmc_check({D}, p, state, member, message, size);"),
+    ("ptmc_system *", "system_new",
+     "const double *p, int state, int *status, char *message, size_t size",
+     f"return ptmc_system_new({D}, p, state, status, message, size);"),
+    ("void ", "system_free", "ptmc_system *system", "ptmc_system_free(system);"),
+    ("int ", "initial_state", "ptmc_system *system, double *y, char *message, size_t size",
+     "return ptmc_initial_state(system, y, message, size);"),
+    ("int ", "set_modes",
+     "ptmc_system *system, const double *modes, char *message, size_t size",
+     "return ptmc_set_modes(system, modes, message, size);"),
+    ("void ", "rhs", "ptmc_system *system, double t, const double *y, double *dydt",
+     "ptmc_rhs(system, t, y, dydt);"),
+    ("void ", "outputs", "ptmc_system *system, double t, const double *y, double *row",
+     "ptmc_outputs(system, t, y, row);"),
+    ("void ", "project", "ptmc_system *system, double t, double *y",
+     "ptmc_project(system, t, y);"),
+)
+
+
+def _signature(prefix: str, returns: str, name: str, parameters: str, width: int = 90) -> str:
+    """``returns prefix+name(parameters)``, wrapped at ``width`` with continuation lines
+    aligned after the parenthesis."""
+    head = f"{returns}{prefix}{name}("
+    lines, line = [], head
+    for k, parameter in enumerate(parameters.split(", ")):
+        piece = parameter + (", " if k < parameters.count(", ") else ")")
+        if len(line) + len(piece.rstrip()) > width and line.strip() != head.strip():
+            lines.append(line.rstrip())
+            line = " " * len(head)
+        line += piece
+    return "\n".join([*lines, line])
+
+
 def _abi(prefix: str) -> str:
     """The model's ABI functions: thin calls of the engine with its description."""
-    d = "&model_definition"
-    lines = [
-        "/* ==== the model's ABI (ptmc_engine.h documents each function) ==== */",
-        f"const ptmc_model *{prefix}definition(void) {{ return {d}; }}",
-        f"const ptmc_info *{prefix}info(void) {{ return &model_info; }}",
-        f"const char *{prefix}mode_name(int element, int mode)",
-        f"{{ return ptmc_mode_name({d}, element, mode); }}",
-        f"void {prefix}derive(double *p, const int *fixed) {{ model_derive(p, fixed); }}",
-        f"int {prefix}simulate(const double *p, double t_end, double dt_out, int method,",
-        "                  double rtol, double atol, double dt, int state, long max_steps,",
-        "                  ptmc_result **result)",
-        f"{{ return ptmc_simulate({d}, p, t_end, dt_out, method, rtol, atol, dt, state, "
-        "max_steps, result); }",
-        f"void {prefix}free_result(ptmc_result *result) {{ ptmc_free_result(result); }}",
-        f"int {prefix}check(const double *p, int state, int member, char *message, size_t size)",
-        f"{{ return ptmc_check({d}, p, state, member, message, size); }}",
-        f"ptmc_system *{prefix}system_new(const double *p, int state, int *status, "
-        "char *message,",
-        "                                size_t size)",
-        f"{{ return ptmc_system_new({d}, p, state, status, message, size); }}",
-        f"void {prefix}system_free(ptmc_system *system) {{ ptmc_system_free(system); }}",
-        f"int {prefix}initial_state(ptmc_system *system, double *y, char *message, "
-        "size_t size)",
-        "{ return ptmc_initial_state(system, y, message, size); }",
-        f"int {prefix}set_modes(ptmc_system *system, const double *modes, char *message,",
-        "                 size_t size)",
-        "{ return ptmc_set_modes(system, modes, message, size); }",
-        f"void {prefix}rhs(ptmc_system *system, double t, const double *y, double *dydt)",
-        "{ ptmc_rhs(system, t, y, dydt); }",
-        f"void {prefix}outputs(ptmc_system *system, double t, const double *y, double *row)",
-        "{ ptmc_outputs(system, t, y, row); }",
-        f"void {prefix}project(ptmc_system *system, double t, double *y)",
-        "{ ptmc_project(system, t, y); }",
-        "",
-        "#ifndef PTMC_NO_MAIN",
-        f"int main(int argc, char **argv) {{ return ptmc_main({d}, argc, argv); }}",
-        "#endif",
-    ]
+    lines = ["/* ==== the model's ABI (ptmc_engine.h documents each function) ==== */"]
+    for returns, name, parameters, body in ABI:
+        lines += [_signature(prefix, returns, name, parameters), "{", f"    {body}", "}"]
+    lines += ["", "#ifndef PTMC_NO_MAIN",
+              f"int main(int argc, char **argv) {{ return ptmc_main({D}, argc, argv); }}",
+              "#endif"]
     return "\n".join(lines) + "\n"
 
 

@@ -137,13 +137,16 @@ class Model:
 
     def emit(self, target: str) -> dict[str, str]:
         """Generated code: {file name: text} for target ``python`` or ``c``. The file stem
-        is the model name, capped in length (``core.naming.file_stem``)."""
+        is the model name, capped in length (``core.naming.file_stem``). The ``c`` target
+        is the model's ``.c`` and ``.h`` plus ptmc's engine (``ptmc_engine.c``,
+        ``ptmc_engine.h``), which the model is built with."""
         if target == "python":
             from .core.naming import file_stem
             return {f"{file_stem(self.name)}.py": self.compiled.python_source}
         if target == "c":
             from .compiler.emit_c import emit_c
-            return emit_c(self.equations)
+            from .simulation import engine_files
+            return {**emit_c(self.equations), **engine_files()}
         raise UsageError(f"unknown target '{target}' (python or c)")
 
     def simulate(self, t_end: float, *, backend: str = "c",

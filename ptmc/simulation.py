@@ -20,6 +20,7 @@ from .core.constants import MIN_RTOL
 from .core.errors import UsageError
 from .core.naming import content_hash
 from .runtime.cache import load_module
+from .runtime.cengine import engine_files  # noqa: F401  (re-exported for emit)
 from .runtime.integrate import Options
 from .runtime.results import Results
 from .runtime.simulate import check_output

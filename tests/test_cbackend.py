@@ -33,6 +33,7 @@ import ptmc
 from ptmc.compiler.emit_c import emit_c
 from ptmc.core.errors import CompilerError, IntegrationError, SimulationError, UsageError, ZenoError
 from ptmc.runtime.cbackend import compiler_command
+from ptmc.runtime.cengine import engine_files
 from ptmc.runtime.integrate import Options
 from ptmc.runtime.results import Results, read_csv
 from ptmc.runtime.simulate import PythonSystem, is_hybrid
@@ -382,9 +383,10 @@ def _all_models(model_dir: Path) -> list[Path]:
 
 
 def _random_modes(module, rng) -> np.ndarray:
-    """A valid mode code for every hybrid element of a module."""
-    choices = {"friction": (0, 1, 2, 3), "one_way": (0, 3), "dog": (0, 3, 4), "lash": (0, 1, 2)}
-    return np.array([float(rng.choice(choices[logic])) for _, logic, _ in module.HYBRIDS])
+    """A valid mode index for every hybrid element of a module (its modes are the slice
+    MODE_START[i]:MODE_START[i + 1] of the mode table)."""
+    counts = np.diff(module.MODE_START)
+    return np.array([float(rng.integers(n)) for n in counts])
 
 
 @needs_cc
@@ -432,7 +434,7 @@ def test_one_system_switches_between_many_configurations(model_dir):
             want = python.rhs(np.array([0]), np.array([0.3]), y[None])[0]
             scale = np.maximum(np.abs(want), 1e-300)
             assert np.max(np.abs(system.rhs(0.3, y) - want) / scale) <= 1e-12
-        with pytest.raises(SimulationError, match="not a mode code"):
+        with pytest.raises(SimulationError, match="is not one of its"):
             system.set_modes(np.full(module.N_HYBRID, 7.0))
 
 
@@ -688,10 +690,14 @@ def builds(model_dir, tmp_path_factory) -> dict[str, tuple[Path, str]]:
     jobs = []
     for path in [*_all_models(model_dir), *(model_dir / f"{n}.ptm" for n in DEGENERATE_MODELS)]:
         stem = _emit(load(str(path)), folder).stem
-        jobs.append((stem, [*STRICT, "-o", stem, f"{stem}.c", "-lm"]))
+        jobs.append((stem, [*STRICT, "-o", stem, f"{stem}.c", "ptmc_engine.o", "-lm"]))
         jobs.append((f"lib{stem}", [*STRICT, "-shared", "-fPIC", "-DPTMC_NO_MAIN", "-o",
-                                    f"lib{stem}.so", f"{stem}.c", "-lm"]))
-    out = {}
+                                    f"lib{stem}.so", f"{stem}.c", "ptmc_engine.o", "-lm"]))
+    # The engine once, as strictly (position-independent, for the libraries too).
+    engine = _compile([*STRICT, "-fPIC", "-c", "-o", "ptmc_engine.o", "ptmc_engine.c"], folder)
+    output, _ = engine.communicate(timeout=300)
+    out = {"ptmc_engine": (folder / "ptmc_engine.o",
+                           output if engine.returncode == 0 else output or "failed")}
     for start in range(0, len(jobs), 2):
         running = [(name, _compile(args, folder)) for name, args in jobs[start:start + 2]]
         for name, proc in running:
@@ -871,7 +877,7 @@ def test_two_models_link_into_one_program(tmp_path):
     _emit(load(str(STDLIB / "seed000_manual_3dof.ptm")), tmp_path)
     (tmp_path / "user.c").write_text(USER_PROGRAM)
     proc = _compile([*STRICT, "-DPTMC_NO_MAIN", "-o", "user", "user.c", "modelica_first.c",
-                     "seed000_manual_3dof.c", "-lm"], tmp_path)
+                     "seed000_manual_3dof.c", "ptmc_engine.c", "-lm"], tmp_path)
     output, _ = proc.communicate(timeout=300)
     assert proc.returncode == 0 and not output, output
     run = _run(tmp_path / "user")
@@ -891,7 +897,7 @@ def test_sanitizers_find_nothing(model_dir, tmp_path):
              "-fno-omit-frame-pointer", "-g")
     features = load(str(model_dir / "features.ptm"))
     source = _emit(features, tmp_path)
-    proc = _compile([*STRICT, "-O1", *flags, "-o", "asan", source.name, "-lm"], tmp_path)
+    proc = _compile([*STRICT, "-O1", *flags, "-o", "asan", source.name, "ptmc_engine.c", "-lm"], tmp_path)
     output, _ = proc.communicate(timeout=300)
     if proc.returncode != 0:
         pytest.skip(f"this compiler cannot build with -fsanitize=address,undefined: {output}")
@@ -918,8 +924,8 @@ def test_sanitizers_find_nothing_with_events(model_dir, tmp_path):
     programs = {}
     for name in ("zoo", "chatter"):
         source = _emit(load(str(model_dir / f"{name}.ptm")), tmp_path)
-        proc = _compile([*STRICT, "-O1", *flags, "-o", f"asan_{name}", source.name, "-lm"],
-                        tmp_path)
+        proc = _compile([*STRICT, "-O1", *flags, "-o", f"asan_{name}", source.name,
+                         "ptmc_engine.c", "-lm"], tmp_path)
         output, _ = proc.communicate(timeout=300)
         if proc.returncode != 0:
             pytest.skip(f"this compiler cannot build with -fsanitize=address,undefined: {output}")
@@ -944,16 +950,19 @@ def test_sanitizers_find_nothing_with_events(model_dir, tmp_path):
 def test_emit_is_deterministic_and_prefixed():
     first = load(str(STDLIB / "modelica_first.ptm"))
     a, b = first.emit("c"), ptmc.load(str(STDLIB / "modelica_first.ptm")).emit("c")
-    assert a == b and sorted(a) == ["modelica_first.c", "modelica_first.h"]
+    assert a == b and sorted(a) == ["modelica_first.c", "modelica_first.h", "ptmc_engine.c",
+                                    "ptmc_engine.h"]
     other = load(str(STDLIB / "seed000_manual_3dof.ptm")).emit("c")
     assert "int ptmc_modelica_first_simulate(" in a["modelica_first.h"]
     assert "int ptmc_seed000_manual_3dof_simulate(" in other["seed000_manual_3dof.h"]
     for text in (*a.values(), *other.values()):
-        assert "ptmc_model_" not in text and "@MODEL_MACROS@" not in text
+        assert "ptmc_model_" not in text and "@CONSTANTS@" not in text
     assert "ptmc_modelica_first_" not in other["seed000_manual_3dof.c"]
-    assert a["modelica_first.c"].splitlines()[5].strip() == (
-        "*     cc -O2 -std=c99 -o modelica_first modelica_first.c -lm")
-    assert emit_c(first.equations) == a
+    # the engine is model-independent: the same bytes beside every model
+    assert a["ptmc_engine.c"] == other["ptmc_engine.c"] and "modelica" not in a["ptmc_engine.c"]
+    assert a["modelica_first.c"].splitlines()[6].strip() == (
+        "*     cc -O2 -std=c99 -o modelica_first modelica_first.c ptmc_engine.c -lm")
+    assert {**emit_c(first.equations), **engine_files()} == a
 
 
 @needs_cc

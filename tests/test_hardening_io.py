@@ -148,7 +148,7 @@ def test_emit_over_an_existing_folder_keeps_the_old_files_when_a_write_fails(tmp
     folder.mkdir()
     (folder / "modelica_first.c").write_text(OLD)
     result = ptmc_limited("emit", FIRST, "--target", "c", "-o", "out", cwd=tmp_path,
-                          file_size=50_000)
+                          file_size=10_000)
     one_line_error(result, 1, "ptmc: error: could not write out/modelica_first.c: "
                               "File too large")
     assert (folder / "modelica_first.c").read_text() == OLD
@@ -386,9 +386,9 @@ def test_a_cache_folder_that_fills_up_falls_back(monkeypatch, private_cache, cap
         refuse(path)
         write(path, data)
 
-    def compile_library(files, command, target):
+    def compile_library(files, command, target, *more, **options):
         refuse(target)
-        build(files, command, target)
+        build(files, command, target, *more, **options)
 
     monkeypatch.setattr(cache, "write_atomic", write_atomic)
     monkeypatch.setattr(cbackend, "compile_library", compile_library)
@@ -459,12 +459,13 @@ def test_a_300_character_model_name_works_everywhere(write_model, tmp_path, priv
     names = sorted(p.name for p in (tmp_path / "emitted").iterdir())
     stem = file_stem(LONG)
     assert stem.startswith(LONG[:64] + "_") and len(stem) == 64 + 1 + 8
-    assert names == [f"{stem}.c", f"{stem}.h", f"{stem}.py"]
+    assert names == sorted([f"{stem}.c", f"{stem}.h", f"{stem}.py", "ptmc_engine.c", "ptmc_engine.h"])
     header = (tmp_path / "emitted" / f"{stem}.h").read_text()
     assert f"int ptmc_{stem}_simulate(" in header and f"ptmc_{LONG}" not in header
     if HAVE_CC:
         proc = subprocess.run([*compiler_command(), "-std=c99", "-pedantic", "-Wall", "-Wextra",
-                               "-Werror", "-O1", "-o", "prog", f"{stem}.c", "-lm"],
+                               "-Werror", "-O1", "-o", "prog", f"{stem}.c", "ptmc_engine.c",
+                               "-lm"],
                               cwd=tmp_path / "emitted", capture_output=True, text=True)
         assert proc.returncode == 0 and not proc.stderr, proc.stderr
 

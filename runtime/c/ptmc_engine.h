@@ -72,7 +72,7 @@ typedef void (*ptmc_of_t_p)(double t, const double *p, double *out);
 typedef void (*ptmc_of_state)(double t, const double *q, const double *w, const double *z,
                               const double *p, const double *mode, double *out);
 
-/* Names of a model's static description (what ptmc_model_info() of a model returns). */
+/* Names of a model's static description (what ptmc_<model>_info() returns). */
 typedef struct ptmc_info {
     const char *model;                   /* model name */
     const char *description;             /* "" when the model has none */
