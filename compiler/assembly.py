@@ -48,6 +48,10 @@ class Assembly:
     discrete: tuple[tuple[str, Discrete], ...] = ()  # (element, its modes and rules)
     states: tuple[tuple[str, ElementState], ...] = ()  # (element, a continuous state)
     element_dissipation: dict[str, sp.Expr] = field(default_factory=dict)  # per element [W]
+    # (element, why its node-coordinate M, C, K cannot represent it): no free vibration
+    no_free_vibration: tuple[tuple[str, str], ...] = ()
+    # (element, its named regimes: conditions on the angles), see Contribution.regimes
+    regimes: tuple[tuple[str, tuple[tuple[str, sp.Basic], ...]], ...] = ()
 
     def index(self, name: str) -> int:
         return self.coordinates.index(name)
@@ -79,6 +83,8 @@ def assemble(system: System) -> Assembly:
     discrete: list[tuple[str, Discrete]] = []
     states: list[tuple[str, ElementState]] = []
     element_dissipation: dict[str, sp.Expr] = {}
+    no_free_vibration: list[tuple[str, str]] = []
+    regimes = []
     for element, contribution in zip(system.elements, contributions(system), strict=True):
         slots = [index.get(p) if p is not None else None for p in contribution.ports]
         for key, local in (("M", contribution.mass), ("C", contribution.damping),
@@ -99,6 +105,10 @@ def assemble(system: System) -> Assembly:
         dissipation_terms.append(contribution.dissipation)
         element_dissipation[element.name] = contribution.dissipation
         torques[element.name] = contribution.torque
+        if contribution.regimes:
+            regimes.append((element.name, contribution.regimes))
+        if contribution.no_free_vibration is not None:
+            no_free_vibration.append((element.name, contribution.no_free_vibration))
     matrices = {key: {ij: v for ij, v in m.items() if v != 0} for key, m in acc.items()}
     values = system.values()
     massless = frozenset(name for i, name in enumerate(coords)
@@ -109,7 +119,7 @@ def assemble(system: System) -> Assembly:
                     massless, dict(forces), sp.Add(*power_terms), torques,
                     sp.Add(*potential_terms), sp.Add(*dissipation_terms),
                     matrices["C_sim"], matrices["K_sim"], tuple(discrete), tuple(states),
-                    element_dissipation)
+                    element_dissipation, tuple(no_free_vibration), tuple(regimes))
 
 
 def _check_rules(element, discrete: Discrete) -> None:

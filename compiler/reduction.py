@@ -13,7 +13,7 @@ the massless nodes responsible are named.
 from __future__ import annotations
 
 from collections import defaultdict
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import sympy as sp
@@ -22,6 +22,7 @@ from ..core.constants import MASS_PIVOT_TOLERANCE, PIVOT_TOLERANCE
 from ..core.errors import ModelError
 from ..core.ir import GearState, System, evaluate
 from ..core.numerics import mass_pivots
+from ..core.symbols import TIME, Table, frozen
 from ..elements import ConstraintRow
 from .assembly import Assembly, SparseMatrix
 
@@ -49,6 +50,20 @@ class ReducedSystem:
         """The eliminated coordinates and what they equal."""
         return {q: combo for q, combo in self.T.items() if q not in self.coordinates}
 
+    @property
+    def varies(self) -> bool:
+        """Whether M, C or K depend on time (a time-varying gear ratio)."""
+        return any(m.has(TIME) for m in (self.M, self.C, self.K))
+
+    def at(self, t: float, tables: tuple[Table, ...]) -> ReducedSystem:
+        """This system frozen at time ``t`` [s] (itself when nothing varies)."""
+        if not self.varies:
+            return self
+        T = {q: {s: frozen(c, t, tables) for s, c in combo.items()}
+             for q, combo in self.T.items()}
+        M, C, K = (m.applyfunc(lambda e: frozen(e, t, tables)) for m in (self.M, self.C, self.K))
+        return replace(self, T=T, M=M, C=C, K=K)
+
     def numeric(self, values: dict[sp.Symbol, float]) -> tuple[np.ndarray, ...]:
         """(M, C, K) as float arrays for the given parameter values."""
         return tuple(_numeric(m, values) for m in (self.M, self.C, self.K))
@@ -57,6 +72,8 @@ class ReducedSystem:
 def reduce_state(system: System, assembly: Assembly, state: GearState) -> ReducedSystem:
     """Eliminate the constraints active in ``state`` and reduce M, C, K."""
     rows = [r for r in assembly.constraints if not r.lockable or r.element in state.locked]
+    # a time-varying ratio is judged (pivots, the mass matrix) at t = 0; the runtimes
+    # check the mass matrix again wherever they reduce
     values = system.values()
     try:
         eliminated = _eliminate(system, assembly, rows, values)
@@ -73,12 +90,15 @@ def reduce_state(system: System, assembly: Assembly, state: GearState) -> Reduce
     reduced = [_project(m, assembly.coordinates, T, index, n)
                for m in (assembly.M, assembly.C, assembly.K)]
     result = ReducedSystem(state.name, survivors, assembly.coordinates, T, *reduced)
-    _check_mass_matrix(system, assembly, result, values)
+    _check_mass_matrix(system, assembly, result.at(0.0, system.tables), values)
     return result
 
 
 def _eliminate(system: System, assembly: Assembly, rows: list[ConstraintRow],
                values: dict[sp.Symbol, float]) -> dict[str, Combination]:
+    def value(e: sp.Expr) -> float:  # a time-varying ratio is judged at t = 0
+        return evaluate(frozen(e, 0.0, system.tables), values)
+
     rank = {q: i for i, q in enumerate(assembly.elimination_order)}
     eliminated: dict[str, Combination] = {}
     fixing: list[tuple[ConstraintRow, str]] = []
@@ -89,9 +109,9 @@ def _eliminate(system: System, assembly: Assembly, rows: list[ConstraintRow],
             for s, c in eliminated.get(q, {q: sp.Integer(1)}).items():
                 term = coeff * c
                 combined[s] += term
-                sizes[s] += abs(evaluate(term, values))
+                sizes[s] += abs(value(term))
         live = {q: sp.cancel(c) for q, c in combined.items()
-                if not _is_zero(c, values, sizes[q])}
+                if not _is_zero(c, value, sizes[q])}
         if not live:
             continue  # redundant: already implied by the rows before it
         pivot = min(live, key=rank.__getitem__)
@@ -113,7 +133,7 @@ def _eliminate(system: System, assembly: Assembly, rows: list[ConstraintRow],
 
 
 
-def _is_zero(expr: sp.Expr, values: dict[sp.Symbol, float], scale: float) -> bool:
+def _is_zero(expr: sp.Expr, value, scale: float) -> bool:
     """Whether a coefficient of a substituted row vanishes: exactly, or numerically by
     cancellation, |value| ≤ PIVOT_TOLERANCE × ``scale`` where ``scale`` is the sum of the
     magnitudes of the terms that were added to form it. A coefficient that is one term (no
@@ -121,7 +141,7 @@ def _is_zero(expr: sp.Expr, values: dict[sp.Symbol, float], scale: float) -> boo
     gear ratio of 1e12 leaves the coefficient 1 of its other end."""
     if expr == 0:
         return True
-    return abs(evaluate(expr, values)) <= PIVOT_TOLERANCE * scale
+    return abs(value(expr)) <= PIVOT_TOLERANCE * scale
 
 
 def _check_jams(system: System, rows: list[ConstraintRow],

@@ -18,6 +18,7 @@ The time helpers ``step``, ``ramp``, ``pulse`` and ``sine`` are Piecewise/sin ex
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 
 import sympy as sp
@@ -124,6 +125,49 @@ class Interp2(sp.Function):
     """Interp2(k, x, y): map number k at (x, y), bilinear, clamped to the map's range."""
 
     nargs = 3
+
+
+def frozen(expr: sp.Expr, t: float, tables: tuple[Table, ...]) -> sp.Expr:
+    """``expr`` at time ``t`` [s]: :data:`TIME` replaced by ``t`` and every table look-up
+    whose arguments are then numbers replaced by its value (linear, clamped like the
+    runtimes). What a time-varying gear ratio or capacity is when frozen (``--at T``)."""
+    if not isinstance(expr, sp.Basic) or not expr.has(TIME):
+        return expr
+    expr = expr.xreplace({TIME: sp.Float(t)})
+
+    def value(call: sp.Function) -> sp.Expr:
+        table = tables[int(call.args[0])]
+        if isinstance(call, Interp2):
+            return sp.Float(_bilinear(table, float(call.args[1]), float(call.args[2])))
+        x = min(max(float(call.args[1]), table.x[0]), table.x[-1])
+        k = max(0, min(len(table.x) - 2, bisect.bisect_right(table.x, x) - 1))
+        x0, x1 = table.x[k], table.x[k + 1] if len(table.x) > 1 else table.x[k]
+        y0, y1 = table.y[k], table.y[k + 1] if len(table.y) > 1 else table.y[k]
+        if isinstance(call, Interp1Slope):
+            return sp.Float((y1 - y0) / (x1 - x0) if x1 != x0 and table.x[0] < float(
+                call.args[1]) < table.x[-1] else 0.0)
+        return sp.Float(y0 if x1 == x0 else y0 + (y1 - y0) * (x - x0) / (x1 - x0))
+
+    def numeric_call(e: sp.Basic) -> bool:
+        return isinstance(e, Interp1 | Interp1Slope | Interp2) and all(
+            a.is_number for a in e.args)
+
+    return expr.replace(numeric_call, value)
+
+
+def _bilinear(table: Table, x: float, y: float) -> float:
+    """The map ``table`` at (x, y), bilinear, clamped to its range."""
+    def cell(axis: tuple[float, ...], v: float) -> tuple[int, float]:
+        v = min(max(v, axis[0]), axis[-1])
+        if len(axis) == 1:
+            return 0, 0.0
+        k = max(0, min(len(axis) - 2, bisect.bisect_right(axis, v) - 1))
+        return k, (v - axis[k]) / (axis[k + 1] - axis[k])
+    (i, u), (j, w) = cell(table.x, x), cell(table.y, y)
+    z = table.z
+    i1, j1 = min(i + 1, len(table.x) - 1), min(j + 1, len(table.y) - 1)
+    return ((1 - u) * (1 - w) * z[i][j] + u * (1 - w) * z[i1][j]
+            + (1 - u) * w * z[i][j1] + u * w * z[i1][j1])
 
 
 def time_helper(name: str, args: list[sp.Expr]) -> tuple[sp.Expr, list[sp.Expr]]:

@@ -1,23 +1,14 @@
 """The element registry: one module per element kind.
 
-Importing this package registers every kind below. Adding a kind is one module here (a
-subclass of :class:`~ptmc.elements.base.ElementKind` decorated with ``@register``),
-its import in this file, and a test.
+Importing this package registers every kind: each module of this package is imported
+(in name order), and a module defines a kind with a subclass of
+:class:`~ptmc.elements.base.ElementKind` decorated with ``@register``. Adding a kind is
+one module here and its test; nothing else lists the kinds.
 """
 
-from . import (  # noqa: F401  (registration)
-    clutch,
-    coupling,
-    damper,
-    dog,
-    gear,
-    mesh,
-    one_way,
-    planetary,
-    shaft,
-    sources,
-    spring,
-)
+import importlib
+import pkgutil
+
 from .base import (
     NODE_ATTRIBUTES,
     AttributeSpec,
@@ -27,6 +18,10 @@ from .base import (
     element_kind,
     element_kinds,
 )
+
+# (modules of shared machinery, such as hybrid and lash, register nothing)
+for _module in sorted(m.name for m in pkgutil.iter_modules(__path__)):
+    importlib.import_module(f"{__name__}.{_module}")
 
 __all__ = [
     "NODE_ATTRIBUTES",

@@ -134,6 +134,13 @@ class Contribution:
     discrete: Discrete | None = None
     states: tuple[ElementState, ...] = ()
     linear: bool = True  # False: M, C, K serve free vibration only; simulation uses forces
+    # why M, C, K over the node angles cannot represent the element (free vibration and the
+    # printed matrices then refuse the model); None when they can
+    no_free_vibration: str | None = None
+    # named conditions on the node angles (the stages of a piecewise spring, whose stiffness
+    # matrix then depends on the angles): free vibration takes the stiffness at the
+    # operating angles and reports which of these holds there
+    regimes: tuple[tuple[str, sp.Basic], ...] = ()
 
 
 class ElementKind(ABC):

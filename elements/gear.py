@@ -33,7 +33,8 @@ class Gear(ElementKind):
     summary = "rigid gear pair: constraint θ_a = ratio·θ_b"
     allow_ground = False
     attributes = (
-        AttributeSpec("ratio", DIMENSIONLESS, "dimensionless ratio", "speed ratio ω_a/ω_b"),
+        AttributeSpec("ratio", DIMENSIONLESS, "dimensionless ratio", "speed ratio ω_a/ω_b "
+                      "(may vary in time: an expression of t or a table of time)", time=True),
         AttributeSpec("Ja", INERTIA, "inertia", "inertia of the gear on a [kg*m^2]",
                       default=ZERO, bound=NONNEGATIVE),
         AttributeSpec("Jb", INERTIA, "inertia", "inertia of the gear on b [kg*m^2]",
@@ -41,7 +42,7 @@ class Gear(ElementKind):
     )
 
     def check(self, values: dict[str, float]) -> list[tuple[str, str]]:
-        if values["ratio"] == 0:
+        if values.get("ratio") == 0:
             return [("ratio", "a gear ratio must not be zero (it would hold the first node "
                               "still)")]
         return []

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -15,6 +16,7 @@ from .compiler.reduction import ReducedSystem
 from .core.diagnostics import Diagnostic, Span
 from .core.errors import IntegrationError, ModalError, ModelError, UsageError
 from .core.ir import evaluate
+from .core.symbols import TIME, angle_of
 from .driver import Compilation, compile_model
 from .dsl.elaborate import Override
 from .runtime.modal import Mode, modal_analysis
@@ -79,28 +81,92 @@ class Model:
         """name → (SI value, SI unit)."""
         return {p.name: (p.value, p.unit) for p in self.system.parameters}
 
-    def reduced(self, state: str | None = None) -> ReducedSystem:
-        """The reduced system of ``state`` (default: the first declared state)."""
+    def reduced(self, state: str | None = None, at: float | None = None) -> ReducedSystem:
+        """The reduced system of ``state`` (default: the first declared state), frozen at
+        time ``at`` [s] when given (time-varying gear ratios take their value there)."""
         name = state if state is not None else self.states[0]
         try:
-            return self.compilation.reduced[name]
+            reduced = self.compilation.reduced[name]
         except KeyError:
             raise UsageError(f"model '{self.name}' has no state '{name}' "
                              f"(states: {', '.join(self.states)})") from None
+        return reduced if at is None else reduced.at(float(at), self.system.tables)
 
-    def matrices(self, state: str | None = None) -> StateMatrices:
-        r = self.reduced(state)
+    def free_vibration(self, state: str | None = None, at: float | None = None
+                       ) -> ReducedSystem:
+        """The reduced system that ``matrices`` and ``modes`` describe: ``reduced(state,
+        at)``, refused (ModelError at the element) when an element's behaviour is not a
+        constant M, C, K over the node angles, and (UsageError) when the system varies in
+        time and no time ``at`` is given to freeze it at."""
+        for name, why in self.compilation.assembly.no_free_vibration:
+            element = self.system.element(name)
+            raise ModelError.at(element.span, f"no free-vibration analysis with "
+                                f"{element.kind} '{name}': {why}")
+        reduced = self._at_operating_point(self.reduced(state, at))
+        if reduced.varies:
+            varying = [f"{e.kind} '{e.name}'" for e in self.system.elements
+                       if any(isinstance(v, sp.Basic) and v.has(TIME)
+                              for v in e.attrs.values())]
+            raise UsageError(f"state '{reduced.state}' varies in time (through "
+                             f"{', '.join(varying)}): give the time T [s] to freeze it at "
+                             f"(--at T; at=T in the API)")
+        return reduced
+
+    def operating_angles(self) -> dict[str, float]:
+        """Node → the angle [rad] free vibration is taken at: its initial angle (0 where
+        none is given). It matters only where a stiffness depends on the angles (the
+        stages of a clutch damper)."""
+        values = self.system.values()
+        angles = {n.name: 0.0 for n in self.system.nodes}
+        for ic in self.system.initial:
+            if ic.phi is not None:
+                angles[ic.node] = evaluate(ic.phi, values)
+        return angles
+
+    def regimes(self) -> dict[str, str]:
+        """Element → the named regime (e.g. a damper's stage) it is in at the operating
+        angles, for the elements whose stiffness depends on the angles."""
+        known = {**self.system.values(),
+                 **{angle_of(q): v for q, v in self.operating_angles().items()}}
+        return {name: next((label for label, cond in regimes
+                            if bool(cond.xreplace(known))), regimes[-1][0])
+                for name, regimes in self.compilation.assembly.regimes}
+
+    def _at_operating_point(self, reduced: ReducedSystem) -> ReducedSystem:
+        """``reduced`` with every Piecewise whose conditions depend on node angles replaced
+        by its branch at the operating angles (a damper's stage stiffness, symbolically)."""
+        angles = {angle_of(q): v for q, v in self.operating_angles().items()}
+        if not any(m.free_symbols & angles.keys() for m in (reduced.M, reduced.C, reduced.K)):
+            return reduced
+        known = {**self.system.values(), **angles}
+
+        def branch(pw: sp.Piecewise) -> sp.Expr:
+            for expr, cond in pw.args:
+                if cond is sp.true or bool(cond.xreplace(known)):
+                    return expr
+            return sp.Integer(0)
+
+        def settle(e: sp.Expr) -> sp.Expr:
+            return e.replace(lambda x: isinstance(x, sp.Piecewise)
+                             and any(c.free_symbols & angles.keys() for _, c in x.args),
+                             branch)
+        M, C, K = (m.applyfunc(settle) for m in (reduced.M, reduced.C, reduced.K))
+        return dataclasses.replace(reduced, M=M, C=C, K=K)
+
+    def matrices(self, state: str | None = None, at: float | None = None) -> StateMatrices:
+        r = self.free_vibration(state, at)
         eliminated = {q: sum((c * sp.Symbol(s) for s, c in combo.items()), sp.Integer(0))
                       for q, combo in r.eliminated.items()}
         return StateMatrices(self.name, r.state, r.coordinates, r.M, r.C, r.K, eliminated,
                              self.parameters)
 
-    def modes(self, state: str | None = None) -> list[Mode]:
-        """The modes of ``state``. An unstable state does not raise: its unstable modes are
-        flagged (``Mode.unstable``, ``Mode.growth_rate_per_s``; see ``runtime/modal.py``).
-        Modes that double precision cannot resolve raise ModelError, located at the node of
-        the coordinate most involved."""
-        r = self.reduced(state)
+    def modes(self, state: str | None = None, at: float | None = None) -> list[Mode]:
+        """The modes of ``state`` (frozen at time ``at`` [s] where it varies in time). An
+        unstable state does not raise: its unstable modes are flagged (``Mode.unstable``,
+        ``Mode.growth_rate_per_s``; see ``runtime/modal.py``). Modes that double precision
+        cannot resolve raise ModelError, located at the node of the coordinate most
+        involved."""
+        r = self.free_vibration(state, at)
         M, C, K = r.numeric(self.system.values())
         try:
             return modal_analysis(M, C, K, r.coordinates)
@@ -111,14 +177,16 @@ class Model:
             raise ModelError.at(where, f"cannot compute the modes of state '{r.state}': "
                                        f"{err}{involved}") from None
 
-    def matrices_json(self, state: str | None = None, numeric: bool = False) -> dict:
-        return printing.json_document(self.system, self.reduced(state), numeric)
+    def matrices_json(self, state: str | None = None, numeric: bool = False,
+                      at: float | None = None) -> dict:
+        return printing.json_document(self.system, self.free_vibration(state, at), numeric)
 
-    def modes_json(self, state: str | None = None) -> dict:
+    def modes_json(self, state: str | None = None, at: float | None = None) -> dict:
         """``{"model", "state", "stable", "modes": [Mode.as_dict()]}``; ``stable`` is false
         when any mode is unstable."""
-        modes = self.modes(state)
+        modes = self.modes(state, at)
         return {"model": self.name, "state": self.reduced(state).state,
+                "regimes": self.regimes(),
                 "stable": not any(m.unstable for m in modes),
                 "modes": [m.as_dict() for m in modes]}
 

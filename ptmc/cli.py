@@ -91,12 +91,16 @@ def _parser() -> argparse.ArgumentParser:
     matrices.add_argument("--numeric", action="store_true",
                           help="evaluate entries at the parameter values")
     matrices.add_argument("--format", choices=("text", "latex", "json"), default="text")
+    matrices.add_argument("--at", type=float, metavar="T",
+                          help="freeze time-varying gear ratios at time T [s]")
     matrices.set_defaults(run=_matrices)
 
     modes = sub.add_parser("modes", parents=[common], help="natural frequencies and shapes",
                            description="Undamped and damped modes of one gear state.")
     modes.add_argument("--state", help="gear state (default: the first declared)")
     modes.add_argument("--json", action="store_true", help="print JSON")
+    modes.add_argument("--at", type=float, metavar="T",
+                       help="freeze time-varying gear ratios at time T [s]")
     modes.set_defaults(run=_modes)
 
     sim = sub.add_parser("simulate", parents=[common], help="simulate a transient",
@@ -182,7 +186,7 @@ def _count(number: int, word: str) -> str:
 
 
 def _matrices(model: Model, args: argparse.Namespace) -> int:
-    reduced = model.reduced(args.state)
+    reduced = model.free_vibration(args.state, args.at)
     if args.format == "json":
         doc = printing.json_document(model.system, reduced, args.numeric)
         print(json.dumps(doc, indent=2))
@@ -194,12 +198,14 @@ def _matrices(model: Model, args: argparse.Namespace) -> int:
 
 
 def _modes(model: Model, args: argparse.Namespace) -> int:
-    reduced = model.reduced(args.state)
-    modes = model.modes(args.state)
+    reduced = model.free_vibration(args.state, args.at)
+    modes = model.modes(args.state, args.at)
     if args.json:
-        print(json.dumps(model.modes_json(args.state), indent=2))
+        print(json.dumps(model.modes_json(args.state, args.at), indent=2))
     else:
         print(f"model {model.name}, state {reduced.state} ({len(reduced.coordinates)} DOF)")
+        for element, regime in model.regimes().items():
+            print(f"{element}: {regime} at the initial angles (its stiffness there)")
         print(f"{'mode':>4}  {'f [Hz]':>12}  {'f_d [Hz]':>12}  {'zeta':>8}  shape "
               f"({', '.join(reduced.coordinates)})")
         for m in modes:

@@ -233,7 +233,11 @@ class PythonSystem:
         c = self.config
         if not c.varies:
             return c
-        return configure(self.module, self._params(members), tuple(c.active), self.state, t)
+        p = self._params(members)
+        times = np.asarray(t, dtype=float)
+        if times.ndim and len(times) != len(p):  # one member at many times (output rows)
+            p = np.broadcast_to(p[0], (len(times), p.shape[1]))
+        return configure(self.module, p, tuple(c.active), self.state, t)
 
     def accelerations(self, members, t, q, w, z, p=None):
         """(q̈, f, motion of the active rows or None, configuration) at (t, q, ω, z); ``p``

@@ -897,7 +897,8 @@ def test_sanitizers_find_nothing(model_dir, tmp_path):
              "-fno-omit-frame-pointer", "-g")
     features = load(str(model_dir / "features.ptm"))
     source = _emit(features, tmp_path)
-    proc = _compile([*STRICT, "-O1", *flags, "-o", "asan", source.name, "ptmc_engine.c", "-lm"], tmp_path)
+    proc = _compile([*STRICT, "-O1", *flags, "-o", "asan", source.name, "ptmc_engine.c",
+                     "-lm"], tmp_path)
     output, _ = proc.communicate(timeout=300)
     if proc.returncode != 0:
         pytest.skip(f"this compiler cannot build with -fsanitize=address,undefined: {output}")

@@ -15,6 +15,7 @@ import re
 import pytest
 
 import ptmc
+from ptmc.elements import element_kinds
 
 from support import STDLIB, run_ptmc
 
@@ -113,8 +114,8 @@ CASES = [
     ("unknown-element-kind-did-you-mean", with_nodes("sprung s a -- b k = 1 N*m/rad"), 4, 1,
      "unknown element kind 'sprung'; did you mean 'spring'?"),
     ("unknown-element-kind-lists-kinds", with_nodes("zzz s a -- b k = 1 N*m/rad"), 4, 1,
-     "unknown element kind 'zzz' (kinds: brake, clutch, coupling, damper, dog, gear, mesh, "
-     "one_way, planetary, shaft, spring)"),
+     "unknown element kind 'zzz' (kinds: " + ", ".join(
+         sorted(k for k, kind in element_kinds().items() if not kind.is_source)) + ")"),
     ("unknown-node", with_nodes("spring s a -- c k = 1 N*m/rad"), 4, 15,
      "unknown node 'c' in spring 's'"),
     ("unknown-node-did-you-mean",

@@ -36,7 +36,8 @@ def test_module_imports_with_numpy_only(tmp_path):
         import gen, numpy
         p = numpy.array([gen.DEFAULTS] * 4)
         q = numpy.zeros((4, gen.N)); w = numpy.ones((4, gen.N))
-        f = gen.forces(numpy.full(4, 0.05), q, w, p, numpy.zeros((4, gen.N_HYBRID)))
+        z = numpy.zeros((4, gen.N_STATES))
+        f = gen.forces(numpy.full(4, 0.05), q, w, z, p, numpy.zeros((4, gen.N_HYBRID)))
         assert f.shape == (4, gen.N), f.shape
         assert gen.mass(p).shape == (4, gen.N, gen.N)
         print("ok", gen.COORDINATES)
@@ -80,7 +81,8 @@ def test_forces_match_the_symbolic_matrices():
     for (i, j), e in full.C.items():
         C[i, j] = evaluate(e, values)
     modes = np.zeros((1, gen.N_HYBRID))
-    np.testing.assert_allclose(gen.forces(0.0, q, w, p, modes)[0], -(K @ q[0] + C @ w[0]),
+    z = np.zeros((1, gen.N_STATES))
+    np.testing.assert_allclose(gen.forces(0.0, q, w, z, p, modes)[0], -(K @ q[0] + C @ w[0]),
                                rtol=1e-13)
 
 

@@ -459,7 +459,8 @@ def test_a_300_character_model_name_works_everywhere(write_model, tmp_path, priv
     names = sorted(p.name for p in (tmp_path / "emitted").iterdir())
     stem = file_stem(LONG)
     assert stem.startswith(LONG[:64] + "_") and len(stem) == 64 + 1 + 8
-    assert names == sorted([f"{stem}.c", f"{stem}.h", f"{stem}.py", "ptmc_engine.c", "ptmc_engine.h"])
+    assert names == sorted([f"{stem}.c", f"{stem}.h", f"{stem}.py", "ptmc_engine.c",
+                            "ptmc_engine.h"])
     header = (tmp_path / "emitted" / f"{stem}.h").read_text()
     assert f"int ptmc_{stem}_simulate(" in header and f"ptmc_{LONG}" not in header
     if HAVE_CC:

@@ -63,3 +63,19 @@ def test_the_check_sees_a_forbidden_import():
         assert list(_imports(fake)) == [(1, "compiler")]
     finally:
         fake.unlink()
+
+
+def test_the_driver_returns_every_stage():
+    """parse → elaborate → assemble → reduce → equations → emit → load, each inspectable."""
+    from ptmc.driver import run_chain
+
+    chain = run_chain("stdlib:modelica_first", backend="python")
+    c = chain.compilation
+    assert c.program.statements and c.system.name == "modelica_first"
+    assert c.assembly.coordinates == tuple(n.name for n in c.system.nodes)
+    assert set(c.reduced) == set(c.system.state_names)
+    assert chain.equations.coordinates == c.assembly.coordinates
+    assert set(chain.emitted) == {"modelica_first.py", "modelica_first.c", "modelica_first.h",
+                                  "ptmc_engine.c", "ptmc_engine.h"}
+    assert chain.loaded.COORDINATES == chain.equations.coordinates
+    assert run_chain("stdlib:modelica_first", backend=None).loaded is None
