@@ -21,6 +21,7 @@ from .core.diagnostics import Diagnostic, Span
 from .core.errors import ModelError, OutputError, PtmcError, SimulationError, UsageError
 from .runtime.files import atomic_path, check_writable, reason, write_atomic
 from .runtime.modal import describe_instability
+from .runtime.modal_report import FREQUENCY_UNITS, frequency_unit, mode_table
 from .runtime.results import Results
 from .simulation import check_options
 
@@ -97,6 +98,12 @@ def _parser() -> argparse.ArgumentParser:
                            description="Undamped and damped modes of one gear state.")
     modes.add_argument("--state", help="gear state (default: the first declared)")
     modes.add_argument("--json", action="store_true", help="print JSON")
+    modes.add_argument("--max-modes", type=int, metavar="N",
+                       help="show only the first N modes (lowest frequencies)")
+    modes.add_argument("--units", choices=tuple(FREQUENCY_UNITS), default="hz",
+                       help="frequency unit of the text table: hz (default), rpm or cpm "
+                       "(cycles per minute)")
+    modes.add_argument("--plot", metavar="PNG", help="draw the mode shapes to a PNG file")
     modes.set_defaults(run=_modes)
 
     sim = sub.add_parser("simulate", parents=[common], help="simulate a transient",
@@ -194,29 +201,58 @@ def _matrices(model: Model, args: argparse.Namespace) -> int:
 
 
 def _modes(model: Model, args: argparse.Namespace) -> int:
+    from .analysis import check_count, node_shapes
+    label, factor = frequency_unit(args.units)
+    check_count(args.max_modes, "--max-modes")
+    if args.plot:
+        check_writable(args.plot)
     reduced = model.reduced(args.state)
-    modes = model.modes(args.state)
+    all_modes = model.modes(args.state)
+    modes = all_modes[:args.max_modes] if args.max_modes is not None else all_modes
     if args.json:
-        print(json.dumps(model.modes_json(args.state), indent=2))
+        doc = model.modes_json(args.state)
+        doc["modes"] = [m.as_dict() for m in modes]
+        print(json.dumps(doc, indent=2))
     else:
-        print(f"model {model.name}, state {reduced.state} ({len(reduced.coordinates)} DOF)")
-        print(f"{'mode':>4}  {'f [Hz]':>12}  {'f_d [Hz]':>12}  {'zeta':>8}  shape "
-              f"({', '.join(reduced.coordinates)})")
-        for m in modes:
-            f = "-" if m.frequency_hz is None else f"{m.frequency_hz:.6g}"
-            fd = "-" if m.damped_frequency_hz is None else f"{m.damped_frequency_hz:.6g}"
-            zeta = "-" if m.damping_ratio is None else f"{m.damping_ratio:.4g}"
-            shape = " ".join(f"{v:+.4f}" for v in m.shape.values())
-            mark = (f"  unstable: σ = {m.growth_rate_per_s:.6g} 1/s ({m.instability})"
-                    if m.unstable else "")
-            print(f"{m.index:>4}  {f:>12}  {fd:>12}  {zeta:>8}  {shape}{mark}")
-    problem = describe_instability(modes)
+        shown = "" if len(modes) == len(all_modes) else f", first {len(modes)} modes shown"
+        print(f"model {model.name}, state {reduced.state} ({len(reduced.coordinates)} "
+              f"DOF{shown})")
+        for line in mode_table(modes, reduced.coordinates, args.units):
+            print(line)
+    if args.plot:
+        nodes, shapes = node_shapes(model, args.state, modes)
+        titles = [_mode_title(m, label, factor) for m in modes]
+        _plot(args.plot, "plot_mode_shapes", nodes, shapes, titles,
+              title=f"{model.name}, state {reduced.state}: mode shapes",
+              eliminated=[q not in reduced.coordinates for q in nodes])
+    problem = describe_instability(all_modes)
     if problem is not None:
         sys.stdout.flush()
         print(Diagnostic(None, f"state '{reduced.state}' is unstable: {problem}").render(),
               file=sys.stderr)
         return 1
     return 0
+
+
+def _mode_title(mode, label: str, factor: float) -> str:
+    if mode.unstable:
+        return f"mode {mode.index}: unstable ({mode.instability})"
+    if mode.rigid:
+        return f"mode {mode.index}: rigid body (0 {label})"
+    zeta = "" if mode.damping_ratio is None else f", ζ = {mode.damping_ratio:.4g}"
+    return f"mode {mode.index}: f = {mode.frequency_hz * factor:.6g} {label}{zeta}"
+
+
+def _plot(path: str, function: str, *args, **kwargs) -> None:
+    """Draw with ``runtime.analysis_plots.FUNCTION`` into ``path`` (atomically); no
+    matplotlib is a usage error."""
+    from .runtime import analysis_plots
+    from .runtime.plot import PlotUnavailable
+    try:
+        with _writing(path), atomic_path(path) as tmp:
+            getattr(analysis_plots, function)(tmp, *args, **kwargs)
+    except PlotUnavailable as err:
+        raise UsageError(str(err)) from None
 
 
 CLI_NAMES = {"t_end": "--t-end", "dt_out": "--dt-out", "rtol": "--rtol", "atol": "--atol",

@@ -1,0 +1,94 @@
+"""PNG plots of the frequency-domain analyses: mode shapes, frequency responses, spectra,
+Campbell diagrams, order-response curves and pole maps.
+
+Every function takes plain numbers (numpy arrays, lists), writes one PNG and returns None.
+matplotlib is an optional extra (``pip install 'ptmc[plot]'``); without it every function
+raises :class:`~ptmc.runtime.plot.PlotUnavailable` with a one-line message.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from .plot import PlotUnavailable
+
+DPI = 110
+PEAK_COLOUR = "tab:red"
+MAX_LABELLED_PEAKS = 8  # peaks annotated with their value in one axis (all are marked)
+
+
+def _pyplot():
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise PlotUnavailable("plotting needs matplotlib: pip install 'ptmc[plot]'") from None
+    return plt
+
+
+def _save(fig, path: str | Path) -> None:
+    fig.savefig(path, dpi=DPI)
+    import matplotlib.pyplot as plt
+    plt.close(fig)
+
+
+def _mark_peaks(ax, x: Sequence[float], y: Sequence[float], fmt) -> None:
+    """Red markers on every peak; the largest MAX_LABELLED_PEAKS also get ``fmt(x, y)``."""
+    if not len(x):
+        return
+    ax.plot(x, y, "v", color=PEAK_COLOUR, markersize=7, zorder=5, label="peaks")
+    order = np.argsort(np.asarray(y))[::-1][:MAX_LABELLED_PEAKS]
+    for k in order:
+        ax.annotate(fmt(x[k], y[k]), (x[k], y[k]), textcoords="offset points",
+                    xytext=(4, 6), fontsize="small", color=PEAK_COLOUR)
+
+
+# ---- mode shapes ------------------------------------------------------------------------
+
+def plot_mode_shapes(path: str | Path, nodes: Sequence[str], shapes: np.ndarray,
+                     titles: Sequence[str], *, title: str,
+                     eliminated: Sequence[bool] = ()) -> None:
+    """One panel per mode: the amplitude of every node (``shapes[k]``, normalised to a
+    largest |amplitude| of 1) along the driveline, nodes in declaration order; nodes that
+    a constraint eliminates (``eliminated``) are drawn hollow."""
+    plt = _pyplot()
+    count = len(titles)
+    if count == 0:
+        raise ValueError("no modes to plot")
+    columns = 1 if count <= 4 else 2
+    rows = -(-count // columns)
+    fig, axes = plt.subplots(rows, columns, figsize=(4.8 * columns + 1.5, 2.1 * rows + 1.0),
+                             sharex=True, squeeze=False)
+    x = np.arange(len(nodes))
+    for k in range(rows * columns):
+        ax = axes[k % rows][k // rows]
+        if k >= count:
+            ax.set_visible(False)
+            continue
+        ax.axhline(0.0, color="0.6", linewidth=0.8)
+        ax.plot(x, shapes[k], "-", color="tab:blue")
+        hollow = np.asarray(eliminated if len(eliminated) else [False] * len(nodes), bool)
+        ax.plot(x[~hollow], shapes[k][~hollow], "o", color="tab:blue",
+                label="coordinate" if k == 0 else None)
+        if hollow.any():
+            ax.plot(x[hollow], shapes[k][hollow], "o", markerfacecolor="white",
+                    color="tab:blue", label="eliminated by a constraint" if k == 0 else None)
+        ax.set_ylim(-1.15, 1.15)
+        ax.set_title(titles[k], fontsize="medium", loc="left")
+        ax.set_ylabel("amplitude [-]")
+        ax.grid(True, alpha=0.3)
+        ax.set_xticks(x)
+        ax.set_xticklabels(nodes, rotation=30 if len(nodes) > 4 else 0, ha="right"
+                           if len(nodes) > 4 else "center", fontsize="small")
+    for ax in axes[-1]:
+        ax.set_xlabel("node along the driveline")
+        ax.tick_params(labelbottom=True)
+    if np.any(eliminated):
+        axes[0][0].legend(loc="best", fontsize="small", framealpha=0.9)
+    fig.suptitle(title)
+    fig.tight_layout()
+    _save(fig, path)
