@@ -16,6 +16,7 @@ from pathlib import Path
 
 from . import __version__
 from .api import Model, load
+from .cli_analysis import add_commands, plot
 from .compiler import printing
 from .core.diagnostics import Diagnostic, Span
 from .core.errors import ModelError, OutputError, PtmcError, SimulationError, UsageError
@@ -31,6 +32,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     model = None
     try:
+        if not getattr(args, "needs_model", True):
+            return args.run(None, args)
         overrides = _overrides(args.param)
         model = load(args.file, overrides)
         if _report(model.warnings, args):
@@ -134,6 +137,7 @@ def _parser() -> argparse.ArgumentParser:
     emit.add_argument("--target", choices=("python", "c"), required=True)
     emit.add_argument("-o", "--output", metavar="DIR", required=True, help="output folder")
     emit.set_defaults(run=_emit)
+    add_commands(sub, common)
     return parser
 
 
@@ -222,7 +226,7 @@ def _modes(model: Model, args: argparse.Namespace) -> int:
     if args.plot:
         nodes, shapes = node_shapes(model, args.state, modes)
         titles = [_mode_title(m, label, factor) for m in modes]
-        _plot(args.plot, "plot_mode_shapes", nodes, shapes, titles,
+        plot(args.plot, "plot_mode_shapes", nodes, shapes, titles,
               title=f"{model.name}, state {reduced.state}: mode shapes",
               eliminated=[q not in reduced.coordinates for q in nodes])
     problem = describe_instability(all_modes)
@@ -241,18 +245,6 @@ def _mode_title(mode, label: str, factor: float) -> str:
         return f"mode {mode.index}: rigid body (0 {label})"
     zeta = "" if mode.damping_ratio is None else f", ζ = {mode.damping_ratio:.4g}"
     return f"mode {mode.index}: f = {mode.frequency_hz * factor:.6g} {label}{zeta}"
-
-
-def _plot(path: str, function: str, *args, **kwargs) -> None:
-    """Draw with ``runtime.analysis_plots.FUNCTION`` into ``path`` (atomically); no
-    matplotlib is a usage error."""
-    from .runtime import analysis_plots
-    from .runtime.plot import PlotUnavailable
-    try:
-        with _writing(path), atomic_path(path) as tmp:
-            getattr(analysis_plots, function)(tmp, *args, **kwargs)
-    except PlotUnavailable as err:
-        raise UsageError(str(err)) from None
 
 
 CLI_NAMES = {"t_end": "--t-end", "dt_out": "--dt-out", "rtol": "--rtol", "atol": "--atol",

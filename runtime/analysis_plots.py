@@ -36,13 +36,22 @@ def _save(fig, path: str | Path) -> None:
     plt.close(fig)
 
 
-def _mark_peaks(ax, x: Sequence[float], y: Sequence[float], fmt) -> None:
-    """Red markers on every peak; the largest MAX_LABELLED_PEAKS also get ``fmt(x, y)``."""
+def _mark_peaks(ax, x: Sequence[float], y: Sequence[float], fmt,
+                separation: float = 0.04) -> None:
+    """Red markers on every peak; the largest MAX_LABELLED_PEAKS that lie at least
+    ``separation`` of the x range from a larger labelled one also get ``fmt(x, y)``."""
     if not len(x):
         return
     ax.plot(x, y, "v", color=PEAK_COLOUR, markersize=7, zorder=5, label="peaks")
-    order = np.argsort(np.asarray(y))[::-1][:MAX_LABELLED_PEAKS]
-    for k in order:
+    lo, hi = ax.get_xlim()
+    span = max(hi - lo, 1e-300)
+    labelled: list[float] = []
+    for k in np.argsort(np.asarray(y))[::-1]:
+        if len(labelled) == MAX_LABELLED_PEAKS:
+            break
+        if any(abs(x[k] - other) < separation * span for other in labelled):
+            continue
+        labelled.append(x[k])
         ax.annotate(fmt(x[k], y[k]), (x[k], y[k]), textcoords="offset points",
                     xytext=(4, 6), fontsize="small", color=PEAK_COLOUR)
 
@@ -90,5 +99,31 @@ def plot_mode_shapes(path: str | Path, nodes: Sequence[str], shapes: np.ndarray,
     if np.any(eliminated):
         axes[0][0].legend(loc="best", fontsize="small", framealpha=0.9)
     fig.suptitle(title)
+    fig.tight_layout()
+    _save(fig, path)
+
+
+# ---- spectra ------------------------------------------------------------------------------
+
+def plot_spectrum(path: str | Path, x: np.ndarray, amplitude: np.ndarray,
+                  peak_x: Sequence[float], peak_amplitude: Sequence[float], *, axis: str,
+                  unit: str, title: str) -> None:
+    """Amplitude against frequency [Hz] (``axis`` ``frequency_hz``) or order, on a
+    logarithmic amplitude axis (down to 1e-6 of the largest value), peaks marked."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(9, 4.8))
+    a = np.asarray(amplitude, float)
+    top = float(np.max(a)) if a.size and np.max(a) > 0 else 1.0
+    ax.semilogy(x, np.maximum(a, top * 1e-6), color="tab:blue", linewidth=1.0,
+                label="amplitude")
+    ax.set_ylim(top * 1e-6, top * 3)
+    xlabel = "order [cycles/rev]" if axis == "order" else "frequency [Hz]"
+    ax.set_xlim(float(np.min(x)), float(np.max(x)))
+    _mark_peaks(ax, peak_x, peak_amplitude, lambda px, py: f"{px:.5g}: {py:.3g}")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(f"amplitude [{unit}]" if unit else "amplitude")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(loc="lower right", fontsize="small", framealpha=0.9)
+    ax.set_title(title, fontsize="medium")
     fig.tight_layout()
     _save(fig, path)

@@ -87,6 +87,32 @@ class Results:
         return Results(self.model, self.backend, self.time, pick, self.units, energies, params,
                        self.nodes, self.elements, self.probes, False, meta)
 
+    # --- analysis ----------------------------------------------------------------------
+
+    def spectrum(self, column: str, *, t_from: float | None = None,
+                 t_to: float | None = None, window: str = "hann",
+                 orders_of: str | None = None, peaks: int = 10):
+        """The single-sided amplitude spectrum of a column over [t_from, t_to) [s] (event
+        rows dropped, mean removed, window gain corrected; see :mod:`ptmc.runtime.spectrum`),
+        or with ``orders_of=NODE`` its order spectrum over NODE's angle. Returns a
+        :class:`~ptmc.runtime.spectrum.Spectrum` (``x``, ``amplitude``, ``peaks``)."""
+        from ..core.errors import UsageError
+        from .spectrum import column_unit, spectrum
+        if self.batch:
+            raise UsageError("a batch holds several runs: take the spectrum of one, "
+                             "results.member(k).spectrum(…)")
+        if column not in self.columns:
+            raise UsageError(f"no column '{column}' (columns: {', '.join(self.columns)})")
+        angle = None
+        if orders_of is not None:
+            if orders_of not in self.nodes:
+                raise UsageError(f"no node '{orders_of}' (nodes: {', '.join(self.nodes)})")
+            angle = self.angle(orders_of)
+        unit = self.units.get(column) or column_unit(column)
+        return spectrum(self.time, self.columns[column], column=column, unit=unit,
+                        t_from=t_from, t_to=t_to, window=window, angle=angle,
+                        reference=orders_of, peaks=peaks)
+
     # --- export ------------------------------------------------------------------------
 
     def events_csv(self, path: str | Path | None = None) -> str:
