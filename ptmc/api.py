@@ -95,13 +95,18 @@ class Model:
         return StateMatrices(self.name, r.state, r.coordinates, r.M, r.C, r.K, eliminated,
                              self.parameters)
 
-    def modes(self, state: str | None = None) -> list[Mode]:
+    def modes(self, state: str | None = None, *, t: float | None = None,
+              equilibrium: bool = False) -> list[Mode]:
         """The modes of ``state``. An unstable state does not raise: its unstable modes are
         flagged (``Mode.unstable``, ``Mode.growth_rate_per_s``; see ``runtime/modal.py``).
         Modes that double precision cannot resolve raise ModelError, located at the node of
-        the coordinate most involved."""
+        the coordinate most involved. With ``t`` [s] or ``equilibrium``, the modes of the
+        system linearised at that operating point (see :meth:`linearize`)."""
         r = self.reduced(state)
-        M, C, K = r.numeric(self.system.values())
+        if t is not None or equilibrium:
+            M, C, K = self.linear_system(state, t=t, equilibrium=equilibrium).reduced
+        else:
+            M, C, K = r.numeric(self.system.values())
         try:
             return modal_analysis(M, C, K, r.coordinates)
         except ModalError as err:
@@ -111,13 +116,54 @@ class Model:
             raise ModelError.at(where, f"cannot compute the modes of state '{r.state}': "
                                        f"{err}{involved}") from None
 
+    def operating_point(self, state: str | None = None, *, t: float | None = None,
+                        equilibrium: bool = False) -> dict:
+        """The operating point of the linear analyses: the initial state (default), the
+        state a simulation reaches at time ``t`` [s], or the static equilibrium (see
+        ``ptmc/linear.py``)."""
+        from .linear import operating_point
+        self.reduced(state)
+        return operating_point(self, state, time=t, equilibrium=equilibrium)
+
+    def linear_system(self, state: str | None = None, *, t: float | None = None,
+                      equilibrium: bool = False):
+        """The :class:`~ptmc.runtime.frequency.LinearSystem` of ``state`` at an operating
+        point (see :meth:`operating_point`): full and reduced M, C, K with the Jacobians of
+        the explicit torques, the inputs and outputs."""
+        from .linear import linear_system
+        return linear_system(self, state, self.operating_point(state, t=t,
+                                                               equilibrium=equilibrium))
+
+    def frf(self, input: str, output: str, frequency_hz, *, state: str | None = None,
+            t: float | None = None, equilibrium: bool = False):
+        """The frequency response H(jω) = c(K − ω²M + jωC)⁻¹b (+ d) from ``input`` (a
+        torque source [N·m], or a prescribed angle [rad] or speed [rad/s]) to ``output``
+        (``NODE.phi``, ``NODE.w``, ``ELEMENT.tau``, a probe) at the frequencies [Hz] (all
+        positive): a :class:`~ptmc.runtime.frequency.FrequencyResponse` (``magnitude`` in
+        ``unit``, ``phase_deg``, complex ``response``)."""
+        from .runtime.frequency import frequency_response
+        return frequency_response(self.linear_system(state, t=t, equilibrium=equilibrium),
+                                  input, output, frequency_hz)
+
+    def linearize(self, state: str | None = None, *, t: float | None = None,
+                  equilibrium: bool = False, inputs: list[str] | None = None,
+                  outputs: list[str] | None = None):
+        """Reduced M, C, K at an operating point and the state space (A, B, C, D) of the
+        inputs and outputs: a :class:`~ptmc.linear.Linearization`; its
+        ``state_space()`` is a ``scipy.signal.StateSpace``."""
+        from .linear import linearize
+        return linearize(self, state, self.operating_point(state, t=t,
+                                                           equilibrium=equilibrium),
+                         inputs, outputs)
+
     def matrices_json(self, state: str | None = None, numeric: bool = False) -> dict:
         return printing.json_document(self.system, self.reduced(state), numeric)
 
-    def modes_json(self, state: str | None = None) -> dict:
+    def modes_json(self, state: str | None = None, *, t: float | None = None,
+                   equilibrium: bool = False) -> dict:
         """``{"model", "state", "stable", "modes": [Mode.as_dict()]}``; ``stable`` is false
         when any mode is unstable."""
-        modes = self.modes(state)
+        modes = self.modes(state, t=t, equilibrium=equilibrium)
         return {"model": self.name, "state": self.reduced(state).state,
                 "stable": not any(m.unstable for m in modes),
                 "modes": [m.as_dict() for m in modes]}

@@ -107,6 +107,10 @@ def _parser() -> argparse.ArgumentParser:
                        help="frequency unit of the text table: hz (default), rpm or cpm "
                        "(cycles per minute)")
     modes.add_argument("--plot", metavar="PNG", help="draw the mode shapes to a PNG file")
+    modes.add_argument("--t", type=float, metavar="T", dest="at_time",
+                       help="linearise at the state a simulation reaches at time T [s]")
+    modes.add_argument("--equilibrium", action="store_true",
+                       help="linearise at the static equilibrium under the loads at t = 0")
     modes.set_defaults(run=_modes)
 
     sim = sub.add_parser("simulate", parents=[common], help="simulate a transient",
@@ -211,10 +215,11 @@ def _modes(model: Model, args: argparse.Namespace) -> int:
     if args.plot:
         check_writable(args.plot)
     reduced = model.reduced(args.state)
-    all_modes = model.modes(args.state)
+    point = {"t": args.at_time, "equilibrium": args.equilibrium}
+    all_modes = model.modes(args.state, **point)
     modes = all_modes[:args.max_modes] if args.max_modes is not None else all_modes
     if args.json:
-        doc = model.modes_json(args.state)
+        doc = model.modes_json(args.state, **point)
         doc["modes"] = [m.as_dict() for m in modes]
         print(json.dumps(doc, indent=2))
     else:

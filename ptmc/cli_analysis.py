@@ -37,6 +37,8 @@ def add_commands(sub, common: argparse.ArgumentParser) -> None:
                       help="the member of a batch results file to analyse")
     _output_options(spec, csv=True, peaks=True)
     spec.set_defaults(run=_spectrum, needs_model=False)
+    from .cli_linear import add_commands as add_linear
+    add_linear(sub, common)
 
 
 def _output_options(parser: argparse.ArgumentParser, *, csv: bool, peaks: bool) -> None:

@@ -127,3 +127,38 @@ def plot_spectrum(path: str | Path, x: np.ndarray, amplitude: np.ndarray,
     ax.set_title(title, fontsize="medium")
     fig.tight_layout()
     _save(fig, path)
+
+
+# ---- frequency response -------------------------------------------------------------------
+
+def plot_bode(path: str | Path, frequency_hz: np.ndarray, magnitude: np.ndarray,
+              phase_deg: np.ndarray, peak_f: Sequence[float], peak_m: Sequence[float], *,
+              unit: str, title: str) -> None:
+    """Bode diagram: |H| on log-log axes above the phase [deg], logarithmic frequency axis
+    (linear when the range spans less than a factor 3), resonance peaks marked."""
+    plt = _pyplot()
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 6.4), sharex=True,
+                                      gridspec_kw={"height_ratios": [3, 2]})
+    f = np.asarray(frequency_hz, float)
+    m = np.asarray(magnitude, float)
+    positive = m[m > 0]
+    floor = float(np.min(positive)) if positive.size else 1.0
+    top.loglog(f, np.maximum(m, floor), color="tab:blue", linewidth=1.2, label="|H|")
+    if f.size > 1 and f[-1] < 3 * f[0]:
+        top.set_xscale("linear")
+    top.set_xlim(float(f[0]), float(f[-1]))
+    if positive.size:
+        top.set_ylim(floor / 2, float(np.max(positive)) * 4)
+    _mark_peaks(top, peak_f, peak_m, lambda px, py: f"{px:.4g} Hz: {py:.3g}")
+    top.set_ylabel(f"magnitude [{unit}]")
+    top.grid(True, which="both", alpha=0.3)
+    top.legend(loc="best", fontsize="small", framealpha=0.9)
+    bottom.plot(f, phase_deg, color="tab:green", linewidth=1.2)
+    bottom.set_ylim(-190, 190)
+    bottom.set_yticks([-180, -90, 0, 90, 180])
+    bottom.set_ylabel("phase [deg]")
+    bottom.set_xlabel("frequency [Hz]")
+    bottom.grid(True, which="both", alpha=0.3)
+    top.set_title(title, fontsize="medium")
+    fig.tight_layout()
+    _save(fig, path)
