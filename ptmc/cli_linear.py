@@ -76,7 +76,6 @@ def _point(args) -> dict:
 
 def _outputs(args) -> None:
     """check_outputs of cli_analysis, for the ``-o`` of these commands."""
-    args.output_file = args.table
     shim = argparse.Namespace(output=args.table, plot=getattr(args, "plot", None),
                               peaks=getattr(args, "peaks", 1),
                               output_kinds=getattr(args, "output_kinds", (".csv", ".json")))

@@ -64,6 +64,7 @@ def linear_system(model, state: str | None = None, point: dict | None = None) ->
         return out
 
     M, C, K = matrix(assembly.M), matrix(assembly.C), matrix(assembly.K)
+    dC, dK = np.zeros((n, n)), np.zeros((n, n))
     modes = _modes(model, gear, point)
     where = {**values, **modes, **point["symbols"]}
     contributions = {e.name: element_kind(e.kind).contribute(e) for e in system.elements}
@@ -73,8 +74,8 @@ def linear_system(model, state: str | None = None, point: dict | None = None) ->
             continue
         for node, force in c.forces:
             dq, dw = _gradient(force.xreplace(modes), full, where, system.tables)
-            K[index[node]] -= dq
-            C[index[node]] -= dw
+            dK[index[node]] -= dq
+            dC[index[node]] -= dw
     rows = [r for r in assembly.constraints if not r.lockable or r.element in gear.locked]
     G = np.zeros((len(rows), n))
     lambdas = []
@@ -122,8 +123,14 @@ def linear_system(model, state: str | None = None, point: dict | None = None) ->
         outputs[f"{e.name}.tau"] = torques[e.name]
     for p in system.probes:
         outputs[p.name] = _probe(p, torques, full, where, system.tables, len(rows), n)
-    return LinearSystem(model.name, reduced.state, reduced.coordinates, full, T, M, C, K, G,
-                        inputs, outputs, point)
+    # the reduced matrices: the symbolic ones at the parameter values, plus Tᵀ J T
+    Mr, Cr, Kr = reduced.numeric(values)
+    if dC.any():
+        Cr = Cr + T.T @ dC @ T
+    if dK.any():
+        Kr = Kr + T.T @ dK @ T
+    return LinearSystem(model.name, reduced.state, reduced.coordinates, full, T, M, C + dC,
+                        K + dK, G, inputs, outputs, point, (Mr, Cr, Kr))
 
 
 def _modes(model, gear, point) -> dict[sp.Symbol, float]:

@@ -100,10 +100,13 @@ class LinearSystem:
     inputs: dict[str, Input]
     outputs: dict[str, Output]
     operating_point: dict = field(default_factory=dict)
+    given_reduced: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     @property
     def reduced(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(Mr, Cr, Kr) = Tᵀ(M, C, K)T."""
+        """(Mr, Cr, Kr) = Tᵀ(M, C, K)T (as given, when the caller has them exactly)."""
+        if self.given_reduced is not None:
+            return self.given_reduced
         T = self.T
         return T.T @ self.M @ T, T.T @ self.C @ T, T.T @ self.K @ T
 
