@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -24,6 +25,27 @@ from .simulation import Compiled, run
 # RK4 is stable for an undamped mode ω while ω·dt < 2√2 (its stability region's extent on
 # the imaginary axis).
 RK4_LIMIT = 2 * np.sqrt(2)
+
+
+@dataclass(frozen=True)
+class CampbellDiagram:
+    """Natural frequencies per state against the reference speed, with the crossings of the
+    order lines (critical speeds)."""
+
+    model: str
+    reference: str
+    orders: list[float]
+    speed_rpm: np.ndarray
+    frequencies: dict[str, list[tuple[int, float]]]   # state → (mode index, f [Hz])
+    crossings: list
+
+    def as_dict(self) -> dict:
+        return {"model": self.model, "reference": self.reference, "orders": self.orders,
+                "speed_rpm": [float(self.speed_rpm.min()), float(self.speed_rpm.max())],
+                "states": [{"state": s, "modes": [{"index": i, "frequency_hz": f}
+                                                  for i, f in modes]}
+                           for s, modes in self.frequencies.items()],
+                "crossings": [c.as_dict() for c in self.crossings]}
 
 
 @dataclass(frozen=True)
@@ -155,6 +177,58 @@ class Model:
         return linearize(self, state, self.operating_point(state, t=t,
                                                            equilibrium=equilibrium),
                          inputs, outputs)
+
+    def campbell(self, orders, speed_rpm, of: str, states=None):
+        """The Campbell diagram of the gear ``states`` (default: all) against the speed of
+        node ``of`` [rpm]: a :class:`CampbellDiagram` with every elastic mode's undamped
+        natural frequency [Hz] and the critical speeds n = 60·f/k where order k meets it
+        within ``speed_rpm`` (see ``runtime/orders.py``)."""
+        from .runtime.orders import check_orders, crossings
+        self._check_node(of, "--of")
+        orders = check_orders([float(k) for k in orders])
+        speeds = np.asarray(speed_rpm, dtype=float).ravel()
+        if not speeds.size or not np.all(np.isfinite(speeds)) or np.any(speeds < 0):
+            raise UsageError("the speeds must be finite and not negative [rpm]")
+        names = [self.reduced(s).state for s in (states or self.states)]
+        frequencies = {s: [(m.index, m.frequency_hz) for m in self.modes(s)
+                           if not m.unstable and not m.rigid and m.frequency_hz]
+                       for s in names}
+        return CampbellDiagram(self.name, of, orders, speeds, frequencies,
+                               crossings(frequencies, orders, float(speeds.min()),
+                                         float(speeds.max())))
+
+    def order_response(self, excitations, speed_rpm, of: str, *, state: str | None = None,
+                       outputs: list[str] | None = None, t: float | None = None,
+                       equilibrium: bool = False):
+        """The steady-state response to harmonic torques A·sin(k·θ + φ) of the orders k of
+        node ``of``'s angle θ (``excitations``: :class:`~ptmc.runtime.orders.Excitation` or
+        (target, order, amplitude [N·m], phase [deg]) tuples; a target is a node or a
+        torque source) over ``speed_rpm`` [rpm]: a
+        :class:`~ptmc.runtime.orders.OrderResponse` of ``outputs`` (default: every element
+        torque and node speed)."""
+        from .runtime.orders import Excitation, check_orders, order_response
+        self._check_node(of, "--of")
+        found = [e if isinstance(e, Excitation) else Excitation(*e) for e in excitations]
+        if not found:
+            raise UsageError("no excitation given")
+        for e in found:
+            if not (math.isfinite(e.amplitude) and math.isfinite(e.phase_deg)):
+                raise UsageError(f"excitation at '{e.target}': amplitude and phase must be "
+                                 "finite numbers")
+        check_orders(sorted({e.order for e in found}), "excitation")
+        speeds = np.asarray(speed_rpm, dtype=float).ravel()
+        if not speeds.size or not np.all(np.isfinite(speeds)) or np.any(speeds <= 0):
+            raise UsageError("the speeds must be positive finite numbers [rpm]")
+        system = self.linear_system(state, t=t, equilibrium=equilibrium)
+        if outputs is None:
+            outputs = [f"{e.name}.tau" for e in self.system.elements]
+            outputs += [f"{n.name}.w" for n in self.system.nodes]
+        return order_response(system, of, speeds, found, list(outputs))
+
+    def _check_node(self, node: str, option: str) -> None:
+        names = [n.name for n in self.system.nodes]
+        if node not in names:
+            raise UsageError(f"{option} {node}: no node '{node}' (nodes: {', '.join(names)})")
 
     def matrices_json(self, state: str | None = None, numeric: bool = False) -> dict:
         return printing.json_document(self.system, self.reduced(state), numeric)

@@ -38,7 +38,9 @@ def add_commands(sub, common: argparse.ArgumentParser) -> None:
     _output_options(spec, csv=True, peaks=True)
     spec.set_defaults(run=_spectrum, needs_model=False)
     from .cli_linear import add_commands as add_linear
+    from .cli_orders import add_commands as add_orders
     add_linear(sub, common)
+    add_orders(sub, common)
 
 
 def _output_options(parser: argparse.ArgumentParser, *, csv: bool, peaks: bool) -> None:

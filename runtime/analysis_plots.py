@@ -162,3 +162,87 @@ def plot_bode(path: str | Path, frequency_hz: np.ndarray, magnitude: np.ndarray,
     top.set_title(title, fontsize="medium")
     fig.tight_layout()
     _save(fig, path)
+
+
+# ---- Campbell diagram and order response ----------------------------------------------------
+
+_STATE_COLOURS = ("tab:blue", "tab:green", "tab:purple", "tab:orange", "tab:brown",
+                  "tab:pink", "tab:olive", "tab:cyan")
+
+
+def plot_campbell(path: str | Path, speed_range: tuple[float, float], orders: Sequence[float],
+                  frequencies: dict[str, Sequence[tuple[int, float]]],
+                  crossings: Sequence[tuple[float, float]], *, reference: str,
+                  title: str) -> None:
+    """Natural frequencies [Hz] (one colour per state) against the speed of ``reference``
+    [rpm], the order lines f = k·n/60 (grey, labelled) and the crossings (red, labelled with
+    their speed)."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(9, 5.6))
+    lo, hi = speed_range
+    top = max([f for modes in frequencies.values() for _, f in modes] or [1.0])
+    ymax = 1.25 * top
+    for i, (state, modes) in enumerate(frequencies.items()):
+        colour = _STATE_COLOURS[i % len(_STATE_COLOURS)]
+        for j, (index, f) in enumerate(modes):
+            ax.plot([lo, hi], [f, f], "-", color=colour, linewidth=1.4,
+                    label=f"state {state}" if j == 0 else None)
+            ax.annotate(f"mode {index}: {f:.4g} Hz", (lo, f), textcoords="offset points",
+                        xytext=(4, 3), fontsize="x-small", color=colour)
+    for k in orders:
+        speeds = np.array([lo, hi])
+        ax.plot(speeds, k * speeds / 60, "--", color="0.45", linewidth=1.0)
+        # the label where the line leaves the plot (right edge or top)
+        end = min(hi, ymax * 60 / k)
+        ax.annotate(f"order {k:g}", (end, k * end / 60), textcoords="offset points",
+                    xytext=(-48, -12 if end < hi else 4), fontsize="small", color="0.3")
+    if crossings:
+        xs, ys = zip(*crossings, strict=True)
+        ax.plot(xs, ys, "o", color=PEAK_COLOUR, markersize=6, zorder=5,
+                label="critical speeds")
+        for x, y in crossings:
+            ax.annotate(f"{x:.0f} rpm", (x, y), textcoords="offset points", xytext=(4, -12),
+                        fontsize="x-small", color=PEAK_COLOUR)
+    ax.set_xlim(lo, hi)
+    ax.set_ylim(0, ymax)
+    ax.set_xlabel(f"speed of {reference} [rpm]")
+    ax.set_ylabel("frequency [Hz]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="lower right", fontsize="small", framealpha=0.9)
+    ax.set_title(title, fontsize="medium")
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def plot_order_response(path: str | Path, speed_rpm: np.ndarray,
+                        curves: dict[str, tuple[str, np.ndarray]],
+                        peaks: dict[str, Sequence[tuple[float, float]]], *, reference: str,
+                        title: str) -> None:
+    """Σ_k |Y_k| of each output against the speed of ``reference`` [rpm]: one panel per
+    unit (torques, speeds), peaks marked."""
+    plt = _pyplot()
+    units = list(dict.fromkeys(unit for unit, _ in curves.values()))
+    fig, axes = plt.subplots(len(units), 1, figsize=(9, 3.4 * len(units) + 1.0),
+                             sharex=True, squeeze=False)
+    for ax, unit in zip(axes[:, 0], units, strict=True):
+        for name, (u, y) in curves.items():
+            if u != unit:
+                continue
+            line, = ax.plot(speed_rpm, y, linewidth=1.3, label=name)
+            marks = peaks.get(name, ())
+            if marks:
+                ax.plot([s for s, _ in marks], [a for _, a in marks], "v",
+                        color=line.get_color(), markersize=6)
+                s, a = marks[0]
+                ax.annotate(f"{a:.3g} at {s:.0f} rpm", (s, a), textcoords="offset points",
+                            xytext=(4, 5), fontsize="x-small", color=line.get_color())
+        ax.set_ylabel(f"amplitude [{unit}]")
+        ax.set_ylim(bottom=0)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right", fontsize="small", framealpha=0.9,
+                  ncol=2 if sum(u == unit for u, _ in curves.values()) > 5 else 1)
+    axes[-1, 0].set_xlabel(f"speed of {reference} [rpm]")
+    axes[-1, 0].set_xlim(float(np.min(speed_rpm)), float(np.max(speed_rpm)))
+    axes[0, 0].set_title(title, fontsize="medium")
+    fig.tight_layout()
+    _save(fig, path)

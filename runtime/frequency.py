@@ -101,6 +101,7 @@ class LinearSystem:
     outputs: dict[str, Output]
     operating_point: dict = field(default_factory=dict)
     given_reduced: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    _pinv: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def reduced(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -134,32 +135,54 @@ class LinearSystem:
         f = np.asarray(frequency_hz, dtype=float)
         if f.ndim != 1 or not f.size or not np.all(np.isfinite(f)) or np.any(f <= 0):
             raise UsageError("the frequencies must be positive finite numbers [Hz]")
-        Mr, Cr, Kr = self.reduced
-        pinv = np.linalg.pinv(self.G.T) if self.G.size else np.zeros((0, len(self.M)))
         out = np.empty(f.size, dtype=complex)
+        n = len(self.M)
         for k, fk in enumerate(f):
             w = 2 * np.pi * fk
-            Z = self.K - w * w * self.M + 1j * w * self.C
             if u.kind == "torque":
-                force, motion = u.vector.astype(complex), np.zeros(len(self.M), complex)
+                force, motion = u.vector.astype(complex), np.zeros(n, complex)
             else:   # prescribed motion: Θ = 1 rad (angle) or 1/(jω) rad (speed)
                 theta = 1.0 if u.kind == "angle" else 1.0 / (1j * w)
-                force, motion = np.zeros(len(self.M), complex), u.vector * theta
-            b = self.T.T @ (force - Z @ motion)
-            Zr = Kr - w * w * Mr + 1j * w * Cr
-            try:
-                X = np.linalg.solve(Zr, b) if len(b) else np.zeros(0, complex)
-            except np.linalg.LinAlgError:
-                X = np.full(len(b), np.nan, complex)
-            if not np.all(np.isfinite(X)) or (len(b) and np.linalg.cond(Zr) > 1e15):
-                raise UsageError(f"the response is unbounded at {fk:.9g} Hz (an undamped "
-                                 "resonance, or a rigid-body mode at 0 Hz): leave that "
-                                 "frequency out of the range")
-            Q = self.T @ X + motion
-            lam = pinv @ (Z @ Q - force)
-            out[k] = (y.angle @ Q + 1j * w * (y.speed @ Q) + y.force @ lam
-                      + y.direct.get(u.name, 0.0))
+                force, motion = np.zeros(n, complex), u.vector * theta
+            Q, lam = self.harmonic(fk, force, motion)
+            out[k] = self.value(y, fk, Q, lam, {u.name: 1.0})
         return out
+
+    def harmonic(self, frequency_hz: float, force: np.ndarray,
+                 motion: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The steady state at one frequency [Hz] > 0 under the complex generalized force
+        amplitudes ``force`` [N·m] and prescribed motion ``motion`` (full-coordinate angles
+        [rad] it imposes): (Q, Λ), the complex amplitudes of every node's angle [rad] and of
+        the forces of the active constraint rows [N·m]."""
+        n = len(self.M)
+        motion = np.zeros(n, complex) if motion is None else motion
+        w = 2 * np.pi * frequency_hz
+        Mr, Cr, Kr = self.reduced
+        Z = self.K - w * w * self.M + 1j * w * self.C
+        b = self.T.T @ (force - Z @ motion)
+        Zr = Kr - w * w * Mr + 1j * w * Cr
+        try:
+            X = np.linalg.solve(Zr, b) if len(b) else np.zeros(0, complex)
+        except np.linalg.LinAlgError:
+            X = np.full(len(b), np.nan, complex)
+        if not np.all(np.isfinite(X)) or (len(b) and np.linalg.cond(Zr) > 1e15):
+            raise UsageError(f"the response is unbounded at {frequency_hz:.9g} Hz (an "
+                             "undamped resonance, or a rigid-body mode at 0 Hz): leave that "
+                             "frequency out of the range")
+        Q = self.T @ X + motion
+        if self._pinv is None:
+            self._pinv = (np.linalg.pinv(self.G.T) if self.G.size
+                          else np.zeros((0, n)))
+        return Q, self._pinv @ (Z @ Q - force)
+
+    @staticmethod
+    def value(y: Output, frequency_hz: float, Q: np.ndarray, lam: np.ndarray,
+              inputs: dict[str, complex] | None = None) -> complex:
+        """The complex amplitude of output ``y`` for the state (Q, Λ) of :meth:`harmonic`
+        and the complex amplitudes of the inputs that enter it directly."""
+        w = 2 * np.pi * frequency_hz
+        direct = sum(y.direct.get(name, 0.0) * u for name, u in (inputs or {}).items())
+        return complex(y.angle @ Q + 1j * w * (y.speed @ Q) + y.force @ lam + direct)
 
     # ---- state space ----------------------------------------------------------------------
 
