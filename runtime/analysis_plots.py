@@ -52,8 +52,12 @@ def _mark_peaks(ax, x: Sequence[float], y: Sequence[float], fmt,
         if any(abs(x[k] - other) < separation * span for other in labelled):
             continue
         labelled.append(x[k])
+        # a label near the right edge goes to the left of its marker, inside the axes
+        across = ax.transAxes.inverted().transform(ax.transData.transform((x[k], y[k])))[0]
+        right = across > 0.8
         ax.annotate(fmt(x[k], y[k]), (x[k], y[k]), textcoords="offset points",
-                    xytext=(4, 6), fontsize="small", color=PEAK_COLOUR)
+                    xytext=(-6 if right else 4, 6), ha="right" if right else "left",
+                    fontsize="small", color=PEAK_COLOUR)
 
 
 # ---- mode shapes ------------------------------------------------------------------------
@@ -176,7 +180,7 @@ def plot_campbell(path: str | Path, speed_range: tuple[float, float], orders: Se
                   title: str) -> None:
     """Natural frequencies [Hz] (one colour per state) against the speed of ``reference``
     [rpm], the order lines f = k·n/60 (grey, labelled) and the crossings (red, labelled with
-    their speed)."""
+    their speed where the label does not cover another one's; all are marked)."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(9, 5.6))
     lo, hi = speed_range
@@ -187,8 +191,11 @@ def plot_campbell(path: str | Path, speed_range: tuple[float, float], orders: Se
         for j, (index, f) in enumerate(modes):
             ax.plot([lo, hi], [f, f], "-", color=colour, linewidth=1.4,
                     label=f"state {state}" if j == 0 else None)
-            ax.annotate(f"mode {index}: {f:.4g} Hz", (lo, f), textcoords="offset points",
-                        xytext=(4, 3), fontsize="x-small", color=colour)
+            # states alternate between the left and the right end for their labels
+            right = i % 2 == 1
+            ax.annotate(f"mode {index}: {f:.4g} Hz", (hi if right else lo, f),
+                        textcoords="offset points", xytext=(-4 if right else 4, 3),
+                        ha="right" if right else "left", fontsize="x-small", color=colour)
     for k in orders:
         speeds = np.array([lo, hi])
         ax.plot(speeds, k * speeds / 60, "--", color="0.45", linewidth=1.0)
@@ -200,7 +207,12 @@ def plot_campbell(path: str | Path, speed_range: tuple[float, float], orders: Se
         xs, ys = zip(*crossings, strict=True)
         ax.plot(xs, ys, "o", color=PEAK_COLOUR, markersize=6, zorder=5,
                 label="critical speeds")
-        for x, y in crossings:
+        placed: list[tuple[float, float]] = []   # labels at least ~7 % / 4 % apart
+        for x, y in sorted(crossings, key=lambda c: c[0]):
+            u, v = (x - lo) / max(hi - lo, 1e-300), y / ymax
+            if any(abs(u - a) < 0.07 and abs(v - b) < 0.04 for a, b in placed):
+                continue
+            placed.append((u, v))
             ax.annotate(f"{x:.0f} rpm", (x, y), textcoords="offset points", xytext=(4, -12),
                         fontsize="x-small", color=PEAK_COLOUR)
     ax.set_xlim(lo, hi)
@@ -237,7 +249,9 @@ def plot_order_response(path: str | Path, speed_rpm: np.ndarray,
                 ax.annotate(f"{a:.3g} at {s:.0f} rpm", (s, a), textcoords="offset points",
                             xytext=(4, 5), fontsize="x-small", color=line.get_color())
         ax.set_ylabel(f"amplitude [{unit}]")
-        ax.set_ylim(bottom=0)
+        largest = max((float(np.max(y)) for u, y in curves.values() if u == unit and len(y)),
+                      default=1.0)
+        ax.set_ylim(0, 1.15 * largest if largest > 0 else 1.0)
         ax.grid(True, alpha=0.3)
         ax.legend(loc="upper right", fontsize="small", framealpha=0.9,
                   ncol=2 if sum(u == unit for u, _ in curves.values()) > 5 else 1)
