@@ -15,9 +15,8 @@ from __future__ import annotations
 import os
 import tempfile
 import time
-from pathlib import Path
-
 from importlib import resources
+from pathlib import Path
 
 import ptmc
 
