@@ -78,6 +78,7 @@ non-proportional damping that is still reported (16 ε times the eigenvalue's co
 number in the quadratic eigenproblem); beyond it a ModalError says that double precision
 cannot resolve the damped modes. A rigid-body mode's decay only needs its sign."""
 
+REFINE_BELOW = 1e-12  # first-order relative error below which no Newton step is taken
 _ERROR_FACTOR = 16.0  # safety factor on first-order error estimates (ε times a condition)
 _EPS = float(np.finfo(float).eps)
 
@@ -380,14 +381,19 @@ def _coupled(Cm, ec, w2, ek, kinds, omega, names) -> list[tuple]:
                          "precision spans", names)
     # balanced (as LAPACK does): the error estimate ε‖B‖κ(ν) of the matrix actually solved
     B, T = scipy.linalg.matrix_balance(A, permute=False)
-    nu, left, right = scipy.linalg.eig(B, left=True, right=True)
-    right = T @ right
+    nu, left, balanced = scipy.linalg.eig(B, left=True, right=True)
+    scaling = np.diag(T)  # without permutation the balancing is a diagonal scaling
+    right = scaling[:, None] * balanced
     dot = np.abs(np.einsum("ij,ij->j", np.conj(left), right))
-    lengths = np.linalg.norm(left, axis=0) * np.linalg.norm(np.linalg.solve(T, right), axis=0)
+    lengths = np.linalg.norm(left, axis=0) * np.linalg.norm(balanced, axis=0)
     with np.errstate(divide="ignore", invalid="ignore"):
         first = _ERROR_FACTOR * _EPS * np.linalg.norm(B) * np.where(dot > 0, lengths / dot,
                                                                    np.inf)
-    # each eigenvalue as λ = τ·2^e (|τ| ~ 1), with its relative error estimate
+    # each eigenvalue as λ = τ·2^e (|τ| ~ 1), with its relative error estimate; Newton
+    # steps only where the first-order estimate is not already far inside the limit (each
+    # costs a dense solve: doing it for every mode of a long chain was O(m⁴))
+    c_norm = float(np.linalg.norm(Cm, 2)) if Cm.size else 0.0
+    c_top = float(np.max(np.abs(Cm))) if Cm.size else 0.0
     taus, exps, errs, shapes = [], [], [], []
     for k in range(size):
         x = np.zeros(m, dtype=complex)
@@ -396,7 +402,8 @@ def _coupled(Cm, ec, w2, ek, kinds, omega, names) -> list[tuple]:
         if abs(nu[k]) <= first[k] or not np.any(x):
             taus.append(0j), exps.append(0), errs.append(0.0), shapes.append(x)
             continue   # zero (an undamped rigid-body combination)
-        tau, e, x, err = _refine(complex(nu[k]), g, x, Cm, ec, w2, ek)
+        iterate = not first[k] <= REFINE_BELOW * abs(nu[k])
+        tau, e, x, err = _refine(complex(nu[k]), g, x, Cm, ec, w2, ek, c_norm, c_top, iterate)
         taus.append(tau), exps.append(e), errs.append(err), shapes.append(x)
     for _ in rg:       # the rigid-body positions
         taus.append(0j), exps.append(0), errs.append(0.0), shapes.append(None)
@@ -495,18 +502,21 @@ def _exponent(x: float) -> int:
     return int(np.frexp(x)[1])
 
 
-def _refine(nu: complex, g: int, x: np.ndarray, Cm, ec, w2, ek):
+def _refine(nu: complex, g: int, x: np.ndarray, Cm, ec, w2, ek, c_norm: float,
+            c_top: float, iterate: bool = True):
     """Newton's method on (λ² I + λ C + W) x = 0 from λ = ν·2^g, in the eigenvalue's own
-    scale λ = τ·2^e (the coefficients normalised to at most 1, as exact powers of two).
+    scale λ = τ·2^e (the coefficients normalised to at most 1, as exact powers of two);
+    without ``iterate`` only the error estimate of ν itself. ``c_norm``, ``c_top``: ‖ΦᵀCΦ‖₂
+    and max |ΦᵀCΦ|.
     Returns (τ, e, x, relative error estimate κ·max(η, 16ε)) with the condition
     κ = (|τ|²α₂ + |τ|‖α₁‖ + ‖α₀‖)‖x‖² / (|τ| |xᵀ(2τα₂ + α₁)x|) and backward error η."""
     m = len(x)
     e = _exponent(abs(nu)) + g
-    top_c = _exponent(float(np.max(np.abs(Cm)))) + ec if np.any(Cm) else -10**6
+    top_c = _exponent(c_top) + ec if c_top > 0 else -10**6
     top_w = _exponent(float(np.max(np.abs(w2)))) + ek if np.any(w2) else -10**6
     D = max(0, top_c - e, top_w - 2 * e)
     a2 = float(np.ldexp(1.0, -D))
-    a1 = np.ldexp(Cm, ec - e - D)
+    a1 = np.ldexp(Cm, ec - e - D) if iterate else None
     a0 = np.ldexp(w2, ek - 2 * e - D)
     scale = float(np.ldexp(1.0, _exponent(abs(nu))))
     tau = complex(nu.real / scale, nu.imag / scale)
@@ -514,8 +524,8 @@ def _refine(nu: complex, g: int, x: np.ndarray, Cm, ec, w2, ek):
     x = x / x[j]
     unit = np.zeros(m + 1, dtype=complex)
     unit[j] = 1.0
-    identity = np.eye(m)
-    for _ in range(8):
+    identity = np.eye(m) if iterate else None
+    for _ in range(8 if iterate else 0):
         P = a2 * tau * tau * identity + tau * a1 + np.diag(a0)
         J = np.zeros((m + 1, m + 1), dtype=complex)
         J[:m, :m] = P
@@ -530,13 +540,16 @@ def _refine(nu: complex, g: int, x: np.ndarray, Cm, ec, w2, ek):
         x, tau = x + step[:m], tau + step[m]
         if abs(step[m]) <= 2 * _EPS * abs(tau):
             break
-    P = a2 * tau * tau * identity + tau * a1 + np.diag(a0)
+    # α₁x as ΦᵀCΦ·x scaled by its power of two, exactly as ldexp(ΦᵀCΦ)·x (no m×m temporary)
+    a1x = np.ldexp(Cm @ x.real, ec - e - D) + 1j * np.ldexp(Cm @ x.imag, ec - e - D)
+    residual = a2 * tau * tau * x + tau * a1x + a0 * x
     # perturbations: normwise in I and ΦᵀCΦ (computed by a transformation), entrywise in
     # diag(ω²) (each ω² from its own eigenproblem, rigid-body zeros exact)
     length = float(np.linalg.norm(x))
-    dense = (a2 * abs(tau) ** 2 + abs(tau) * np.linalg.norm(a1, 2)) * length
-    eta = float(np.linalg.norm(P @ x)) / (dense + float(np.linalg.norm(np.abs(a0) * np.abs(x))))
-    slope = abs(x @ ((2 * a2 * tau * identity + a1) @ x)) * abs(tau)
+    dense = (a2 * abs(tau) ** 2 + abs(tau) * float(np.ldexp(c_norm, ec - e - D))) * length
+    eta = float(np.linalg.norm(residual)) / (dense + float(np.linalg.norm(np.abs(a0)
+                                                                          * np.abs(x))))
+    slope = abs(x @ (2 * a2 * tau * x + a1x)) * abs(tau)
     terms = dense * length + float(np.sum(np.abs(a0) * np.abs(x) ** 2))
     kappa = terms / slope if slope > 0 else np.inf
     moved = abs(tau - complex(nu.real / scale, nu.imag / scale)) / abs(tau) if tau else np.inf
