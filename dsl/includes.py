@@ -14,20 +14,42 @@ characters, is "not a ptm model file": the error names it and quotes nothing of 
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import os
 import re
 import stat
+from collections.abc import Iterator
+from contextvars import ContextVar
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ..core.diagnostics import SourceFile
 from ..core.errors import ModelError, UsageError
 from ..core.limits import MAX_INCLUDE_DEPTH, MAX_MODEL_BYTES, MODEL_SUFFIX
-from . import ast
-from .parser import parse
+
+if TYPE_CHECKING:
+    from . import ast
 
 STDLIB_PREFIX = "stdlib:"
+
+# While a compile records what it reads (the facade's cache of compiled models), every file
+# read by read_file: (absolute path, SHA-256 of its bytes).
+_READS: ContextVar[list[tuple[str, str]] | None] = ContextVar("ptmc_reads", default=None)
+
+
+@contextlib.contextmanager
+def recording_reads() -> Iterator[list[tuple[str, str]]]:
+    """Within the block, every model and CSV file read from disk is appended to the list
+    it yields, as (absolute path, SHA-256 hex digest of the bytes read)."""
+    reads: list[tuple[str, str]] = []
+    token = _READS.set(reads)
+    try:
+        yield reads
+    finally:
+        _READS.reset(token)
 
 
 @dataclass(frozen=True)
@@ -55,6 +77,7 @@ def read_source(reference: str) -> SourceFile:
 
 def load_program(reference: str) -> Program:
     """Parse ``reference`` and everything it includes."""
+    from .parser import parse  # lark: imported only when something is parsed
     main = parse(read_source(reference))
     statements: list[ast.Statement] = []
     files: list[SourceFile] = []
@@ -64,6 +87,7 @@ def load_program(reference: str) -> Program:
 
 def _splice(module: ast.Module, out: list[ast.Statement], files: list[SourceFile],
             stack: list[str], seen: set[str]) -> None:
+    from . import ast  # the AST's classes: not needed to read a file (the model cache)
     files.append(module.source)
     seen.add(stack[-1])
     for stmt in module.statements:
@@ -83,6 +107,7 @@ def _splice(module: ast.Module, out: list[ast.Statement], files: list[SourceFile
             source = _read(stmt.path, module.source.name, include=True)
         except FileProblem as err:
             raise ModelError.at(stmt.path_span, f"cannot include '{stmt.path}': {err}") from None
+        from .parser import parse
         _splice(parse(source), out, files, [*stack, identity], seen)
 
 
@@ -176,6 +201,9 @@ def read_file(path: Path, limit: int, suffix: str | None = None) -> bytes:
         raise FileProblem(f"larger than {_size(limit)}")
     if len(data) != opened.st_size:
         raise FileProblem("not a regular file (its size is not what it reads: a system file?)")
+    reads = _READS.get()
+    if reads is not None:
+        reads.append((os.path.abspath(path), hashlib.sha256(data).hexdigest()))
     return data
 
 

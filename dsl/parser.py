@@ -10,9 +10,12 @@ than the Python stack allows.
 
 from __future__ import annotations
 
-from functools import cache
+import hashlib
+import io
+import sys
 from importlib import resources
 
+import lark
 from lark import Lark, Token, Tree, v_args
 from lark.exceptions import UnexpectedInput, VisitError
 from lark.lark import PostLex
@@ -44,11 +47,59 @@ class _BracketNewlines(PostLex):
             yield tok
 
 
-@cache
+# The LALR tables take ~80 ms to build and ~6 ms to load: the facade keeps them in its cache
+# folder (serialized_parser / install_parser) so that a command does not rebuild them.
+_PARSER: Lark | None = None
+# Options lark lets a saved parser be given again when it is loaded (lark's own cache does
+# the same); everything else is part of the saved tables.
+_LOAD_OPTIONS = frozenset({"postlex", "transformer", "lexer_callbacks", "use_bytes", "debug",
+                           "g_regex_flags", "regex", "propagate_positions", "tree_class",
+                           "_plugins"})
+
+
+def _grammar() -> str:
+    return resources.files(__package__).joinpath("grammar.lark").read_text()
+
+
 def _parser() -> Lark:
-    grammar = resources.files(__package__).joinpath("grammar.lark").read_text()
-    return Lark(grammar, parser="lalr", lexer="contextual", propagate_positions=True,
-                maybe_placeholders=False, postlex=_BracketNewlines())
+    global _PARSER
+    if _PARSER is None:
+        _PARSER = Lark(_grammar(), parser="lalr", lexer="contextual", propagate_positions=True,
+                       maybe_placeholders=False, postlex=_BracketNewlines())
+    return _PARSER
+
+
+def parser_key() -> str:
+    """What a saved parser depends on: the grammar, lark's and Python's versions (hex)."""
+    text = f"{_grammar()}\0{lark.__version__}\0{sys.version}"
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def serialized_parser() -> bytes:
+    """The parser's tables (lark's ``save``), built if need be, for :func:`install_parser`."""
+    buffer = io.BytesIO()
+    _parser().save(buffer, _LOAD_OPTIONS)
+    return buffer.getvalue()
+
+
+def install_parser(data: bytes) -> bool:
+    """Use the tables ``data`` written by :func:`serialized_parser` (for the same
+    :func:`parser_key`) instead of building them; False, and nothing changed, if they do not
+    load. The caller vouches for the bytes (they are unpickled): the facade reads them only
+    from its own cache folder, after checking their SHA-256."""
+    global _PARSER
+    try:
+        loaded = Lark.__new__(Lark)._load(io.BytesIO(data), postlex=_BracketNewlines(),
+                                          propagate_positions=True)
+    except Exception:  # damaged or from another lark: build the parser instead
+        return False
+    _PARSER = loaded
+    return True
+
+
+def parser_ready() -> bool:
+    """Whether the parser is built or installed in this process."""
+    return _PARSER is not None
 
 
 def parse(source: SourceFile) -> ast.Module:

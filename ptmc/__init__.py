@@ -4,6 +4,9 @@
     >>> model = ptmc.load("stdlib:seed000_manual_3dof.ptm")
     >>> model.matrices().K      # reduced stiffness matrix, symbolic
     >>> model.modes()           # natural frequencies, damping ratios, mode shapes
+
+The names below are imported on first use, so that ``import ptmc`` (and the command line's
+``--help``) does not pay for SymPy, SciPy and NumPy until something needs them.
 """
 
 from pathlib import Path as _Path
@@ -15,8 +18,7 @@ _here = _Path(__file__).resolve().parent
 if not (_here / "dsl").is_dir() and (_here.parent / "dsl" / "grammar.lark").is_file():
     __path__.append(str(_here.parent))  # noqa: F821 (the package's own __path__)
 
-from .api import Model, StateMatrices, load  # noqa: E402
-from .core.errors import (  # noqa: E402
+from .core.errors import (  # noqa: E402  (light: no third-party imports)
     CompilerError,
     ConstraintError,
     IntegrationError,
@@ -28,10 +30,27 @@ from .core.errors import (  # noqa: E402
     UsageError,
     ZenoError,
 )
-from .runtime.modal import Mode  # noqa: E402
-from .runtime.results import Results  # noqa: E402
 
 __version__ = "0.1.0"
 __all__ = ["CompilerError", "ConstraintError", "IntegrationError", "ModalError", "Model",
            "ModelError", "Mode", "OutputError", "PtmcError", "Results", "SimulationError",
            "StateMatrices", "UsageError", "ZenoError", "load", "__version__"]
+
+# name → module (relative to this package) that defines it, imported on first access
+_LAZY = {"Model": ".api", "StateMatrices": ".api", "load": ".api",
+         "Mode": ".runtime.modal", "Results": ".runtime.results"}
+
+
+def __getattr__(name: str):
+    """Import the lazily exported names (PEP 562) the first time they are asked for."""
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'ptmc' has no attribute '{name}'")
+    from importlib import import_module
+    value = getattr(import_module(module, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})

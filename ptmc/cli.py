@@ -13,16 +13,16 @@ import os
 import sys
 from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from . import __version__
-from .api import Model, load
-from .compiler import printing
 from .core.diagnostics import Diagnostic, Span
 from .core.errors import ModelError, OutputError, PtmcError, SimulationError, UsageError
 from .runtime.files import atomic_path, check_writable, reason, write_atomic
-from .runtime.modal import describe_instability
-from .runtime.results import Results
-from .simulation import check_options
+
+if TYPE_CHECKING:  # imported where used: `ptmc --help` needs none of them
+    from .api import Model
+    from .runtime.results import Results
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -31,6 +31,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     model = None
     try:
         overrides = _overrides(args.param)
+        from .api import load
         model = load(args.file, overrides)
         if _report(model.warnings, args):
             return 1
@@ -169,10 +170,9 @@ def _overrides(items: list[str]) -> dict[str, str]:
 
 
 def _check(model: Model, args: argparse.Namespace) -> int:
-    system = model.system
-    states = ", ".join(f"{s} ({len(model.reduced(s).coordinates)} DOF)" for s in model.states)
+    states = ", ".join(f"{s} ({len(model.coordinates(s))} DOF)" for s in model.states)
     counts = ", ".join(_count(len(items), word) for items, word in (
-        (system.nodes, "node"), (system.elements, "element"), (system.parameters, "parameter")))
+        (model.nodes, "node"), (model.elements, "element"), (model.parameters, "parameter")))
     print(f"{model.name}: ok — {counts}; states: {states}")
     return 0
 
@@ -182,6 +182,7 @@ def _count(number: int, word: str) -> str:
 
 
 def _matrices(model: Model, args: argparse.Namespace) -> int:
+    from .compiler import printing
     reduced = model.reduced(args.state)
     if args.format == "json":
         doc = printing.json_document(model.system, reduced, args.numeric)
@@ -194,14 +195,16 @@ def _matrices(model: Model, args: argparse.Namespace) -> int:
 
 
 def _modes(model: Model, args: argparse.Namespace) -> int:
-    reduced = model.reduced(args.state)
-    modes = model.modes(args.state)
+    from .runtime.modal import describe_instability
+    state = args.state if args.state is not None else model.states[0]
+    coordinates = model.coordinates(state)
+    modes = model.modes(state)
     if args.json:
-        print(json.dumps(model.modes_json(args.state), indent=2))
+        print(json.dumps(model.modes_json(state), indent=2))
     else:
-        print(f"model {model.name}, state {reduced.state} ({len(reduced.coordinates)} DOF)")
+        print(f"model {model.name}, state {state} ({len(coordinates)} DOF)")
         print(f"{'mode':>4}  {'f [Hz]':>12}  {'f_d [Hz]':>12}  {'zeta':>8}  shape "
-              f"({', '.join(reduced.coordinates)})")
+              f"({', '.join(coordinates)})")
         for m in modes:
             f = "-" if m.frequency_hz is None else f"{m.frequency_hz:.6g}"
             fd = "-" if m.damped_frequency_hz is None else f"{m.damped_frequency_hz:.6g}"
@@ -213,7 +216,7 @@ def _modes(model: Model, args: argparse.Namespace) -> int:
     problem = describe_instability(modes)
     if problem is not None:
         sys.stdout.flush()
-        print(Diagnostic(None, f"state '{reduced.state}' is unstable: {problem}").render(),
+        print(Diagnostic(None, f"state '{state}' is unstable: {problem}").render(),
               file=sys.stderr)
         return 1
     return 0
@@ -224,6 +227,7 @@ CLI_NAMES = {"t_end": "--t-end", "dt_out": "--dt-out", "rtol": "--rtol", "atol":
 
 
 def _simulate(model: Model, args: argparse.Namespace) -> int:
+    from .simulation import check_options
     check_options(args.t_end, args.dt_out, args.method, args.rtol, args.atol, args.dt,
                   CLI_NAMES)
     _check_outputs(args)

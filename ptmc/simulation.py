@@ -10,12 +10,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .compiler.codegen import GENERATOR_VERSION
-from .compiler.emit_python import emit_python
-from .compiler.equations import Equations
 from .core.constants import MIN_RTOL
 from .core.errors import UsageError
 from .core.naming import content_hash
@@ -24,6 +22,9 @@ from .runtime.integrate import Options
 from .runtime.results import Results
 from .runtime.simulate import check_output
 from .runtime.simulate import simulate as simulate_python
+
+if TYPE_CHECKING:
+    from .compiler.equations import Equations
 
 BACKENDS = ("c", "python")
 METHODS = ("dopri5", "rk4")
@@ -40,10 +41,12 @@ class Compiled:
 
     @cached_property
     def python_source(self) -> str:
+        from .compiler.emit_python import emit_python  # SymPy: imported only when needed
         return emit_python(self.eqs)
 
     @cached_property
     def module(self):
+        from .compiler.codegen import GENERATOR_VERSION
         key = content_hash(self.python_source, GENERATOR_VERSION)
         return load_module(self.python_source, key, _identifier(self.eqs.model))
 
@@ -55,6 +58,7 @@ class Compiled:
 def build_c_library(eqs: Equations):
     """The model's C library: emitted by the compiler, compiled (or found in the cache) and
     loaded by the runtime (imported here: only the C backend needs them)."""
+    from .compiler.codegen import GENERATOR_VERSION
     from .compiler.emit_c import emit_c
     from .runtime.cbackend import CLibrary
     return CLibrary.build(emit_c(eqs), eqs.model, GENERATOR_VERSION)
