@@ -143,6 +143,14 @@ class ModelPrinter(C99CodePrinter):
         return (f"ptmc_interp1_slope(model_table{k}_x, model_table{k}_y, {n}, "
                 f"{self._print(expr.args[1])})")
 
+    def _print_PulseEdge(self, expr) -> str:
+        self.used_helpers.add("PULSE")
+        return f"ptmc_pulse_edge({', '.join(self._print(a) for a in expr.args)})"
+
+    def _print_PulseTrain(self, expr) -> str:
+        self.used_helpers.add("PULSE")
+        return f"ptmc_pulse({', '.join(self._print(a) for a in expr.args)})"
+
     def _print_Interp2(self, expr) -> str:
         k = self._table(expr.args[0], "INTERP2")
         table = self.tables[k]

@@ -77,6 +77,12 @@ class ModulePrinter(NumPyPrinter):
     def _print_Interp1Slope(self, expr) -> str:
         return f"_interp1_slope({int(expr.args[0])}, {self._print(expr.args[1])})"
 
+    def _print_PulseEdge(self, expr) -> str:
+        return f"_pulse_edge({', '.join(self._print(a) for a in expr.args)})"
+
+    def _print_PulseTrain(self, expr) -> str:
+        return f"_pulse_train({', '.join(self._print(a) for a in expr.args)})"
+
     def _print_Interp2(self, expr) -> str:
         k, x, y = expr.args
         return f"_interp2({int(k)}, {self._print(x)}, {self._print(y)})"
@@ -161,6 +167,23 @@ def _metadata(eqs: Equations) -> str:
 
 
 _RUNTIME_HELPERS = '''
+def _pulse_edge(t0, period, width, k):
+    """t0 + k*period + width [s], in this order (the C runtime's ptmc_pulse_edge)."""
+    start = t0 + k * period
+    return start + width
+
+
+def _pulse_train(t, t0, width, period):
+    """Periodic pulse: 1 from each rising edge until its falling edge (_pulse_edge)."""
+    t = numpy.asarray(t, dtype=float)
+    with numpy.errstate(invalid="ignore", divide="ignore"):
+        k = numpy.floor((t - t0) / period)
+        k = numpy.where(t < _pulse_edge(t0, period, 0.0, k), k - 1, k)
+        k = numpy.where(t >= _pulse_edge(t0, period, 0.0, k + 1), k + 1, k)
+        on = (t >= t0) & (t < _pulse_edge(t0, period, width, k))
+    return numpy.where(on, 1.0, 0.0)
+
+
 def _interp1(k, x):
     """Table k at x: linear, constant beyond the ends."""
     xs, ys, _ = _TABLES[k]

@@ -14,6 +14,7 @@ The time helpers ``step``, ``ramp``, ``pulse`` and ``sine`` are Piecewise/sin ex
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import sympy as sp
@@ -96,11 +97,76 @@ class Interp2(sp.Function):
     nargs = 3
 
 
+# A periodic pulse(t0, width, period) stops the integrator exactly at the edges of its
+# first PULSE_PERIODS_RESOLVED periods (the stops are a fixed list in the generated code);
+# later edges are found by the step-size control (dopri5) or fall inside a step (rk4).
+PULSE_PERIODS_RESOLVED = 100
+
+
+def pulse_edge_value(t0: float, period: float, width: float, k: float) -> float:
+    """t0 + k·period + width [s] in doubles, in this order (as the generated code does)."""
+    start = t0 + k * period
+    return start + width
+
+
+def pulse_train_value(t: float, t0: float, width: float, period: float) -> float:
+    """The periodic pulse at t, deciding each edge against :func:`pulse_edge_value`."""
+    if not t >= t0:
+        return 0.0
+    k = math.floor((t - t0) / period)
+    if t < pulse_edge_value(t0, period, 0.0, k):
+        k -= 1
+    elif t >= pulse_edge_value(t0, period, 0.0, k + 1):
+        k += 1
+    return 1.0 if t < pulse_edge_value(t0, period, width, k) else 0.0
+
+
+class PulseEdge(sp.Function):
+    """PulseEdge(t0, period, width, k): the time t0 + k·period + width [s] of an edge of a
+    periodic pulse (width 0: the k-th rising edge), computed in doubles in that order by
+    every printer. It stays unevaluated, so that the integrator's stop times and
+    :class:`PulseTrain` compare the very same doubles: at its stop time the pulse has the
+    value after the edge, just before it the value before."""
+
+    nargs = 4
+
+    def _eval_evalf(self, prec):
+        if all(a.is_number for a in self.args):
+            return sp.Float(pulse_edge_value(*(float(a) for a in self.args)), prec)
+        return None
+
+
+class PulseTrain(sp.Function):
+    """PulseTrain(t, t0, width, period): 1 from each rising edge PulseEdge(t0, period, 0, k)
+    (k = 0, 1, …) until the falling edge PulseEdge(t0, period, width, k), else 0."""
+
+    nargs = 4
+
+    def fdiff(self, argindex: int = 1):
+        return sp.Integer(0)  # piecewise constant
+
+    def _eval_evalf(self, prec):
+        if all(a.is_number for a in self.args):
+            return sp.Float(pulse_train_value(*(float(a) for a in self.args)), prec)
+        return None
+
+
+def periodic_pulse(t0: sp.Expr, width: sp.Expr, period: sp.Expr
+                   ) -> tuple[sp.Expr, list[sp.Expr]]:
+    """pulse(t0, width, period): 0 before t0, then 1 for the first ``width`` of every
+    ``period`` (t0 + k·period ≤ t < t0 + k·period + width, k = 0, 1, …); and the edges of
+    its first PULSE_PERIODS_RESOLVED periods, where the integrator stops."""
+    edges = [PulseEdge(t0, period, offset, sp.Integer(k)) for k in range(PULSE_PERIODS_RESOLVED)
+             for offset in (sp.Integer(0), width)]
+    return PulseTrain(TIME, t0, width, period), edges
+
+
 def time_helper(name: str, args: list[sp.Expr]) -> tuple[sp.Expr, list[sp.Expr]]:
     """The expression of a time helper and the times at which it is not smooth.
 
     step(t0): 0 before t0, 1 from t0 on. ramp(t0, t1): 0 before t0, rising linearly to 1 at
-    t1, 1 after. pulse(t0, width): 1 for t0 ≤ t < t0 + width, 0 otherwise.
+    t1, 1 after. pulse(t0, width): 1 for t0 ≤ t < t0 + width, 0 otherwise; pulse(t0, width,
+    period): that, repeated every period (:func:`periodic_pulse`).
     sine(f [, phase]): sin(2π·f·t + phase).
     """
     t = TIME
@@ -110,6 +176,8 @@ def time_helper(name: str, args: list[sp.Expr]) -> tuple[sp.Expr, list[sp.Expr]]
     if name == "ramp":
         t0, t1 = args
         return sp.Piecewise((0, t < t0), ((t - t0) / (t1 - t0), t < t1), (1, True)), [t0, t1]
+    if name == "pulse" and len(args) == 3:
+        return periodic_pulse(*args)
     if name == "pulse":
         t0, width = args
         return sp.Piecewise((0, t < t0), (1, t < t0 + width), (0, True)), [t0, t0 + width]

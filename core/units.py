@@ -58,8 +58,11 @@ class Dim:
         return all(x.denominator == 1 for x in (self.M, self.L, self.T, self.A))
 
     def si_unit(self) -> str:
-        """The SI unit as an engineer writes it: ``N*m/rad``, ``kg*m^2``, ``N*s/m``, ``1``."""
+        """The SI unit as an engineer writes it: ``N*m/rad``, ``kg*m^2``, ``N*s/m``, ``Pa``
+        (a pressure or modulus), ``1``."""
         m, length, t, a = self.M, self.L, self.T, self.A
+        if (m, length, t, a) == (1, -1, -2, 0):
+            return "Pa"
         num: list[str] = []
         den: list[str] = []
         if m >= 1 and t <= -1:  # express through newtons: N = kg*m/s^2
@@ -132,6 +135,9 @@ def _u(factor, dim: Dim) -> Unit:
 
 
 _R = sp.Rational
+INCH = _R(254, 10**4)  # m, exactly
+POUND = _R(45359237, 10**8)  # kg, exactly
+POUND_FORCE = POUND * _R(980665, 10**5)  # N: a pound under standard gravity
 UNITS: dict[str, Unit] = {
     # length
     "m": _u(1, LENGTH), "mm": _u(_R(1, 1000), LENGTH), "cm": _u(_R(1, 100), LENGTH),
@@ -151,14 +157,29 @@ UNITS: dict[str, Unit] = {
     "J": _u(1, FORCE * LENGTH), "kJ": _u(1000, FORCE * LENGTH),
     "W": _u(1, FORCE * LENGTH / TIME), "kW": _u(1000, FORCE * LENGTH / TIME),
     "Pa": _u(1, FORCE / LENGTH**2), "kPa": _u(1000, FORCE / LENGTH**2),
-    "MPa": _u(10**6, FORCE / LENGTH**2), "bar": _u(10**5, FORCE / LENGTH**2),
+    "MPa": _u(10**6, FORCE / LENGTH**2), "GPa": _u(10**9, FORCE / LENGTH**2),
+    "bar": _u(10**5, FORCE / LENGTH**2),
+    # imperial (international yard and pound, 1959; standard gravity 9.80665 m/s^2)
+    "in": _u(INCH, LENGTH), "ft": _u(12 * INCH, LENGTH),
+    "lb": _u(POUND, MASS), "lbf": _u(POUND_FORCE, FORCE),
+    "psi": _u(POUND_FORCE / INCH**2, FORCE / LENGTH**2),
+    "hp": _u(550 * 12 * INCH * POUND_FORCE, FORCE * LENGTH / TIME),  # mechanical horsepower
 }
+# ``r`` (revolution) is a unit only before a '/', as in ISO's r/min: alone it is too easily
+# a parameter glued to a unit (2 N*m*r).
+REVOLUTION_BEFORE_SLASH = "r"
+# SI prefixes: a did-you-mean never offers the same unit with another prefix (GPa → Pa is
+# a factor 1e9), nor one that differs from the name only in a prefix's case (mpa → MPa).
+PREFIXES = ("T", "G", "M", "k", "h", "c", "m", "u", "n", "p")
 
 # Common ways of writing a unit that ptmc does not accept, and what to write instead.
 _ALIASES = {
     "Nm": "N*m", "nm": "N*m", "kgm2": "kg*m^2", "kgm^2": "kg*m^2", "sec": "s",
     "RPM": "rpm", "rev_min": "rpm", "hz": "Hz", "degree": "deg", "degrees": "deg",
     "radian": "rad", "radians": "rad", "mu": "um", "micron": "um", "Nms": "N*m*s",
+    "kNm": "kN*m", "Nmm": "N*mm", "inch": "in", "inches": "in", "feet": "ft", "foot": "ft",
+    "lbs": "lb", "lbm": "lb", "lbft": "lbf*ft", "lb_ft": "lbf*ft", "ftlb": "lbf*ft",
+    "lbin": "lbf*in", "HP": "hp", "bhp": "hp", "rps": "rev/s", "gpa": "GPa", "kpa": "kPa",
 }
 
 _TOKEN = re.compile(r"\s*(?:(?P<name>[A-Za-z_][A-Za-z0-9_]*)|(?P<op>[*/^()])|(?P<int>-?\d+))")
@@ -239,7 +260,11 @@ class _UnitParser:
                 raise self._error(pos, 1, f"unclosed '(' in unit '{self.text}'")
             self.i += 1
         elif kind == "name":
-            unit = self._lookup(value, pos)
+            after = self._peek()
+            if value == REVOLUTION_BEFORE_SLASH and after is not None and after[1] == "/":
+                unit = UNITS["rev"]
+            else:
+                unit = self._lookup(value, pos)
         elif value == "1":  # dimensionless, as in csv("f.csv", "rpm", "1", "N*m") or 1/s
             unit = Unit(sp.Integer(1), DIMENSIONLESS)
         else:
@@ -266,9 +291,31 @@ class _UnitParser:
         elif name in self.known:
             hint = (f"; '{name}' is a parameter: put a space before '*' or '/' to multiply "
                     f"by it, e.g. '2 N*m * {name}'")
+        elif name == REVOLUTION_BEFORE_SLASH:
+            hint = "; 'r' is a revolution only in 'r/min' or 'r/s': write 'rev'"
+        elif len(name) > 1 and name[0] in PREFIXES and name[1:] in UNITS:
+            hint = (f"; ptmc has no '{name[1:]}' with the prefix '{name[0]}': give the value "
+                    f"in '{name[1:]}'")
         else:
-            hint = did_you_mean(name, UNITS.keys())
+            hint = did_you_mean(name, [u for u in UNITS if not _other_prefix(name, u)])
         raise self._error(pos, len(name), f"unknown unit '{name}'{hint}")
+
+
+def _other_prefix(name: str, unit: str) -> bool:
+    """Whether ``unit`` is a unit that ``name`` could be with another SI prefix: ``Pa`` or
+    ``kPa`` for ``GPa``, ``MPa`` for ``mpa`` (m and M are both prefixes), ``N`` for ``KN``
+    (K is no prefix: it stands for k). Suggesting it would change the magnitude."""
+    def splits(text: str, typed: bool) -> set[tuple[str, str]]:
+        out = {("", text.lower())}
+        for letter, rest in ((text[:1], text[1:]),) if len(text) > 1 else ():
+            if letter in PREFIXES:
+                out.add((letter, rest.lower()))
+            elif typed:  # a letter that is a prefix in the other case means that prefix
+                other = [p for p in (letter.lower(), letter.upper()) if p in PREFIXES]
+                if len(other) == 1:
+                    out.add((other[0], rest.lower()))
+        return out
+    return any(p != q and b == c for p, b in splits(name, True) for q, c in splits(unit, False))
 
 
 def format_si(value: float, dim: Dim) -> str:

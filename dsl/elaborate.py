@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import keyword
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import sympy as sp
@@ -86,6 +86,7 @@ class _Elaborator:
         self.tables: dict[str, tuple[int, Table]] = {}
         self.breakpoints: list[sp.Expr] = []
         self.ramps: list = []  # ramp(t0, t1) calls, for the reversed-times warning
+        self._relative: dict[str, tuple[str | None, str | None]] | None = None
 
     def run(self) -> System:
         stmts = self.program.statements
@@ -111,6 +112,7 @@ class _Elaborator:
         if not states:
             states = [GearState("default", frozenset(), None, "the only state")]
         nodes = [n for n in nodes if n]
+        parameters = _shown_as_used(parameters, nodes, elements)
         headers = [s for s in self.program.main.statements if isinstance(s, ast.ModelDecl)]
         warnings = lint(stmts, nodes, elements, parameters, free, self.ramps, self.values,
                         headers[0].span if headers else None)
@@ -227,7 +229,7 @@ class _Elaborator:
     # --- nodes and elements ----------------------------------------------------------------
 
     def _attributes(self, decl_attrs: tuple[ast.Attr, ...], specs: tuple[AttributeSpec, ...],
-                    owner: str, owner_span: Span, ports: tuple = ()
+                    owner: str, owner_span: Span, ports: tuple = (), kind=None
                     ) -> tuple[dict[str, sp.Expr], dict[str, Span]]:
         values: dict[str, sp.Expr] = {}
         spans: dict[str, Span] = {}
@@ -245,6 +247,15 @@ class _Elaborator:
                                 (spans[name], "first given here"))
                 continue
             spans[name] = attr.span
+            if spec.choices:
+                word = attr.value.name if isinstance(attr.value, ast.Name) else None
+                if word not in spec.choices:
+                    self.sink.error(attr.value.span, f"'{name}' of {owner} is "
+                                    + " or ".join(f"'{c}'" for c in spec.choices)
+                                    + f", not '{attr.value.span.text}'")
+                    continue
+                values[name] = sp.Integer(spec.choices.index(word))
+                continue
             if (spec.table_argument is not None and isinstance(attr.value, ast.Name)
                     and attr.value.name in self.tables):
                 q = self._table_attribute(attr, spec, ports, owner)
@@ -264,10 +275,12 @@ class _Elaborator:
                                 f"'{attr.value.span.text}' is {describe_dim(q.dim)}{hint}")
                 continue
             values[name] = q.expr
+        required = (kind.required({a.name.name for a in decl_attrs}) if kind is not None
+                    else tuple(s.name for s in specs if s.required))
         for spec in specs:
             if spec.name in values or spec.name in spans:
                 continue
-            if spec.required:
+            if spec.name in required:
                 self.sink.error(owner_span, f"{owner} needs '{spec.name}' ({spec.doc})")
             elif spec.default is not None:
                 values[spec.name] = spec.default
@@ -311,49 +324,57 @@ class _Elaborator:
         try:
             kind = element_kind(decl.kind.name)
         except KeyError:
-            self.sink.error(decl.kind.span, f"unknown element kind '{decl.kind.name}'"
-                            + (did_you_mean(decl.kind.name, [*_element_kinds(), *KEYWORDS])
-                               or f" (kinds: {', '.join(_element_kinds())})"))
+            hint = did_you_mean(decl.kind.name, [*_element_kinds(), *KEYWORDS])
+            if any(hint == f"; did you mean '{k}'?" for k in KEYWORDS):
+                self.sink.error(decl.kind.span, f"'{decl.kind.name}' is not a keyword{hint}")
+            else:
+                self.sink.error(decl.kind.span, f"unknown element kind '{decl.kind.name}'"
+                                + (hint or f" (kinds: {', '.join(_element_kinds())})"))
             return None
         owner = f"{decl.kind.name} '{decl.name.name}'"
-        if len(decl.ports) != len(kind.port_names):
-            joined = " -- ".join(kind.port_names)
-            self.sink.error(decl.ports[min(len(decl.ports), len(kind.port_names)) - 1].span,
-                            f"{owner} joins {len(kind.port_names)} nodes: '{joined}', "
-                            f"not {len(decl.ports)}")
+        idents, attrs = self._port_idents(decl, kind, owner)
+        if idents is None:
             return None
-        ports = tuple(self._port(p, owner) for p in decl.ports)
+        ports = tuple(self._port(p, owner) for p in idents)
         # attributes are checked even when a port is wrong, to report all errors at once
-        values, spans = self._attributes(decl.attrs, kind.attributes, owner, decl.name.span,
-                                         tuple(None if p is False else p for p in ports))
+        values, spans = self._attributes(attrs, kind.attributes, owner, decl.name.span,
+                                         tuple(None if p is False else p for p in ports), kind)
         if any(p is False for p in ports) or any(
-                a.required and a.name not in values for a in kind.attributes) or (
+                name not in values for name in kind.required(set(spans))) or (
                 set(spans) - set(values)):
             return None
         seen: dict[str, ast.Ident] = {}
-        for ident in decl.ports:
+        for ident in idents:
             if ident.name in seen and ident.name != GROUND:
-                which = "both ends" if len(decl.ports) == 2 else "two ports"
+                which = "both ends" if len(idents) == 2 else "two ports"
                 self.sink.error(ident.span, f"{which} of {owner} are '{ident.name}'")
                 return None
             seen[ident.name] = ident
         if None in ports and not kind.allow_ground:
-            bad = decl.ports[ports.index(None)]
+            bad = idents[ports.index(None)]
             self.sink.error(bad.span, f"a {decl.kind.name} cannot connect to ground")
             return None
         if kind.requires_ground and ports[-1] is not None:
-            self.sink.error(decl.ports[-1].span, f"a {decl.kind.name} holds a node against "
+            self.sink.error(idents[-1].span, f"a {decl.kind.name} holds a node against "
                             f"ground: '{decl.kind.name} NAME node -- ground …'")
             return None
+        problems = [(a, m) for a, m in kind.check_given(set(spans))]
+        if not problems:
+            values = {**values, **kind.derive(values, set(spans))}
         constant = {k: v for k, v in values.items()
                     if not (v.free_symbols - set(self.values)) and not v.has(Interp1)}
-        bad = next((k for k, v in constant.items() if not _evaluates(v, self.values)), None)
-        if bad is not None:
+        numeric = {k: _finite_value(v, self.values) for k, v in constant.items()}
+        bad = next((k for k, v in numeric.items() if v is None), None)
+        if bad is not None and not problems and bad not in spans:
+            # a derived value (a ratio zb/za) that is not finite: say first what is wrong
+            # with the given ones it comes from (za = 0)
+            given = {k: v for k, v in numeric.items() if k in spans and v is not None}
+            problems = _bound_problems(kind.attributes, given, values)
+        if bad is not None and not problems:
             self.sink.error(spans.get(bad, decl.name.span),
                             f"'{bad}' of {owner} is not a finite number")
             return None
-        numeric = {k: evaluate(v, self.values) for k, v in constant.items()}
-        problems = [(a, m) for a, m in kind.check_given(set(spans))]
+        numeric = {k: v for k, v in numeric.items() if v is not None}
         problems += _bound_problems(kind.attributes, numeric, values) if not problems else []
         problems += kind.check(numeric) if not problems else []
         for attr, message in problems:
@@ -361,6 +382,47 @@ class _Elaborator:
         if problems:
             return None
         return Element(decl.name.name, decl.kind.name, ports, values, decl.span, spans, decl.doc)
+
+    def _port_idents(self, decl: ast.ElementDecl, kind, owner: str
+                     ) -> tuple[tuple[ast.Ident, ...] | None, tuple[ast.Attr, ...]]:
+        """The ports of an element, in the kind's order, and its other attributes. Ports
+        are listed in order (``sun -- carrier -- ring``) or named like attributes
+        (``sun = s, carrier = c, ring = r``); (None, …) after an error."""
+        names = kind.port_names
+        named = [a for a in decl.attrs if a.name.name in names]
+        rest = tuple(a for a in decl.attrs if a.name.name not in names)
+        if decl.ports:
+            if named:
+                self.sink.error(named[0].name.span, f"{owner} lists its ports with '--': "
+                                f"'{named[0].name.name} = …' names one of them again")
+                return None, rest
+            if len(decl.ports) != len(names):
+                joined = " -- ".join(names)
+                self.sink.error(decl.ports[min(len(decl.ports), len(names)) - 1].span,
+                                f"{owner} joins {len(names)} nodes: '{joined}', "
+                                f"not {len(decl.ports)}")
+                return None, rest
+            return decl.ports, rest
+        given: dict[str, ast.Ident] = {}
+        for attr in named:
+            port = attr.name.name
+            if port in given:
+                self.sink.error(attr.name.span, f"port '{port}' of {owner} is given twice",
+                                (given[port].span, "first given here"))
+                return None, rest
+            if not isinstance(attr.value, ast.Name):
+                self.sink.error(attr.value.span, f"port '{port}' of {owner} names a node "
+                                f"(or ground), not '{attr.value.span.text}'")
+                return None, rest
+            given[port] = ast.Ident(attr.value.name, attr.value.span)
+        missing = [p for p in names if p not in given]
+        if missing:
+            listed = ", ".join(f"{p} = NODE" for p in missing)
+            plural = "s" if len(missing) > 1 else ""
+            self.sink.error(decl.name.span, f"{owner} needs its port{plural} {listed} (or "
+                            f"all of them in order: '{' -- '.join(names)}')")
+            return None, rest
+        return tuple(given[p] for p in names), rest
 
     # --- sources, tables, initial conditions, probes ---------------------------------------
 
@@ -388,8 +450,9 @@ class _Elaborator:
         where = f"a prescribed {decl.kind.name}" if prescribed else "a torque source"
         spec = kind.attributes[0]
         engaged = frozenset() if prescribed else self._engageable()
+        relative = {} if prescribed else self._relative_ports()
         q = self._build(decl.value, Scope(where, time=True, nodes=nodes, tables=self.tables,
-                                          engaged=engaged))
+                                          engaged=engaged, relative=relative))
         if q is None:
             return None
         if not q.dim.compatible(spec.dim):
@@ -407,15 +470,64 @@ class _Elaborator:
         except ModelError as err:
             self.sink.add(err)
             return None
+        if not self._pulses_ok(builder.pulses):
+            return None
         self.breakpoints.extend(builder.breakpoints)
         self.ramps.extend(builder.ramps)
         return q
+
+    def _pulses_ok(self, pulses) -> bool:
+        """A periodic pulse(t0, width, period) needs 0 < width < period (at the parameter
+        values): otherwise it is never on, or always."""
+        ok = True
+        for call, width, period in pulses:
+            w, p = _finite_value(width, self.values), _finite_value(period, self.values)
+            if p is None or p <= 0:
+                self.sink.error(call.args[2].span, "the period of pulse(t0, width, period) "
+                                "must be positive" + (f" (it is {p:g} s)" if p is not None
+                                                      else ""))
+                ok = False
+            elif w is None or not 0 < w < p:
+                self.sink.error(call.args[1].span, "the width of pulse(t0, width, period) "
+                                "must be positive and shorter than the period (it is "
+                                + (f"{w:g} s" if w is not None else "not a number")
+                                + f", the period {p:g} s)")
+                ok = False
+        return ok
 
     def _engageable(self) -> frozenset[str]:
         """Dog clutches and couplings, whose ``.engaged`` sources and probes may use."""
         return frozenset(s.name.name for s in self.program.statements
                          if isinstance(s, ast.ElementDecl) and s.kind.name in ("dog",
                                                                                "coupling"))
+
+    def _relative_ports(self) -> dict[str, tuple[str | None, str | None]]:
+        """The elements and sources with two ports (a, b; None for ground), whose
+        ``NAME.phi_rel`` and ``NAME.w_rel`` expressions may use (computed once)."""
+        if self._relative is not None:
+            return self._relative
+        nodes = self._node_names()
+        found: dict[str, tuple[str | None, str | None]] = {}
+        for stmt in self.program.statements:
+            names: list[str] = []
+            if isinstance(stmt, ast.ElementDecl) and stmt.kind.name in element_kinds():
+                kind = element_kind(stmt.kind.name)
+                if len(kind.port_names) != 2:
+                    continue
+                if stmt.ports:
+                    names = [p.name for p in stmt.ports]
+                else:
+                    given = {a.name.name: a.value for a in stmt.attrs}
+                    names = [v.name for v in (given.get(p) for p in kind.port_names)
+                             if isinstance(v, ast.Name)]
+            elif isinstance(stmt, ast.SourceDecl):
+                names = [p.name for p in stmt.ports]
+                names = [GROUND, *names] if len(names) == 1 else names
+            if len(names) == 2 and all(n in nodes or n == GROUND for n in names):
+                a, b = (None if n == GROUND else n for n in names)
+                found[stmt.name.name] = (a, b)
+        self._relative = found
+        return found
 
     def _node_names(self) -> frozenset[str]:
         return frozenset(n for n, d in self.declared.items() if d.what == "node")
@@ -459,7 +571,8 @@ class _Elaborator:
         torques = frozenset(n for n, d in self.declared.items() if d.what in ("element",
                                                                                "source"))
         scope = Scope("a probe", time=True, nodes=self._node_names(), torques=torques,
-                      tables=self.tables, engaged=self._engageable())
+                      tables=self.tables, engaged=self._engageable(),
+                      relative=self._relative_ports())
         q = self._build(decl.value, scope)
         if q is None:
             return None
@@ -585,6 +698,33 @@ class _Elaborator:
         return tuple(keep)
 
 
+def _shown_as_used(parameters: list[Parameter], nodes: list[Node], elements: list[Element]
+                   ) -> list[Parameter]:
+    """Parameters whose dimension lost its angle in the arithmetic that made them (a shaft
+    stiffness G·π·D⁴/(32·L) is in N*m) take the unit of the one attribute they are given to
+    directly (N*m/rad for a shaft's k), for listings and messages. Checking is unchanged:
+    the radian is dimensionless."""
+    used: dict[sp.Symbol, set] = {}
+    for node in nodes:
+        for spec, value in zip(NODE_ATTRIBUTES, (node.inertia, node.damping), strict=True):
+            used.setdefault(value, set()).add(spec.dim)
+    for element in elements:
+        kind = element_kind(element.kind)
+        for spec in kind.attributes:
+            value = element.attrs.get(spec.name if not kind.is_source else "value")
+            if isinstance(value, sp.Symbol):
+                used.setdefault(value, set()).add(spec.dim)
+    shown = []
+    for p in parameters:
+        dims = used.get(p.symbol, set())
+        if p.dim.A == 0 and len(dims) == 1:
+            (dim,) = dims
+            if dim.compatible(p.dim) and dim.A != 0:
+                p = replace(p, dim=dim)
+        shown.append(p)
+    return shown
+
+
 def _bound_problems(specs: tuple[AttributeSpec, ...], numeric: dict[str, float],
                     exprs: Mapping[str, sp.Expr]) -> list[tuple[str, str]]:
     """(attribute, message) for every known value outside its kind's bound: a negative
@@ -599,6 +739,15 @@ def _bound_problems(specs: tuple[AttributeSpec, ...], numeric: dict[str, float],
         problems.append((spec.name, f"{spec.described} {spec.out_of_bounds(numeric[spec.name])}"
                                     f" (it is {format_si(numeric[spec.name], spec.dim)}{where})"))
     return problems
+
+
+def _finite_value(expr: sp.Expr, values: dict[sp.Symbol, float]) -> float | None:
+    """The value of ``expr`` at the parameter values if it is a finite number, else None."""
+    try:
+        value = evaluate(expr, values)
+    except ValueError:
+        return None
+    return value if _finite(value) else None
 
 
 def _evaluates(expr: sp.Expr, values: dict[sp.Symbol, float]) -> bool:

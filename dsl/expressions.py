@@ -80,11 +80,12 @@ CONSTANTS: dict[str, sp.Expr] = {"pi": sp.pi}
 TIME_HELPERS: dict[str, tuple[int, int, tuple[Dim, ...]]] = {
     "step": (1, 1, (TIME_DIM,)),
     "ramp": (2, 2, (TIME_DIM, TIME_DIM)),
-    "pulse": (2, 2, (TIME_DIM, TIME_DIM)),
+    "pulse": (2, 3, (TIME_DIM, TIME_DIM, TIME_DIM)),
     "sine": (1, 2, (FREQUENCY, DIMENSIONLESS)),
 }
 
 _NODE_QUANTITIES = {"phi": (angle_of, ANGLE), "w": (speed_of, ANGULAR_SPEED)}
+_RELATIVE_QUANTITIES = {"phi_rel": (angle_of, ANGLE), "w_rel": (speed_of, ANGULAR_SPEED)}
 ENGAGED_MODE = 3  # runtime.modes.ENGAGED
 
 
@@ -94,8 +95,9 @@ class Scope:
 
     ``time``: ``t`` and the time helpers (sources, probes); ``nodes``: ``NODE.phi`` and
     ``NODE.w`` of these nodes; ``torques``: ``NAME.tau`` of these elements (probes);
-    ``tables``: table and map names, callable as functions. ``where`` words the place for
-    messages ("a parameter", "a source").
+    ``tables``: table and map names, callable as functions; ``relative``: elements whose
+    ``NAME.phi_rel`` (θ_b − θ_a) and ``NAME.w_rel`` (ω_b − ω_a) may be used. ``where`` words
+    the place for messages ("a parameter", "a source").
     """
 
     where: str = "a parameter or attribute"
@@ -104,6 +106,8 @@ class Scope:
     torques: frozenset[str] = frozenset()
     engaged: frozenset[str] = frozenset()  # dogs and couplings: NAME.engaged is 1 or 0
     tables: Mapping[str, tuple[int, Table]] = field(default_factory=dict)
+    # two-port elements (a, b ports; None: ground): NAME.phi_rel = θ_b − θ_a, NAME.w_rel
+    relative: Mapping[str, tuple[str | None, str | None]] = field(default_factory=dict)
 
 
 PARAMETERS_ONLY = Scope()
@@ -127,6 +131,8 @@ class ExpressionBuilder:
         self.scope = scope
         self.breakpoints: list[sp.Expr] = []
         self.ramps: list[tuple[ast.Call, sp.Expr, sp.Expr]] = []  # (call, t0, t1): checked later
+        # (call, width, period) of periodic pulses: 0 < width < period is checked later
+        self.pulses: list[tuple[ast.Call, sp.Expr, sp.Expr]] = []
 
     def build(self, node: ast.Expr) -> Quantity:
         method = getattr(self, f"_{type(node).__name__.lower()}")
@@ -189,23 +195,33 @@ class ExpressionBuilder:
             return Quantity(symbol(base), dim)
         if base in self.scope.torques and attr == "tau":
             return Quantity(torque_of(base), TORQUE)
+        if base in self.scope.relative and attr in _RELATIVE_QUANTITIES:
+            of, dim = _RELATIVE_QUANTITIES[attr]
+            a, b = self.scope.relative[base]
+            zero = sp.Integer(0)
+            return Quantity((of(b) if b else zero) - (of(a) if a else zero), dim)
         if base in self.scope.engaged and attr == "engaged":
             engaged = sp.Piecewise((1, sp.Eq(mode_of(base), ENGAGED_MODE)), (0, True))
             return Quantity(engaged, DIMENSIONLESS)
-        if not (self.scope.nodes or self.scope.torques or self.scope.engaged):
+        if not (self.scope.nodes or self.scope.torques or self.scope.engaged
+                or self.scope.relative):
             raise ModelError.at(node.span, f"'{base}.{attr}' is a quantity of the simulation; "
                                            f"{self.scope.where} may use only parameters and "
                                            "literals")
         if base in self.scope.nodes:
             raise ModelError.at(node.attr.span, f"a node has 'phi' (angle) and 'w' (speed), "
                                                 f"not '{attr}'")
-        if base in self.scope.torques:
-            raise ModelError.at(node.attr.span, f"an element has 'tau' (its torque), "
+        if base in self.scope.torques or base in self.scope.relative:
+            has = (["'tau' (its torque)"] if base in self.scope.torques else []) + (
+                ["'phi_rel' and 'w_rel' (θ_b − θ_a, ω_b − ω_a)"]
+                if base in self.scope.relative else [])
+            raise ModelError.at(node.attr.span, f"element '{base}' has {' and '.join(has)}, "
                                                 f"not '{attr}'")
         if base in self.scope.engaged:
             raise ModelError.at(node.attr.span, f"a dog clutch or coupling has 'engaged' (and "
                                                 f"'tau' in probes), not '{attr}'")
-        known = sorted(self.scope.nodes | self.scope.torques | self.scope.engaged)
+        known = sorted(self.scope.nodes | self.scope.torques | self.scope.engaged
+                       | set(self.scope.relative))
         raise ModelError.at(node.base.span, f"unknown node or element '{base}'"
                             + did_you_mean(base, known))
 
@@ -352,6 +368,8 @@ class ExpressionBuilder:
                 raise ModelError.at(arg.span, f"the arguments of {name}() must be constant "
                                               "(parameters and literals)")
             args.append(q.expr)
+        if name == "pulse" and len(args) == 3:
+            self.pulses.append((node, args[1], args[2]))
         expr, edges = time_helper(name, args)
         self.breakpoints.extend(edges)
         if name == "ramp":

@@ -99,7 +99,7 @@ def _unexpected_token(source: SourceFile, tok: Token, expected: set[str], parser
     if tok == ";" and first != "state":
         return ("unexpected ';': statements end at the end of the line "
                 "(';' only separates the clauses of a state)")
-    if expected == {"DASHES"}:
+    if expected in ({"DASHES"}, {"DASHES", "EQUAL"}):  # after 'KIND NAME a': a -- b, or a = x
         joined = " (the two ends of an element are joined with '--')" if tok == "-" else ""
         return f"expected '--' between the two ends of the element, got {got}{joined}"
     if ended:

@@ -39,7 +39,9 @@ class AttributeSpec:
     :data:`POSITIVE`, checked by elaboration wherever the value is known (constants and
     expressions of parameters, at the parameter values; a table's entries) and by the
     runtime where it varies in time; ``noun`` names the attribute in those messages
-    ("the base radius 'ra'"; default: its quantity).
+    ("the base radius 'ra'"; default: its quantity). ``choices``: the value is one of
+    these words, not an expression (``mass = consistent``); it is stored as the word's
+    index (an Integer), and ``default`` is the index of the default word.
     """
 
     name: str
@@ -52,6 +54,7 @@ class AttributeSpec:
     table_argument: Callable[[tuple[str | None, ...]], sp.Expr] | None = None
     bound: str | None = None
     noun: str | None = None
+    choices: tuple[str, ...] = ()
 
     @property
     def required(self) -> bool:
@@ -167,9 +170,21 @@ class ElementKind(ABC):
         """
         return []
 
+    def required(self, given: set[str]) -> tuple[str, ...]:
+        """The attributes a declaration must give, knowing those it gives (an attribute
+        may stand for others: a gear's tooth counts for its ratio). By default those
+        without a default that are not optional."""
+        return tuple(a.name for a in self.attributes if a.required)
+
     def check_given(self, given: set[str]) -> list[tuple[str | None, str]]:
         """Problems with which optional attributes were given (None: the declaration)."""
         return []
+
+    def derive(self, values: dict[str, sp.Expr], given: set[str]) -> dict[str, sp.Expr]:
+        """Attributes computed from others (a shaft's k from its geometry, a gear's ratio
+        from its tooth counts), added to ``values`` by elaboration once :meth:`check_given`
+        found the given ones complete, and checked like given ones. None by default."""
+        return {}
 
     @classmethod
     def attribute(cls, name: str) -> AttributeSpec | None:

@@ -1,7 +1,9 @@
 """``gear NAME a -- b ratio = n``: an ideal rigid gear pair, the constraint θ_a = n·θ_b.
 
 n = ω_a/ω_b (input over output when written ``input -- output``); a negative n states an
-explicit reversal. Both coordinates are positive in their own drive direction, so a plain
+explicit reversal. Instead of ``ratio``, the tooth counts ``za``, ``zb`` (n = zb/za) or the
+pitch radii ``ra``, ``rb`` [m] (n = rb/ra) of the gears on a and b may be given.
+Both coordinates are positive in their own drive direction, so a plain
 external pair has n > 0. The constraint is eliminated from the equations, never replaced
 by a stiff spring. Optional gear inertias Ja, Jb [kg·m²] add to the two nodes. Its ``.tau``
 is the constraint torque on b, −n·λ, with λ the constraint torque on a.
@@ -13,9 +15,10 @@ import sympy as sp
 
 from ..core.ir import Element
 from ..core.symbols import constraint_force
-from ..core.units import DIMENSIONLESS, INERTIA
+from ..core.units import DIMENSIONLESS, INERTIA, LENGTH
 from .base import (
     NONNEGATIVE,
+    POSITIVE,
     AttributeSpec,
     ConstraintRow,
     Contribution,
@@ -25,6 +28,7 @@ from .base import (
 )
 
 ZERO = sp.Integer(0)
+RATIO_WAYS = (("ratio",), ("za", "zb"), ("ra", "rb"))  # the ways of giving the ratio
 
 
 @register
@@ -33,15 +37,42 @@ class Gear(ElementKind):
     summary = "rigid gear pair: constraint θ_a = ratio·θ_b"
     allow_ground = False
     attributes = (
-        AttributeSpec("ratio", DIMENSIONLESS, "dimensionless ratio", "speed ratio ω_a/ω_b"),
+        AttributeSpec("ratio", DIMENSIONLESS, "dimensionless ratio", "speed ratio ω_a/ω_b; or "
+                      "the tooth counts za, zb, or the pitch radii ra, rb", optional=True),
+        AttributeSpec("za", DIMENSIONLESS, "tooth count", "tooth count of the gear on a",
+                      optional=True, bound=POSITIVE),
+        AttributeSpec("zb", DIMENSIONLESS, "tooth count", "tooth count of the gear on b",
+                      optional=True, bound=POSITIVE),
+        AttributeSpec("ra", LENGTH, "length", "pitch radius of the gear on a [m]",
+                      optional=True, bound=POSITIVE, noun="pitch radius"),
+        AttributeSpec("rb", LENGTH, "length", "pitch radius of the gear on b [m]",
+                      optional=True, bound=POSITIVE, noun="pitch radius"),
         AttributeSpec("Ja", INERTIA, "inertia", "inertia of the gear on a [kg*m^2]",
                       default=ZERO, bound=NONNEGATIVE),
         AttributeSpec("Jb", INERTIA, "inertia", "inertia of the gear on b [kg*m^2]",
                       default=ZERO, bound=NONNEGATIVE),
     )
 
+    def required(self, given: set[str]) -> tuple[str, ...]:
+        return next((way for way in RATIO_WAYS[1:] if set(way) & given), RATIO_WAYS[0])
+
+    def check_given(self, given: set[str]) -> list[tuple[str | None, str]]:
+        ways = [way for way in RATIO_WAYS if set(way) & given]
+        if len(ways) > 1:
+            second = next(n for n in ways[1] if n in given)
+            return [(second, "give one of 'ratio', the tooth counts 'za', 'zb' or the pitch "
+                             "radii 'ra', 'rb'")]
+        return []
+
+    def derive(self, values: dict[str, sp.Expr], given: set[str]) -> dict[str, sp.Expr]:
+        if "za" in given:
+            return {"ratio": values["zb"] / values["za"]}
+        if "ra" in given:
+            return {"ratio": values["rb"] / values["ra"]}
+        return {}
+
     def check(self, values: dict[str, float]) -> list[tuple[str, str]]:
-        if values["ratio"] == 0:
+        if "ratio" in values and values["ratio"] == 0:
             return [("ratio", "a gear ratio must not be zero (it would hold the first node "
                               "still)")]
         return []

@@ -6,7 +6,9 @@ base helix angle β (seed 002). F acts −ra·F on a and +rb·F on b, so
 
     K_e = k_eff·[[ra², −ra·rb], [−ra·rb, rb²]],  C_e likewise with c_eff.
 
-At rest (δ = 0) the kinematic ratio is ω_a/ω_b = rb/ra. Optional gear inertias Ja, Jb.
+At rest (δ = 0) the kinematic ratio is ω_a/ω_b = rb/ra. Instead of the base radii, the
+tooth counts ``za``, ``zb`` and the ``module`` m [m] may be given, with the pressure angle
+``pressure`` α (default 20°): r = m·z·cos(α)/2. Optional gear inertias Ja, Jb.
 Its ``.tau`` is the torque on gear b, rb·F [N·m]. With ``lash = b`` (total backlash on the
 line of action [m]) F follows the backlash law of :mod:`.lash` in simulation; free-vibration
 analysis takes the mesh in contact.
@@ -17,7 +19,7 @@ from __future__ import annotations
 import sympy as sp
 
 from ..core.ir import Element
-from ..core.units import ANGLE, INERTIA, LENGTH, LINEAR_DAMPING, LINEAR_STIFFNESS
+from ..core.units import ANGLE, DIMENSIONLESS, INERTIA, LENGTH, LINEAR_DAMPING, LINEAR_STIFFNESS
 from .base import (
     NONNEGATIVE,
     POSITIVE,
@@ -33,6 +35,8 @@ from .base import (
 from .lash import backlash
 
 ZERO = sp.Integer(0)
+PRESSURE_ANGLE = 20 * sp.pi / 180  # the standard pressure angle of involute gears [rad]
+TEETH = ("za", "zb", "module")
 
 
 def line_of_action(value: sp.Expr, ra: sp.Expr, rb: sp.Expr) -> LocalMatrix:
@@ -46,10 +50,20 @@ class Mesh(ElementKind):
     summary = "elastic gear mesh on the line of action (base radii, stiffness, damping)"
     allow_ground = False
     attributes = (
-        AttributeSpec("ra", LENGTH, "length", "base radius of the gear on a [m]",
-                      bound=POSITIVE, noun="base radius"),
-        AttributeSpec("rb", LENGTH, "length", "base radius of the gear on b [m]",
-                      bound=POSITIVE, noun="base radius"),
+        AttributeSpec("ra", LENGTH, "length", "base radius of the gear on a [m]; or the "
+                      "tooth counts za, zb and the module", optional=True, bound=POSITIVE,
+                      noun="base radius"),
+        AttributeSpec("rb", LENGTH, "length", "base radius of the gear on b [m]; or the "
+                      "tooth counts za, zb and the module", optional=True, bound=POSITIVE,
+                      noun="base radius"),
+        AttributeSpec("za", DIMENSIONLESS, "tooth count", "tooth count of the gear on a",
+                      optional=True, bound=POSITIVE),
+        AttributeSpec("zb", DIMENSIONLESS, "tooth count", "tooth count of the gear on b",
+                      optional=True, bound=POSITIVE),
+        AttributeSpec("module", LENGTH, "length", "module [m] (pitch diameter per tooth)",
+                      optional=True, bound=POSITIVE, noun="module"),
+        AttributeSpec("pressure", ANGLE, "angle", "pressure angle [rad] (20 deg)",
+                      default=PRESSURE_ANGLE, noun="pressure angle"),
         AttributeSpec("k", LINEAR_STIFFNESS, "mesh stiffness", "mesh stiffness [N/m]",
                       bound=NONNEGATIVE),
         AttributeSpec("c", LINEAR_DAMPING, "mesh damping", "mesh damping [N*s/m]",
@@ -62,6 +76,25 @@ class Mesh(ElementKind):
         AttributeSpec("lash", LENGTH, "length", "total backlash on the line of action [m] "
                       "(0: none)", default=ZERO, bound=NONNEGATIVE, noun="backlash"),
     )
+
+    def required(self, given: set[str]) -> tuple[str, ...]:
+        return (*TEETH, "k") if set(TEETH) & given else ("ra", "rb", "k")
+
+    def check_given(self, given: set[str]) -> list[tuple[str | None, str]]:
+        teeth = sorted(set(TEETH) & given)
+        if {"ra", "rb"} & given and teeth:
+            return [(teeth[0], "give the base radii 'ra', 'rb' or the tooth counts 'za', 'zb' "
+                               "with the 'module', not both")]
+        if "pressure" in given and not teeth:
+            return [("pressure", "the pressure angle serves the tooth counts 'za', 'zb' and "
+                                 "the 'module'")]
+        return []
+
+    def derive(self, values: dict[str, sp.Expr], given: set[str]) -> dict[str, sp.Expr]:
+        if "za" not in given:
+            return {}
+        base = values["module"] * sp.cos(values["pressure"]) / 2
+        return {"ra": base * values["za"], "rb": base * values["zb"]}
 
     def contribute(self, element: Element) -> Contribution:
         ra, rb = element.attr("ra"), element.attr("rb")

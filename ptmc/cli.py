@@ -115,7 +115,8 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--dt", type=float, help="fixed step [s] (rk4)")
     sim.add_argument("--state", help="gear state at t = 0 (default: the first declared)")
     sim.add_argument("-o", "--output", metavar="FILE",
-                     help="write results to FILE (.csv or .npz); default: CSV on stdout")
+                     help="write results to FILE (.csv or .npz; '-': CSV on stdout; "
+                          f"{os.devnull}: none); default: CSV on stdout")
     sim.add_argument("--energies", action="store_true",
                      help="add energy.kinetic, .potential, .dissipated, .input to the CSV")
     sim.add_argument("--plot", metavar="PNG", help="plot speeds and torques to a PNG file")
@@ -238,7 +239,9 @@ def _simulate(model: Model, args: argparse.Namespace) -> int:
     except SimulationError as err:
         if err.results is not None and len(err.results.time):
             _write_results(err.results, args)
-            where = "standard output" if args.output is None else args.output
+            if _is_null(args.output):
+                raise
+            where = "standard output" if _results_to_stdout(args) else args.output
             rows = len(err.results.time)
             err.note = (f"the {_count(rows, 'row')} computed up to t = "
                         f"{err.results.time[-1]:.9g} s {'was' if rows == 1 else 'were'} "
@@ -249,15 +252,36 @@ def _simulate(model: Model, args: argparse.Namespace) -> int:
     return 0
 
 
+STDOUT = "-"  # -o -: the results as CSV on standard output (as without -o)
+
+
+def _is_null(path: str | None) -> bool:
+    """Whether ``path`` is the null device (the results are then not written at all)."""
+    if path is None or path == STDOUT:
+        return False
+    try:
+        return os.path.realpath(path) == os.path.realpath(os.devnull) or (
+            os.path.exists(path) and os.path.samefile(path, os.devnull))
+    except (OSError, ValueError):
+        return False
+
+
+def _results_to_stdout(args: argparse.Namespace) -> bool:
+    return args.output is None or args.output == STDOUT
+
+
 def _check_outputs(args: argparse.Namespace) -> None:
     """Before simulating: the results file's kind, and that every output file (-o,
-    --events, --plot) can be written and is named once."""
-    if args.output is not None and not args.output.endswith((".csv", ".npz")):
-        raise UsageError(f"-o {args.output}: the results file ends in .csv or .npz")
+    --events, --plot) can be written and is named once. ``-o -`` is standard output and
+    ``-o /dev/null`` (the null device) writes no results."""
+    if (not _results_to_stdout(args) and not _is_null(args.output)
+            and not args.output.endswith((".csv", ".npz"))):
+        raise UsageError(f"-o {args.output}: the results file ends in .csv or .npz (or is "
+                         f"'-' for standard output, or {os.devnull})")
     named: dict[str, str] = {}
     for option, path in (("-o", args.output), ("--events", args.events),
                          ("--plot", args.plot)):
-        if path is None:
+        if path is None or (option == "-o" and (path == STDOUT or _is_null(path))):
             continue
         check_writable(path)
         same = named.setdefault(os.path.realpath(path), option)
@@ -268,14 +292,15 @@ def _check_outputs(args: argparse.Namespace) -> None:
 def _write_results(results: Results, args: argparse.Namespace) -> None:
     """Write the results (stdout, or -o), the event log and the plot; each file appears
     complete or not at all (an earlier file of that name stays as it was)."""
-    if args.output is None:
+    if _results_to_stdout(args):
         for block in results.csv_blocks(energies=args.energies):
             sys.stdout.write(block)
-    with _writing(args.output):
-        if args.output is not None and args.output.endswith(".npz"):
-            results.to_npz(args.output)
-        elif args.output is not None:
-            results.to_csv(args.output, energies=args.energies)
+    elif not _is_null(args.output):
+        with _writing(args.output):
+            if args.output.endswith(".npz"):
+                results.to_npz(args.output)
+            else:
+                results.to_csv(args.output, energies=args.energies)
     with _writing(args.events):
         if args.events:
             results.events_csv(args.events)

@@ -222,7 +222,8 @@ def test_unwritable_places_are_one_line_errors(write_model, tmp_path, capsys):
         result = cli(capsys, "simulate", model, "--t-end", "1", "-o", path)
         one_line_error(result, 1, f"ptmc: error: could not write {path}: {why}")
     result = cli(capsys, "simulate", model, "--t-end", "1", "-o", "out.txt")
-    one_line_error(result, 2, "ptmc: error: -o out.txt: the results file ends in .csv or .npz")
+    one_line_error(result, 2, "ptmc: error: -o out.txt: the results file ends in .csv or .npz "
+                   f"(or is '-' for standard output, or {os.devnull})")
     result = cli(capsys, "simulate", model, "--t-end", "1", "-o", tmp_path / "a.csv",
                  "--events", tmp_path / "a.csv")
     one_line_error(result, 2, f"ptmc: error: -o and --events name the same file "

@@ -1,5 +1,30 @@
 /* ---- table look-ups (runtime/c/ptmc_tables.c; the emitter defines which are used) ---- */
 
+#ifdef PTMC_USE_PULSE
+/* An edge of a periodic pulse, t0 + k*period + width [s], in this order of operations:
+ * the stop times (breakpoints) and ptmc_pulse compare the very same doubles. */
+static double ptmc_pulse_edge(double t0, double period, double width, double k)
+{
+    double start = t0 + k * period;
+    return start + width;
+}
+
+/* pulse(t0, width, period) at t: 1 from each rising edge ptmc_pulse_edge(.., 0, k) until
+ * its falling edge ptmc_pulse_edge(.., width, k), k = 0, 1, ...; 0 before t0. */
+static double ptmc_pulse(double t, double t0, double width, double period)
+{
+    double k;
+    if (!(t >= t0))
+        return 0.0;
+    k = floor((t - t0) / period);
+    if (t < ptmc_pulse_edge(t0, period, 0.0, k))
+        k -= 1.0;
+    else if (t >= ptmc_pulse_edge(t0, period, 0.0, k + 1.0))
+        k += 1.0;
+    return t < ptmc_pulse_edge(t0, period, width, k) ? 1.0 : 0.0;
+}
+#endif
+
 #if defined(PTMC_USE_INTERP1) || defined(PTMC_USE_INTERP1_SLOPE) || defined(PTMC_USE_INTERP2)
 /* The segment of increasing xs[0..n) that contains x: the largest j <= n - 2 with
  * xs[j] <= x, or 0 when x < xs[1] (also for NaN). Needs n >= 2. */
