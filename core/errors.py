@@ -18,10 +18,47 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from pathlib import Path
 from typing import Any
 
 from .diagnostics import Diagnostic, Span
+
+# How messages name the options of a call: as the Python API's keywords (the default) or,
+# while the command line runs (:func:`cli_spelling`), as its flags.
+_CLI_SPELLING: ContextVar[bool] = ContextVar("ptmc_cli_spelling", default=False)
+_OPTIONS = {  # key: (the API's words, the CLI's)
+    "t_end": ("t_end", "--t-end"), "dt_out": ("dt_out", "--dt-out"), "dt": ("dt", "--dt"),
+    "rtol": ("rtol", "--rtol"), "atol": ("atol", "--atol"), "method": ("method", "--method"),
+    "state": ("state", "--state"),
+    "python backend": ("backend='python'", "--backend python"),
+}
+
+
+@contextmanager
+def cli_spelling() -> Iterator[None]:
+    """Within this block messages name options as the command line's flags."""
+    token = _CLI_SPELLING.set(True)
+    try:
+        yield
+    finally:
+        _CLI_SPELLING.reset(token)
+
+
+def option(key: str) -> str:
+    """The option ``key`` (``dt_out``, ``python backend``) as the caller spells it."""
+    api, cli = _OPTIONS[key]
+    return cli if _CLI_SPELLING.get() else api
+
+
+def override(name: str, raw: object = "…") -> str:
+    """A parameter override as the caller wrote it: ``params['k2'] = '1 kg'`` in the API,
+    ``-p k2=1 kg`` on the command line."""
+    if _CLI_SPELLING.get():
+        return f"-p {name}={raw}"
+    return f"params['{name}']" + ("" if raw == "…" else f" = {raw!r}")
 
 
 class PtmcError(Exception):
@@ -39,13 +76,16 @@ class ModelError(PtmcError):
 
     @classmethod
     def at(cls, span: Span | None, message: str, *notes: tuple[Span, str]) -> ModelError:
+        """An error with one diagnostic at ``span`` (None: not located), with notes."""
         return cls(Diagnostic(span, message, tuple(notes)))
 
     @property
     def first(self) -> Diagnostic:
+        """The first diagnostic (the one a single-error caller reports)."""
         return self.diagnostics[0]
 
     def render(self) -> str:
+        """Every diagnostic as ``file:line:col: error: …`` with its source line."""
         return "\n".join(d.render() for d in self.diagnostics)
 
 

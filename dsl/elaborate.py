@@ -15,7 +15,7 @@ from pathlib import Path
 import sympy as sp
 
 from ..core.diagnostics import Span, did_you_mean
-from ..core.errors import DiagnosticSink, ModelError, UsageError
+from ..core.errors import DiagnosticSink, ModelError, UsageError, override
 from ..core.ir import (
     GROUND,
     Element,
@@ -43,7 +43,7 @@ from .expressions import (
 )
 from .includes import Program
 from .lint import lint
-from .parser import parse_expression
+from .overrides import override_quantity
 from .syntax_errors import KEYWORDS
 from .tables import build_table
 
@@ -164,7 +164,7 @@ class _Elaborator:
         params = [n for n, d in self.declared.items() if d.what == "parameter"]
         for name in self.overrides:
             if self._what(name) != "parameter":
-                raise UsageError(f"-p {name}=…: the model has no parameter '{name}'"
+                raise UsageError(f"{override(name)}: the model has no parameter '{name}'"
                                  + did_you_mean(name, params)
                                  + (f" (parameters: {', '.join(params)})" if params else ""))
 
@@ -211,20 +211,11 @@ class _Elaborator:
             try:
                 number = float(raw)
             except (TypeError, ValueError, OverflowError):  # 10**400, None, a list
-                raise UsageError(f"-p {name}=…: the value is not a finite number") from None
+                raise UsageError(f"{override(name)}: the value is not a finite number") from None
             if not _finite(number):
-                raise UsageError(f"-p {name}={raw}: the value is not a finite number")
+                raise UsageError(f"{override(name, raw)}: the value is not a finite number")
             return Quantity(sp.Float(number), dim)
-        try:
-            q = ExpressionBuilder({}).build(parse_expression(raw))
-        except ModelError as err:
-            raise UsageError(f"-p {name}={raw}: {err.first.message}") from None
-        if not _evaluates(q.expr, {}):
-            raise UsageError(f"-p {name}={raw}: the value is not a finite number")
-        if q.dim.dimensionless or q.dim.compatible(dim):
-            return Quantity(q.expr, dim)
-        raise UsageError(f"-p {name}={raw}: '{name}' is {describe_dim(dim)}, but the value "
-                         f"is {describe_dim(q.dim)}")
+        return override_quantity(name, raw, dim)
 
     # --- nodes and elements ----------------------------------------------------------------
 

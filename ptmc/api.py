@@ -104,6 +104,15 @@ class Model:
         self._equations: Equations | None = None
         self._compiled: Compiled | None = None
 
+    def __repr__(self) -> str:
+        def count(n: int, noun: str) -> str:
+            return f"{n} {noun}{'' if n == 1 else 's'}"
+        s = self._summary
+        return (f"<Model '{s['name']}': {count(len(s['nodes']), 'node')}, "
+                f"{count(len(s['elements']), 'element')}, "
+                f"{count(len(s['parameters']), 'parameter')}, "
+                f"{count(len(s['probes']), 'probe')}; states: {', '.join(s['states'])}>")
+
     # --- what a model is ---------------------------------------------------------------
 
     @property

@@ -17,7 +17,14 @@ from typing import TYPE_CHECKING
 
 from . import __version__
 from .core.diagnostics import Diagnostic, Span
-from .core.errors import ModelError, OutputError, PtmcError, SimulationError, UsageError
+from .core.errors import (
+    ModelError,
+    OutputError,
+    PtmcError,
+    SimulationError,
+    UsageError,
+    cli_spelling,
+)
 from .runtime.files import atomic_path, check_writable, reason, write_atomic
 
 if TYPE_CHECKING:  # imported where used: `ptmc --help` needs none of them
@@ -26,6 +33,13 @@ if TYPE_CHECKING:  # imported where used: `ptmc --help` needs none of them
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line ``ptmc ARGS``; the exit status (0 ok, 1 model or run failed,
+    2 usage). Messages name options as flags (``--dt-out``, ``-p k2=…``)."""
+    with cli_spelling():
+        return _main(argv)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     model = None

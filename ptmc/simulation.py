@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .core.constants import MIN_RTOL
-from .core.errors import UsageError
+from .core.errors import UsageError, override
 from .core.naming import content_hash
 from .runtime.cache import load_module
 from .runtime.integrate import Options
@@ -82,10 +82,12 @@ def parameter_matrix(compiled: Compiled, params: Mapping | None) -> tuple[np.nda
     p = np.tile(np.array(module.DEFAULTS, dtype=float), (count, 1))
     fixed = [False] * len(names)
     for name, value in params.items():
+        value = _si(name, value, module.PARAMETER_UNITS[names.index(name)])
         try:
             column = np.broadcast_to(np.asarray(value, dtype=float), (count,))
         except (TypeError, ValueError):
-            raise UsageError(f"parameter '{name}': expected SI numbers, got {value!r}") from None
+            raise UsageError(f"{override(name)}: expected SI numbers or text with a unit "
+                             f"('1500 N*m/deg'), got {value!r}") from None
         if not np.all(np.isfinite(column)):
             raise UsageError(f"parameter '{name}': values must be finite")
         k = names.index(name)
@@ -95,6 +97,18 @@ def parameter_matrix(compiled: Compiled, params: Mapping | None) -> tuple[np.nda
     if params:
         _check_bounds(module, p, batch)
     return p, batch
+
+
+def _si(name: str, value, unit: str):
+    """A run-time parameter value in SI: text with a unit (``"1500 N*m/deg"``, as
+    :func:`ptmc.load` takes it) converted, also inside a list or tuple; anything else as
+    given."""
+    if isinstance(value, str):
+        from .dsl.overrides import override_si
+        return override_si(name, value, unit)
+    if isinstance(value, (list, tuple)) and any(isinstance(v, str) for v in value):
+        return [_si(name, v, unit) for v in value]
+    return value
 
 
 def _check_bounds(module, p: np.ndarray, batch: bool) -> None:

@@ -34,6 +34,7 @@ from ..core.errors import (
     IntegrationError,
     SimulationError,
     ZenoError,
+    option,
 )
 from ..core.naming import content_hash, symbol_prefix
 from .cache import cache_dir, fallback_dir
@@ -108,7 +109,7 @@ def _missing_compiler(command: list[str], why: str) -> CompilerError:
     return CompilerError(
         f"the C backend needs a C compiler, but {source} ('{' '.join(command)}') {why}. "
         "Install one (e.g. gcc or clang), set CC to a working C compiler, or use the "
-        "Python backend (backend='python', or --backend python on the command line)")
+        f"Python backend ({option('python backend')})")
 
 
 @functools.lru_cache(maxsize=8)
@@ -146,7 +147,7 @@ def compile_library(files: dict[str, str], command: list[str], target: Path) -> 
             tail = "\n".join((proc.stderr or proc.stdout).strip().splitlines()[-20:])
             raise CompilerError(
                 f"the C compiler failed on the generated code ({' '.join(argv)}):\n{tail}\n"
-                "Check CC, or use the Python backend (backend='python', --backend python)")
+                f"Check CC, or use the Python backend ({option('python backend')})")
         if not tmp.is_file() or tmp.stat().st_size == 0:
             raise _no_library(argv, "wrote no library (its output file is empty)")
         digest = file_digest(tmp)
@@ -156,7 +157,7 @@ def compile_library(files: dict[str, str], command: list[str], target: Path) -> 
 def _no_library(argv: list[str], why: str) -> CompilerError:
     return CompilerError(
         f"the C compiler reported success but {why} ({' '.join(argv)}). Check CC, or use "
-        "the Python backend (backend='python', --backend python)")
+        f"the Python backend ({option('python backend')})")
 
 
 def digest_path(library: Path) -> Path:
@@ -274,7 +275,7 @@ class CLibrary:
             self._check_members(p, index)
         grid = output_grid(t_end, dt_out)
         if options.method == "rk4" and not options.dt:
-            raise SimulationError("the rk4 method needs a step: --dt")
+            raise SimulationError(f"the rk4 method needs a step: {option('dt')}")
         if options.method not in METHODS:
             raise ValueError(f"unknown method '{options.method}' (dopri5 or rk4)")
         if options.method == "rk4" and not options.dt > 0:

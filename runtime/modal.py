@@ -104,9 +104,11 @@ class Mode:
 
     @property
     def rigid(self) -> bool:
+        """Whether this is a rigid-body mode (0 Hz, not unstable)."""
         return not self.unstable and self.frequency_hz == 0.0
 
     def as_dict(self) -> dict:
+        """The mode as plain data: the entry of ``ptmc modes --json`` (see the README)."""
         return {
             "index": self.index,
             "frequency_hz": self.frequency_hz,

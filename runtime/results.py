@@ -25,8 +25,14 @@ ENERGY_NAMES = ("kinetic", "potential", "dissipated", "input")
 CSV_BLOCK_ROWS = 4096  # rows formatted at a time when a CSV is written to a file
 
 
-@dataclass
+@dataclass(repr=False)
 class Results:
+    """The results of :meth:`ptmc.Model.simulate`: the time grid ``time`` [s] and the
+    signals by column name (``results["engine.w"]``, or :meth:`speed`, :meth:`angle`,
+    :meth:`torque`, :meth:`probe`), in SI units (:attr:`units`); the energies, the
+    parameter values of the run, its event log (time, element, from, to) and warnings.
+    A batch (``batch``) has one row of every signal per parameter set."""
+
     model: str
     backend: str
     time: np.ndarray
@@ -42,9 +48,23 @@ class Results:
     events: list[tuple[float, str, str, str]] = field(default_factory=list)
     warnings: list = field(default_factory=list)  # located Diagnostics about the run
 
+    def __repr__(self) -> str:
+        rows = len(self.time)
+        span = f", t = {self.time[0]:.6g} … {self.time[-1]:.6g} s" if rows else ""
+        runs = ""
+        if self.batch:
+            first = next(iter(self.columns.values()), None)
+            runs = f"batch of {np.shape(first)[0] if first is not None else 0} runs, "
+        events = (f"; {_count(len(self.events), 'event')}" if not self.batch else "")
+        return (f"<Results '{self.model}' ({self.backend} backend): {runs}"
+                f"{_count(rows, 'row')}{span}; {_count(len(self.columns), 'signal')} "
+                f"({_count(len(self.nodes), 'node')}, {_count(len(self.elements), 'element')},"
+                f" {_count(len(self.probes), 'probe')}){events}>")
+
     # --- access ------------------------------------------------------------------------
 
     def __getitem__(self, name: str) -> np.ndarray:
+        """The signal ``name`` (``"time"``, ``"NODE.w"``, ``"ELEMENT.tau"``, a probe)."""
         if name == "time":
             return self.time
         if name in self.columns:
@@ -52,27 +72,34 @@ class Results:
         raise KeyError(f"no signal '{name}' (signals: time, {', '.join(self.columns)})")
 
     def angle(self, node: str) -> np.ndarray:
+        """The angle θ [rad] of ``node``, positive in its drive direction."""
         return self[f"{node}.phi"]
 
     def speed(self, node: str) -> np.ndarray:
+        """The speed ω [rad/s] of ``node``."""
         return self[f"{node}.w"]
 
     def torque(self, element: str) -> np.ndarray:
+        """The torque [N·m] that ``element`` (or a source) applies to its b end."""
         return self[f"{element}.tau"]
 
     def probe(self, name: str) -> np.ndarray:
+        """The probe ``name``, in the SI unit :attr:`units` gives."""
         return self[name]
 
     @property
     def angles(self) -> dict[str, np.ndarray]:
+        """Every node's angle [rad], by node name."""
         return {n: self.angle(n) for n in self.nodes}
 
     @property
     def speeds(self) -> dict[str, np.ndarray]:
+        """Every node's speed [rad/s], by node name."""
         return {n: self.speed(n) for n in self.nodes}
 
     @property
     def torques(self) -> dict[str, np.ndarray]:
+        """Every element's and source's torque [N·m], by name."""
         return {e: self.torque(e) for e in self.elements}
 
     def member(self, k: int) -> Results:
@@ -152,6 +179,10 @@ class Results:
                                   index=pd.Index(self.time, name="time"))
                   for k in range(len(next(iter(self.columns.values()))))}
         return pd.concat(frames, names=["member"])
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}{'' if n == 1 else 's'}"
 
 
 def _number(x: float) -> str:

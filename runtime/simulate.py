@@ -20,7 +20,7 @@ from types import ModuleType
 import numpy as np
 
 from ..core.constants import GRID_END_TOLERANCE, TIME_TOLERANCE
-from ..core.errors import SimulationError, UsageError
+from ..core.errors import SimulationError, UsageError, option
 from .hybrid import HybridEvents
 from .integrate import DIVERGENCE_BOUND, Options, Trajectory, Watch, integrate
 from .results import Results
@@ -67,7 +67,7 @@ def _simulate(module: ModuleType, params: np.ndarray, t_end: float, *, dt_out: f
     check_output(module, t_end, dt_out, len(p))
     grid = output_grid(t_end, dt_out)
     if options.method == "rk4" and not options.dt:
-        raise SimulationError("the rk4 method needs a step: --dt")
+        raise SimulationError(f"the rk4 method needs a step: {option('dt')}")
     if not is_hybrid(module):
         system = PythonSystem(module, p, state)
         y0 = initial_state(system)
@@ -265,7 +265,7 @@ def _check_size(t_end: float, dt_out: float, columns: int, members: int) -> None
         raise UsageError(
             f"the output would have {count} rows × {columns} columns{runs} "
             f"({amount}, more than the limit of {format_bytes(MAX_OUTPUT_BYTES)}); "
-            "use a larger output interval dt_out (--dt-out) or a shorter t_end (--t-end)")
+            f"use a larger output interval {option('dt_out')} or a shorter {option('t_end')}")
 
 
 def format_bytes(size: float) -> str:

@@ -559,7 +559,8 @@ def test_override_naming_a_node_is_a_usage_error():
 
 def test_override_with_a_unit_of_the_wrong_dimension():
     with pytest.raises(ptmc.UsageError, match=re.escape(
-            "-p k2=1 kg: 'k2' is a quantity in N*m/rad, but the value is a quantity in kg")):
+            "params['k2'] = '1 kg': 'k2' is a quantity in N*m/rad, but the value is a "
+            "quantity in kg")):
         ptmc.load(SEED000, params={"k2": "1 kg"})
 
 
@@ -575,7 +576,7 @@ def test_override_of_a_dimensionless_parameter_with_a_unit():
     ("1/0", "division by zero"),
 ])
 def test_override_that_is_not_a_value(value, message):
-    with pytest.raises(ptmc.UsageError, match=re.escape(f"-p k2={value}: {message}")):
+    with pytest.raises(ptmc.UsageError, match=re.escape(f"params['k2'] = {value!r}: {message}")):
         ptmc.load(SEED000, params={"k2": value})
 
 

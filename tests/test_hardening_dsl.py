@@ -8,6 +8,7 @@ hang or a diagnostic that pointed at the wrong place. Every case checks the mess
 from __future__ import annotations
 
 import os
+import re
 import shutil
 import time
 
@@ -164,7 +165,7 @@ def test_override_on_the_command_line_is_a_bounded_usage_error(write_model, valu
 @pytest.mark.parametrize("value", ["1e99999999", "10^10^10", 10**400, None, float("inf")])
 def test_override_through_the_api_is_a_usage_error(write_model, value):
     path = write_model("param a = 1\ninertia x J = a * 1 kg*m^2\n")
-    with pytest.raises(ptmc.UsageError, match="-p a="):
+    with pytest.raises(ptmc.UsageError, match=re.escape("params['a']")):
         ptmc.load(str(path), params={"a": value})
 
 
