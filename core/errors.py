@@ -32,7 +32,8 @@ _CLI_SPELLING: ContextVar[bool] = ContextVar("ptmc_cli_spelling", default=False)
 _OPTIONS = {  # key: (the API's words, the CLI's)
     "t_end": ("t_end", "--t-end"), "dt_out": ("dt_out", "--dt-out"), "dt": ("dt", "--dt"),
     "rtol": ("rtol", "--rtol"), "atol": ("atol", "--atol"), "method": ("method", "--method"),
-    "state": ("state", "--state"),
+    "state": ("state", "--state"), "signals": ("signals", "--signals"),
+    "speed_unit": ("speed_unit", "--speed-unit"), "angle_unit": ("angle_unit", "--angle-unit"),
     "python backend": ("backend='python'", "--backend python"),
 }
 

@@ -302,6 +302,7 @@ class Model:
             err.reword(f"{err}; {self._likely_cause(err.reason, method, dt, state)}")
             raise
         results.warnings = self._pending_commands(results)
+        results.metadata.setdefault("massless", tuple(self._summary["massless"]))
         return results
 
     def _pending_commands(self, results: Results) -> list[Diagnostic]:

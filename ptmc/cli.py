@@ -133,7 +133,16 @@ def _parser() -> argparse.ArgumentParser:
                           f"{os.devnull}: none); default: CSV on stdout")
     sim.add_argument("--energies", action="store_true",
                      help="add energy.kinetic, .potential, .dissipated, .input to the CSV")
-    sim.add_argument("--plot", metavar="PNG", help="plot speeds and torques to a PNG file")
+    sim.add_argument("--plot", metavar="PNG", help="plot the run to a PNG file: by default "
+                     "the speeds of nodes with inertia, the torques of elements that carry "
+                     "load and the probes, with the event times marked")
+    sim.add_argument("--signals", metavar="LIST", help="what --plot draws: comma-separated "
+                     "signal names or patterns, e.g. 'engine.w,wheel*.w,*.tau' (default: "
+                     "see --plot)")
+    sim.add_argument("--speed-unit", choices=("rad/s", "rpm"), default="rad/s",
+                     help="unit of the plotted speeds")
+    sim.add_argument("--angle-unit", choices=("rad", "deg"), default="rad",
+                     help="unit of the plotted angles")
     sim.add_argument("--events", metavar="CSV",
                      help="write the event log (time,element,from,to) to a CSV file")
     sim.set_defaults(run=_simulate)
@@ -246,6 +255,7 @@ def _simulate(model: Model, args: argparse.Namespace) -> int:
     check_options(args.t_end, args.dt_out, args.method, args.rtol, args.atol, args.dt,
                   CLI_NAMES)
     _check_outputs(args)
+    _check_signals(model, args)
     try:
         results = model.simulate(args.t_end, backend=args.backend, dt_out=args.dt_out,
                                  method=args.method, rtol=args.rtol, atol=args.atol,
@@ -282,6 +292,22 @@ def _is_null(path: str | None) -> bool:
 
 def _results_to_stdout(args: argparse.Namespace) -> bool:
     return args.output is None or args.output == STDOUT
+
+
+def _check_signals(model: Model, args: argparse.Namespace) -> None:
+    """Before simulating: --signals goes with --plot, and each of its patterns names a
+    signal of the model."""
+    if args.signals is None:
+        return
+    if not args.plot:
+        raise UsageError("--signals chooses what --plot draws: give --plot PNG as well")
+    import fnmatch
+    names = [f"{n}.{q}" for n in model.nodes for q in ("phi", "w")]
+    names += [f"{e}.tau" for e in model.elements] + list(model.probes)
+    for pattern in (p.strip() for p in args.signals.split(",")):
+        if pattern and not fnmatch.filter(names, pattern):
+            raise UsageError(f"--signals: '{pattern}' matches no signal (signals: "
+                             f"{', '.join(names)})")
 
 
 def _check_outputs(args: argparse.Namespace) -> None:
@@ -322,7 +348,8 @@ def _write_results(results: Results, args: argparse.Namespace) -> None:
         from .runtime.plot import PlotUnavailable, plot_results
         try:
             with _writing(args.plot), atomic_path(args.plot) as tmp:
-                plot_results(results, tmp)
+                plot_results(results, tmp, signals=args.signals,
+                             speed_unit=args.speed_unit, angle_unit=args.angle_unit)
         except PlotUnavailable as err:
             raise UsageError(str(err)) from None
 

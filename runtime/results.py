@@ -116,6 +116,18 @@ class Results:
 
     # --- export ------------------------------------------------------------------------
 
+    def plot(self, path: str | Path | None = None, *, signals: str | list[str] | None = None,
+             speed_unit: str = "rad/s", angle_unit: str = "rad", events: bool = True,
+             title: str | None = None):
+        """Plot the run (needs matplotlib) and return the Figure; write a PNG to ``path``
+        if given. ``signals``: comma-separated name patterns (``"engine.w,wheel*.w"``);
+        default: speeds of nodes with inertia, torques of elements that carry load, and
+        the probes. ``speed_unit`` ``"rad/s"`` or ``"rpm"``, ``angle_unit`` ``"rad"`` or
+        ``"deg"``; ``events`` marks and labels the event times. See :mod:`.plot`."""
+        from .plot import plot_results
+        return plot_results(self, path, signals=signals, speed_unit=speed_unit,
+                            angle_unit=angle_unit, events=events, title=title)
+
     def events_csv(self, path: str | Path | None = None) -> str:
         """The event log as CSV ``time,element,from,to``; the text, written to ``path``
         (atomically: a failed write leaves any previous file as it was)."""
