@@ -5,6 +5,8 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import re
+import sys
+from pathlib import Path
 
 import ptmc
 from ptmc.dsl.includes import stdlib_names
@@ -12,7 +14,11 @@ from ptmc.dsl.includes import stdlib_names
 from support import DATA, REPO, STDLIB
 
 
-def test_subpackages_are_under_ptmc_only():
+def test_subpackages_are_under_ptmc_only(monkeypatch):
+    # `python -m pytest` run in the checkout puts the checkout itself first on sys.path,
+    # where the source folders are importable as such: what is installed is the question
+    monkeypatch.setattr(sys, "path", [p for p in sys.path
+                                      if Path(p or ".").resolve() != REPO.resolve()])
     for name in ("dsl", "compiler", "runtime", "stdlib_models"):
         assert importlib.import_module(f"ptmc.{name}").__name__ == f"ptmc.{name}"
         assert importlib.util.find_spec(name) is None, f"a bare top-level '{name}' is importable"
