@@ -78,11 +78,29 @@ def _main(argv: Sequence[str] | None) -> int:
         return 3
 
 
+class _Formatter(argparse.HelpFormatter):
+    """Help that shows every option's default: the value (``(default: 1e-06)``), ``off``
+    for a flag, or what a help text says happens without the option."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if action.required:
+            return f"{text} (required)"
+        if "default" in text or action.default is argparse.SUPPRESS or not \
+                action.option_strings:
+            return text
+        if action.default is False:
+            return f"{text} (default: off)"
+        if action.default in (None, []):
+            return f"{text} (default: none)"
+        return f"{text} (default: %(default)s)"
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="ptmc", description="Powertrain torsional model compiler: check .ptm models, "
-        "print their symbolic matrices per gear state, analyse their modes, simulate them "
-        "and emit standalone Python or C code.")
+        prog="ptmc", formatter_class=_Formatter, description="Powertrain torsional model "
+        "compiler: check .ptm models, print their symbolic matrices per gear state, "
+        "analyse their modes, simulate them and emit standalone Python or C code.")
     parser.add_argument("--version", action="version", version=f"ptmc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
@@ -96,44 +114,53 @@ def _parser() -> argparse.ArgumentParser:
                         help="fail (exit 1) when the model or the run has warnings")
 
     check = sub.add_parser("check", parents=[common], help="check a model",
+                           formatter_class=_Formatter,
                            description="Check a model; print a one-line summary.")
     check.set_defaults(run=_check)
 
     matrices = sub.add_parser("matrices", parents=[common], help="print reduced M, C, K",
+                              formatter_class=_Formatter,
                               description="Print the reduced inertia, damping and stiffness "
                               "matrices of one gear state.")
     matrices.add_argument("--state", help="gear state (default: the first declared)")
     matrices.add_argument("--numeric", action="store_true",
                           help="evaluate entries at the parameter values")
-    matrices.add_argument("--format", choices=("text", "latex", "json"), default="text")
+    matrices.add_argument("--format", choices=("text", "latex", "json"), default="text",
+                          help="how the matrices are printed")
     matrices.set_defaults(run=_matrices)
 
     modes = sub.add_parser("modes", parents=[common], help="natural frequencies and shapes",
+                           formatter_class=_Formatter,
                            description="Undamped and damped modes of one gear state.")
     modes.add_argument("--state", help="gear state (default: the first declared)")
     modes.add_argument("--json", action="store_true", help="print JSON")
     modes.set_defaults(run=_modes)
 
     sim = sub.add_parser("simulate", parents=[common], help="simulate a transient",
+                         formatter_class=_Formatter,
                          description="Simulate from t = 0 to --t-end and write the results "
                          "(CSV: time, NODE.phi, NODE.w per node, ELEMENT.tau, probes; SI).")
     sim.add_argument("--t-end", type=float, required=True, metavar="T", help="end time [s]")
     sim.add_argument("--dt-out", type=float, metavar="H",
                      help="output interval [s] (default: t-end/500)")
     sim.add_argument("--backend", choices=("c", "python"), default="c",
-                     help="generated C in-process (default) or the numpy module")
+                     help="c: the generated C, in-process; python: the generated numpy "
+                     "module")
     sim.add_argument("--method", choices=("dopri5", "rk4"), default="dopri5",
-                     help="adaptive Dormand-Prince 5(4) (default) or fixed-step RK4")
+                     help="dopri5: adaptive Dormand-Prince 5(4); rk4: fixed-step RK4 "
+                     "(give --dt)")
     sim.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance (dopri5)")
     sim.add_argument("--atol", type=float, default=1e-9, help="absolute tolerance (dopri5)")
-    sim.add_argument("--dt", type=float, help="fixed step [s] (rk4)")
+    sim.add_argument("--dt", type=float, help="fixed step [s] of rk4 (default: none; rk4 "
+                     "needs it)")
     sim.add_argument("--state", help="gear state at t = 0 (default: the first declared)")
     sim.add_argument("-o", "--output", metavar="FILE",
                      help="write results to FILE (.csv or .npz; '-': CSV on stdout; "
                           f"{os.devnull}: none); default: CSV on stdout")
     sim.add_argument("--energies", action="store_true",
                      help="add energy.kinetic, .potential, .dissipated, .input to the CSV")
-    sim.add_argument("--plot", metavar="PNG", help="plot the run to a PNG file: by default "
+    sim.add_argument("--plot", metavar="PNG", help="plot the run to a PNG file (default: "
+                     "no plot); it shows by default "
                      "the speeds of nodes with inertia, the torques of elements that carry "
                      "load and the probes, with the event times marked")
     sim.add_argument("--signals", metavar="LIST", help="what --plot draws: comma-separated "
@@ -144,12 +171,15 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--angle-unit", choices=("rad", "deg"), default="rad",
                      help="unit of the plotted angles")
     sim.add_argument("--events", metavar="CSV",
-                     help="write the event log (time,element,from,to) to a CSV file")
+                     help="write the event log (time,element,from,to) to a CSV file "
+                     "(default: none written)")
     sim.set_defaults(run=_simulate)
 
     emit = sub.add_parser("emit", parents=[common], help="write generated code",
+                          formatter_class=_Formatter,
                           description="Write the standalone generated code of the model.")
-    emit.add_argument("--target", choices=("python", "c"), required=True)
+    emit.add_argument("--target", choices=("python", "c"), required=True,
+                      help="python: a numpy module; c: a C source with a main() and a header")
     emit.add_argument("-o", "--output", metavar="DIR", required=True, help="output folder")
     emit.set_defaults(run=_emit)
     return parser

@@ -115,3 +115,21 @@ def test_model_error_exits_1_with_located_message(write_model):
     first = result.stderr.splitlines()[0]
     assert first == f"{path}:2:14: error: unknown node 'b' in shaft 's'"
     assert "Traceback" not in result.stderr
+
+
+def test_every_option_shows_its_default_in_help():
+    """`ptmc COMMAND --help` states every option's default (or that it is required)."""
+    import argparse
+
+    from ptmc.cli import _parser
+
+    parser = _parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, command in sub.choices.items():
+        text = run_ptmc(name, "--help").stdout
+        assert "default" in text
+        for action in command._actions:
+            if not action.option_strings or action.dest == "help":
+                continue
+            shown = command.formatter_class("ptmc")._get_help_string(action)
+            assert "default" in shown or "(required)" in shown, (name, action.option_strings)

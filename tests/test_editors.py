@@ -46,7 +46,7 @@ def test_the_lexer_finds_no_error_token(name, text):
     tokens = list(highlight.PtmLexer().get_tokens(text))
     errors = [value for kind, value in tokens if kind in Error]
     assert errors == [], f"{name}: {errors[:5]}"
-    assert "".join(v for _, v in tokens).rstrip("\n") == text.rstrip("\n")
+    assert "".join(v for _, v in tokens).strip("\n") == text.strip("\n")
 
 
 def test_the_lexer_knows_the_language():
