@@ -258,7 +258,7 @@ def test_an_output_too_large_is_a_usage_error_before_the_run(capsys):
     result = cli(capsys, "simulate", FIRST, "--t-end", "1e6", "--dt-out", "1e-6")
     one_line_error(result, 2, "ptmc: error: the output would have 1e+12 rows × 17 columns "
                               "(124 TiB, more than the limit of 2 GiB); use a larger output "
-                              "interval dt_out (--dt-out) or a shorter t_end (--t-end)")
+                              "interval --dt-out or a shorter --t-end")
     result = cli(capsys, "simulate", FIRST, "--t-end", "1e300", "--dt-out", "1e-300")
     assert result.returncode == 2 and "more than 1e+300 rows" in result.stderr
     result = cli(capsys, "simulate", FIRST, "--t-end", "inf")
