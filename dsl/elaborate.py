@@ -410,8 +410,15 @@ class _Elaborator:
         if missing:
             listed = ", ".join(f"{p} = NODE" for p in missing)
             plural = "s" if len(missing) > 1 else ""
-            self.sink.error(decl.name.span, f"{owner} needs its port{plural} {listed} (or "
-                            f"all of them in order: '{' -- '.join(names)}')")
+            known = {a.name for a in kind.attributes}
+            typo = next((a for a in rest if a.name.name not in known
+                         and did_you_mean(a.name.name, missing)), None)
+            if typo is not None:  # 'rng = r' for 'ring = r'
+                self.sink.error(typo.name.span, f"{owner} has no attribute or port "
+                                f"'{typo.name.name}'" + did_you_mean(typo.name.name, missing))
+            else:
+                self.sink.error(decl.name.span, f"{owner} needs its port{plural} {listed} "
+                                f"(or all of them in order: '{' -- '.join(names)}')")
             return None, rest
         return tuple(given[p] for p in names), rest
 

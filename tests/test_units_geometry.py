@@ -239,6 +239,8 @@ def test_named_ports_of_a_two_port_element(write_model):
     ("sun = s, carrier = c, ring = 2, zs = 30, zr = 70", "names a node"),
     ("sun = s, carrier = c, ring = q, zs = 30, zr = 70", "unknown node 'q'"),
     ("s -- c -- r sun = s, zs = 30, zr = 70", "lists its ports with '--'"),
+    ("sun = s, carrier = c, rng = r, zs = 30, zr = 70",
+     "has no attribute or port 'rng'; did you mean 'ring'?"),
 ])
 def test_named_port_errors(write_model, ports, fragment):
     result = run_ptmc("check", write_model(PLANETARY.format(ports=ports)))
