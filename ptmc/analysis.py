@@ -3,11 +3,15 @@ that join the compiler's symbolic results to the runtime's numeric analyses."""
 
 from __future__ import annotations
 
-import numpy as np
+from typing import TYPE_CHECKING
 
 from .core.errors import UsageError
-from .core.ir import evaluate
-from .runtime.modal import Mode
+from .core.lazy import lazy
+
+if TYPE_CHECKING:
+    from .runtime.modal import Mode
+
+np = lazy("numpy")  # imported on first use: `ptmc --help` needs none
 
 
 def check_count(value: int | None, option: str) -> None:
@@ -18,6 +22,7 @@ def check_count(value: int | None, option: str) -> None:
 
 def transformation(model, state: str | None) -> np.ndarray:
     """T of ``state`` as a float array (full coordinates × reduced coordinates)."""
+    from .core.ir import evaluate
     reduced = model.reduced(state)
     values = model.system.values()
     index = {q: j for j, q in enumerate(reduced.coordinates)}

@@ -13,21 +13,35 @@ import os
 import sys
 from collections.abc import Iterator, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from . import __version__
-from .api import Model, load
 from .cli_analysis import add_commands, plot
-from .compiler import printing
 from .core.diagnostics import Diagnostic, Span
-from .core.errors import ModelError, OutputError, PtmcError, SimulationError, UsageError
+from .core.errors import (
+    ModelError,
+    OutputError,
+    PtmcError,
+    SimulationError,
+    UsageError,
+    cli_spelling,
+)
 from .runtime.files import atomic_path, check_writable, reason, write_atomic
-from .runtime.modal import describe_instability
-from .runtime.modal_report import FREQUENCY_UNITS, frequency_unit, mode_table
-from .runtime.results import Results
-from .simulation import check_options
+from .runtime.modal_report import FREQUENCY_UNITS
+
+if TYPE_CHECKING:  # imported where used: `ptmc --help` needs none of them
+    from .api import Model
+    from .runtime.results import Results
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line ``ptmc ARGS``; the exit status (0 ok, 1 model or run failed,
+    2 usage). Messages name options as flags (``--dt-out``, ``-p k2=…``)."""
+    with cli_spelling():
+        return _main(argv)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     model = None
@@ -35,6 +49,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not getattr(args, "needs_model", True):
             return args.run(None, args)
         overrides = _overrides(args.param)
+        from .api import load
         model = load(args.file, overrides)
         if _report(model.warnings, args):
             return 1
@@ -67,11 +82,29 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 3
 
 
+class _Formatter(argparse.HelpFormatter):
+    """Help that shows every option's default: the value (``(default: 1e-06)``), ``off``
+    for a flag, or what a help text says happens without the option."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if action.required:
+            return f"{text} (required)"
+        if "default" in text or action.default is argparse.SUPPRESS or not \
+                action.option_strings:
+            return text
+        if action.default is False:
+            return f"{text} (default: off)"
+        if action.default in (None, []):
+            return f"{text} (default: none)"
+        return f"{text} (default: %(default)s)"
+
+
 def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
-        prog="ptmc", description="Powertrain torsional model compiler: check .ptm models, "
-        "print their symbolic matrices per gear state, analyse their modes, simulate them "
-        "and emit standalone Python or C code.")
+        prog="ptmc", formatter_class=_Formatter, description="Powertrain torsional model "
+        "compiler: check .ptm models, print their symbolic matrices per gear state, "
+        "analyse their modes, simulate them and emit standalone Python or C code.")
     parser.add_argument("--version", action="version", version=f"ptmc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
@@ -85,21 +118,25 @@ def _parser() -> argparse.ArgumentParser:
                         help="fail (exit 1) when the model or the run has warnings")
 
     check = sub.add_parser("check", parents=[common], help="check a model",
+                           formatter_class=_Formatter,
                            description="Check a model; print a one-line summary.")
     check.set_defaults(run=_check)
 
     matrices = sub.add_parser("matrices", parents=[common], help="print reduced M, C, K",
+                              formatter_class=_Formatter,
                               description="Print the reduced inertia, damping and stiffness "
                               "matrices of one gear state.")
     matrices.add_argument("--state", help="gear state (default: the first declared)")
     matrices.add_argument("--numeric", action="store_true",
                           help="evaluate entries at the parameter values")
-    matrices.add_argument("--format", choices=("text", "latex", "json"), default="text")
+    matrices.add_argument("--format", choices=("text", "latex", "json"), default="text",
+                          help="how the matrices are printed")
     matrices.add_argument("--at", type=float, metavar="T",
                           help="freeze time-varying gear ratios at time T [s]")
     matrices.set_defaults(run=_matrices)
 
     modes = sub.add_parser("modes", parents=[common], help="natural frequencies and shapes",
+                           formatter_class=_Formatter,
                            description="Undamped and damped modes of one gear state.")
     modes.add_argument("--state", help="gear state (default: the first declared)")
     modes.add_argument("--json", action="store_true", help="print JSON")
@@ -118,34 +155,54 @@ def _parser() -> argparse.ArgumentParser:
     modes.set_defaults(run=_modes)
 
     sim = sub.add_parser("simulate", parents=[common], help="simulate a transient",
+                         formatter_class=_Formatter,
                          description="Simulate from t = 0 to --t-end and write the results "
                          "(CSV: time, NODE.phi, NODE.w per node, ELEMENT.tau, probes; SI).")
     sim.add_argument("--t-end", type=float, required=True, metavar="T", help="end time [s]")
     sim.add_argument("--dt-out", type=float, metavar="H",
                      help="output interval [s] (default: t-end/500)")
     sim.add_argument("--backend", choices=("c", "python"), default="c",
-                     help="generated C in-process (default) or the numpy module")
+                     help="c: the generated C, in-process; python: the generated numpy "
+                     "module")
     sim.add_argument("--method", choices=("dopri5", "rk4"), default="dopri5",
-                     help="adaptive Dormand-Prince 5(4) (default) or fixed-step RK4")
+                     help="dopri5: adaptive Dormand-Prince 5(4); rk4: fixed-step RK4 "
+                     "(give --dt)")
     sim.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance (dopri5)")
     sim.add_argument("--atol", type=float, default=1e-9, help="absolute tolerance (dopri5)")
-    sim.add_argument("--dt", type=float, help="fixed step [s] (rk4)")
+    sim.add_argument("--dt", type=float, help="fixed step [s] of rk4 (default: none; rk4 "
+                     "needs it)")
     sim.add_argument("--state", help="gear state at t = 0 (default: the first declared)")
     sim.add_argument("-o", "--output", metavar="FILE",
-                     help="write results to FILE (.csv or .npz); default: CSV on stdout")
+                     help="write results to FILE (.csv or .npz; '-': CSV on stdout; "
+                          f"{os.devnull}: none); default: CSV on stdout")
     sim.add_argument("--energies", action="store_true",
                      help="add energy.kinetic, .potential, .dissipated, .input to the CSV")
-    sim.add_argument("--plot", metavar="PNG", help="plot speeds and torques to a PNG file")
+    sim.add_argument("--plot", metavar="PNG", help="plot the run to a PNG file (default: "
+                     "no plot); it shows by default "
+                     "the speeds of nodes with inertia, the torques of elements that carry "
+                     "load and the probes, with the event times marked")
+    sim.add_argument("--signals", metavar="LIST", help="what --plot draws: comma-separated "
+                     "signal names or patterns, e.g. 'engine.w,wheel*.w,*.tau' (default: "
+                     "see --plot)")
+    sim.add_argument("--speed-unit", choices=("rad/s", "rpm"), default="rad/s",
+                     help="unit of the plotted speeds")
+    sim.add_argument("--angle-unit", choices=("rad", "deg"), default="rad",
+                     help="unit of the plotted angles")
     sim.add_argument("--events", metavar="CSV",
-                     help="write the event log (time,element,from,to) to a CSV file")
+                     help="write the event log (time,element,from,to) to a CSV file "
+                     "(default: none written)")
     sim.set_defaults(run=_simulate)
 
     emit = sub.add_parser("emit", parents=[common], help="write generated code",
+                          formatter_class=_Formatter,
                           description="Write the standalone generated code of the model.")
-    emit.add_argument("--target", choices=("python", "c"), required=True)
+    emit.add_argument("--target", choices=("python", "c"), required=True,
+                      help="python: a numpy module; c: a C source with a main() and a header")
     emit.add_argument("-o", "--output", metavar="DIR", required=True, help="output folder")
     emit.set_defaults(run=_emit)
     add_commands(sub, common)
+    for command in sub.choices.values():  # the analysis commands' help shows defaults too
+        command.formatter_class = _Formatter
     return parser
 
 
@@ -188,10 +245,9 @@ def _overrides(items: list[str]) -> dict[str, str]:
 
 
 def _check(model: Model, args: argparse.Namespace) -> int:
-    system = model.system
-    states = ", ".join(f"{s} ({len(model.reduced(s).coordinates)} DOF)" for s in model.states)
+    states = ", ".join(f"{s} ({len(model.coordinates(s))} DOF)" for s in model.states)
     counts = ", ".join(_count(len(items), word) for items, word in (
-        (system.nodes, "node"), (system.elements, "element"), (system.parameters, "parameter")))
+        (model.nodes, "node"), (model.elements, "element"), (model.parameters, "parameter")))
     print(f"{model.name}: ok — {counts}; states: {states}")
     return 0
 
@@ -201,6 +257,7 @@ def _count(number: int, word: str) -> str:
 
 
 def _matrices(model: Model, args: argparse.Namespace) -> int:
+    from .compiler import printing
     reduced = model.free_vibration(args.state, args.at)
     if args.format == "json":
         doc = printing.json_document(model.system, reduced, args.numeric)
@@ -214,14 +271,16 @@ def _matrices(model: Model, args: argparse.Namespace) -> int:
 
 def _modes(model: Model, args: argparse.Namespace) -> int:
     from .analysis import check_count, node_shapes
+    from .runtime.modal import describe_instability
+    from .runtime.modal_report import frequency_unit, mode_table
     label, factor = frequency_unit(args.units)
     check_count(args.max_modes, "--max-modes")
     if args.plot:
         check_writable(args.plot)
-    reduced = model.free_vibration(args.state, args.at) if args.at_time is None \
-        and not args.equilibrium else model.reduced(args.state)
     point = {"t": args.at_time, "equilibrium": args.equilibrium}
     all_modes = model.modes(args.state, args.at, **point)
+    state = args.state if args.state is not None else model.states[0]
+    coordinates = model.coordinates(state)
     modes = all_modes[:args.max_modes] if args.max_modes is not None else all_modes
     if args.json:
         doc = model.modes_json(args.state, args.at, **point)
@@ -229,22 +288,21 @@ def _modes(model: Model, args: argparse.Namespace) -> int:
         print(json.dumps(doc, indent=2))
     else:
         shown = "" if len(modes) == len(all_modes) else f", first {len(modes)} modes shown"
-        print(f"model {model.name}, state {reduced.state} ({len(reduced.coordinates)} "
-              f"DOF{shown})")
+        print(f"model {model.name}, state {state} ({len(coordinates)} DOF{shown})")
         for element, regime in model.regimes().items():
             print(f"{element}: {regime} at the initial angles (its stiffness there)")
-        for line in mode_table(modes, reduced.coordinates, args.units):
+        for line in mode_table(modes, coordinates, args.units):
             print(line)
     if args.plot:
         nodes, shapes = node_shapes(model, args.state, modes)
         titles = [_mode_title(m, label, factor) for m in modes]
         plot(args.plot, "plot_mode_shapes", nodes, shapes, titles,
-              title=f"{model.name}, state {reduced.state}: mode shapes",
-              eliminated=[q not in reduced.coordinates for q in nodes])
+              title=f"{model.name}, state {state}: mode shapes",
+              eliminated=[q not in coordinates for q in nodes])
     problem = describe_instability(all_modes)
     if problem is not None:
         sys.stdout.flush()
-        print(Diagnostic(None, f"state '{reduced.state}' is unstable: {problem}").render(),
+        print(Diagnostic(None, f"state '{state}' is unstable: {problem}").render(),
               file=sys.stderr)
         return 1
     return 0
@@ -264,9 +322,11 @@ CLI_NAMES = {"t_end": "--t-end", "dt_out": "--dt-out", "rtol": "--rtol", "atol":
 
 
 def _simulate(model: Model, args: argparse.Namespace) -> int:
+    from .simulation import check_options
     check_options(args.t_end, args.dt_out, args.method, args.rtol, args.atol, args.dt,
                   CLI_NAMES)
     _check_outputs(args)
+    _check_signals(model, args)
     try:
         results = model.simulate(args.t_end, backend=args.backend, dt_out=args.dt_out,
                                  method=args.method, rtol=args.rtol, atol=args.atol,
@@ -274,7 +334,9 @@ def _simulate(model: Model, args: argparse.Namespace) -> int:
     except SimulationError as err:
         if err.results is not None and len(err.results.time):
             _write_results(err.results, args)
-            where = "standard output" if args.output is None else args.output
+            if _is_null(args.output):
+                raise
+            where = "standard output" if _results_to_stdout(args) else args.output
             rows = len(err.results.time)
             err.note = (f"the {_count(rows, 'row')} computed up to t = "
                         f"{err.results.time[-1]:.9g} s {'was' if rows == 1 else 'were'} "
@@ -285,15 +347,52 @@ def _simulate(model: Model, args: argparse.Namespace) -> int:
     return 0
 
 
+STDOUT = "-"  # -o -: the results as CSV on standard output (as without -o)
+
+
+def _is_null(path: str | None) -> bool:
+    """Whether ``path`` is the null device (the results are then not written at all)."""
+    if path is None or path == STDOUT:
+        return False
+    try:
+        return os.path.realpath(path) == os.path.realpath(os.devnull) or (
+            os.path.exists(path) and os.path.samefile(path, os.devnull))
+    except (OSError, ValueError):
+        return False
+
+
+def _results_to_stdout(args: argparse.Namespace) -> bool:
+    return args.output is None or args.output == STDOUT
+
+
+def _check_signals(model: Model, args: argparse.Namespace) -> None:
+    """Before simulating: --signals goes with --plot, and each of its patterns names a
+    signal of the model."""
+    if args.signals is None:
+        return
+    if not args.plot:
+        raise UsageError("--signals chooses what --plot draws: give --plot PNG as well")
+    import fnmatch
+    names = [f"{n}.{q}" for n in model.nodes for q in ("phi", "w")]
+    names += [f"{e}.tau" for e in model.elements] + list(model.probes)
+    for pattern in (p.strip() for p in args.signals.split(",")):
+        if pattern and not fnmatch.filter(names, pattern):
+            raise UsageError(f"--signals: '{pattern}' matches no signal (signals: "
+                             f"{', '.join(names)})")
+
+
 def _check_outputs(args: argparse.Namespace) -> None:
     """Before simulating: the results file's kind, and that every output file (-o,
-    --events, --plot) can be written and is named once."""
-    if args.output is not None and not args.output.endswith((".csv", ".npz")):
-        raise UsageError(f"-o {args.output}: the results file ends in .csv or .npz")
+    --events, --plot) can be written and is named once. ``-o -`` is standard output and
+    ``-o /dev/null`` (the null device) writes no results."""
+    if (not _results_to_stdout(args) and not _is_null(args.output)
+            and not args.output.endswith((".csv", ".npz"))):
+        raise UsageError(f"-o {args.output}: the results file ends in .csv or .npz (or is "
+                         f"'-' for standard output, or {os.devnull})")
     named: dict[str, str] = {}
     for option, path in (("-o", args.output), ("--events", args.events),
                          ("--plot", args.plot)):
-        if path is None:
+        if path is None or (option == "-o" and (path == STDOUT or _is_null(path))):
             continue
         check_writable(path)
         same = named.setdefault(os.path.realpath(path), option)
@@ -304,14 +403,15 @@ def _check_outputs(args: argparse.Namespace) -> None:
 def _write_results(results: Results, args: argparse.Namespace) -> None:
     """Write the results (stdout, or -o), the event log and the plot; each file appears
     complete or not at all (an earlier file of that name stays as it was)."""
-    if args.output is None:
+    if _results_to_stdout(args):
         for block in results.csv_blocks(energies=args.energies):
             sys.stdout.write(block)
-    with _writing(args.output):
-        if args.output is not None and args.output.endswith(".npz"):
-            results.to_npz(args.output)
-        elif args.output is not None:
-            results.to_csv(args.output, energies=args.energies)
+    elif not _is_null(args.output):
+        with _writing(args.output):
+            if args.output.endswith(".npz"):
+                results.to_npz(args.output)
+            else:
+                results.to_csv(args.output, energies=args.energies)
     with _writing(args.events):
         if args.events:
             results.events_csv(args.events)
@@ -319,7 +419,8 @@ def _write_results(results: Results, args: argparse.Namespace) -> None:
         from .runtime.plot import PlotUnavailable, plot_results
         try:
             with _writing(args.plot), atomic_path(args.plot) as tmp:
-                plot_results(results, tmp)
+                plot_results(results, tmp, signals=args.signals,
+                             speed_unit=args.speed_unit, angle_unit=args.angle_unit)
         except PlotUnavailable as err:
             raise UsageError(str(err)) from None
 

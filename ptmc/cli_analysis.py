@@ -9,11 +9,13 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 from .core.errors import UsageError
+from .core.lazy import lazy
 from .runtime.files import atomic_path, check_writable, reason, write_atomic
-from .runtime.spectrum import WINDOWS, column_unit, spectrum
+
+np = lazy("numpy")  # imported on first use: `ptmc --help` needs none
+# the names of runtime.spectrum.WINDOWS (a test keeps them equal), without importing it
+WINDOW_NAMES = ("rect", "hann", "hamming", "blackman", "flattop")
 
 
 def add_commands(sub, common: argparse.ArgumentParser) -> None:
@@ -29,7 +31,7 @@ def add_commands(sub, common: argparse.ArgumentParser) -> None:
                       help="start of the interval [s] (default: the first row)")
     spec.add_argument("--to", dest="t_to", type=float, metavar="T1",
                       help="end of the half-open interval [s] (default: the last row)")
-    spec.add_argument("--window", choices=tuple(WINDOWS), default="hann",
+    spec.add_argument("--window", choices=WINDOW_NAMES, default="hann",
                       help="window (default hann)")
     spec.add_argument("--orders-of", metavar="NODE",
                       help="order spectrum over the angle of NODE (cycles per revolution)")
@@ -131,6 +133,7 @@ def read_results(path: str) -> dict[str, np.ndarray]:
 
 
 def _spectrum(_model, args: argparse.Namespace) -> int:
+    from .runtime.spectrum import column_unit, spectrum
     check_outputs(args)
     table = read_results(args.results)
     if "member" in table:

@@ -8,10 +8,11 @@ import argparse
 import json
 import math
 
-import numpy as np
-
 from .cli_analysis import check_outputs, plot, print_lines, write_table
 from .core.errors import UsageError
+from .core.lazy import lazy
+
+np = lazy("numpy")  # imported on first use: `ptmc --help` needs none
 
 GRID_POINTS = 500  # points of a START:STOP range without a step
 MAX_POINTS = 1_000_000

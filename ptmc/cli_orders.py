@@ -11,7 +11,6 @@ from .cli_analysis import plot, print_lines
 from .cli_linear import SPEED_UNITS, _outputs, _point, _point_options, parse_grid
 from .core.errors import UsageError
 from .runtime.files import reason
-from .runtime.orders import Excitation
 
 
 def add_commands(sub, common: argparse.ArgumentParser) -> None:
@@ -124,7 +123,7 @@ def _write(path: str, doc: dict, header: list[str], rows: list[list]) -> None:
 
 # ---- order response ---------------------------------------------------------------------------
 
-def parse_excitation(text: str, where: str) -> Excitation:
+def parse_excitation(text: str, where: str):
     parts = text.split(":")
     if len(parts) not in (3, 4) or not parts[0].strip():
         raise UsageError(f"{where}: expected AT:ORDER:AMPLITUDE[:PHASE], got '{text}'")
@@ -133,10 +132,11 @@ def parse_excitation(text: str, where: str) -> Excitation:
     except ValueError:
         raise UsageError(f"{where}: ORDER, AMPLITUDE [N*m] and PHASE [deg] are numbers, "
                          f"got '{text}'") from None
+    from .runtime.orders import Excitation
     return Excitation(parts[0].strip(), *numbers)
 
 
-def read_harmonics(path: str) -> list[Excitation]:
+def read_harmonics(path: str) -> list:
     try:
         with open(path, newline="", encoding="utf-8") as fh:
             rows = list(csv.reader(fh))

@@ -10,14 +10,12 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .compiler.codegen import GENERATOR_VERSION
-from .compiler.emit_python import emit_python
-from .compiler.equations import Equations
 from .core.constants import MIN_RTOL
-from .core.errors import UsageError
+from .core.errors import UsageError, override
 from .core.naming import content_hash
 from .runtime.cache import load_module
 from .runtime.cengine import engine_files  # noqa: F401  (re-exported for emit)
@@ -25,6 +23,9 @@ from .runtime.integrate import Options
 from .runtime.results import Results
 from .runtime.simulate import check_output
 from .runtime.simulate import simulate as simulate_python
+
+if TYPE_CHECKING:
+    from .compiler.equations import Equations
 
 BACKENDS = ("c", "python")
 METHODS = ("dopri5", "rk4")
@@ -41,10 +42,12 @@ class Compiled:
 
     @cached_property
     def python_source(self) -> str:
+        from .compiler.emit_python import emit_python  # SymPy: imported only when needed
         return emit_python(self.eqs)
 
     @cached_property
     def module(self):
+        from .compiler.codegen import GENERATOR_VERSION
         key = content_hash(self.python_source, GENERATOR_VERSION)
         return load_module(self.python_source, key, _identifier(self.eqs.model))
 
@@ -56,6 +59,7 @@ class Compiled:
 def build_c_library(eqs: Equations):
     """The model's C library: emitted by the compiler, compiled (or found in the cache) and
     loaded by the runtime (imported here: only the C backend needs them)."""
+    from .compiler.codegen import GENERATOR_VERSION
     from .compiler.emit_c import emit_c
     from .runtime.cbackend import CLibrary
     return CLibrary.build(emit_c(eqs), eqs.model, GENERATOR_VERSION)
@@ -79,10 +83,12 @@ def parameter_matrix(compiled: Compiled, params: Mapping | None) -> tuple[np.nda
     p = np.tile(np.array(module.DEFAULTS, dtype=float), (count, 1))
     fixed = [False] * len(names)
     for name, value in params.items():
+        value = _si(name, value, module.PARAMETER_UNITS[names.index(name)])
         try:
             column = np.broadcast_to(np.asarray(value, dtype=float), (count,))
         except (TypeError, ValueError):
-            raise UsageError(f"parameter '{name}': expected SI numbers, got {value!r}") from None
+            raise UsageError(f"{override(name)}: expected SI numbers or text with a unit "
+                             f"('1500 N*m/deg'), got {value!r}") from None
         if not np.all(np.isfinite(column)):
             raise UsageError(f"parameter '{name}': values must be finite")
         k = names.index(name)
@@ -92,6 +98,18 @@ def parameter_matrix(compiled: Compiled, params: Mapping | None) -> tuple[np.nda
     if params:
         _check_bounds(module, p, batch)
     return p, batch
+
+
+def _si(name: str, value, unit: str):
+    """A run-time parameter value in SI: text with a unit (``"1500 N*m/deg"``, as
+    :func:`ptmc.load` takes it) converted, also inside a list or tuple; anything else as
+    given."""
+    if isinstance(value, str):
+        from .dsl.overrides import override_si
+        return override_si(name, value, unit)
+    if isinstance(value, (list, tuple)) and any(isinstance(v, str) for v in value):
+        return [_si(name, v, unit) for v in value]
+    return value
 
 
 def _check_bounds(module, p: np.ndarray, batch: bool) -> None:

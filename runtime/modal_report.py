@@ -15,8 +15,12 @@ Columns of the table, one row per mode (frequencies in the chosen unit):
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 from ..core.errors import UsageError
-from .modal import Mode
+
+if TYPE_CHECKING:  # (annotations only: the CLI's parser reads FREQUENCY_UNITS light)
+    from .modal import Mode
 
 FREQUENCY_UNITS = {"hz": ("Hz", 1.0), "rpm": ("rpm", 60.0), "cpm": ("cpm", 60.0)}
 """``--units``: name → (label, factor from Hz). rpm and cpm are both cycles per minute (a

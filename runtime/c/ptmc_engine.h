@@ -222,8 +222,11 @@ const char *ptmc_mode_name(const ptmc_model *m, int element, int mode);
 /* The standalone program: CSV on stdout (--help lists the options). */
 int ptmc_main(const ptmc_model *m, int argc, char **argv);
 
-/* Table look-ups the model functions call: linear (constant beyond the ends), its slope,
+/* What the model functions call: a periodic pulse and its edges (the same doubles for the
+ * stop times and the value); table look-ups, linear (constant beyond the ends), its slope,
  * and bilinear in a map (clamped). */
+double ptmc_pulse_edge(double t0, double period, double width, double k);
+double ptmc_pulse(double t, double t0, double width, double period);
 double ptmc_interp1(const double *xs, const double *ys, int n, double x);
 double ptmc_interp1_slope(const double *xs, const double *ys, int n, double x);
 double ptmc_interp2(const double *xs, int nx, const double *ys, int ny, const double *zs,
