@@ -97,6 +97,8 @@ def emit_python(eqs: Equations) -> str:
     for fn in functions(eqs):
         out.append(_function(fn, printer))
     out.append(_derive(eqs, printer))
+    if not eqs.hybrids and not eqs.schedules:
+        out.append(_SOLVE_IVP)
     return "\n".join(out).rstrip() + "\n"
 
 
@@ -177,6 +179,58 @@ def _metadata(eqs: Equations) -> str:
     ]
     return "\n".join(lines) + "\n"
 
+
+# For models without hybrid elements or schedules: the whole motion as one first-order
+# system in scipy.integrate.solve_ivp's convention (fixed text, like the helpers above).
+_SOLVE_IVP = '''
+
+def initial_state(p=DEFAULTS):
+    """y(0) for :func:`rhs`: the given initial angles and speeds, the others solved from
+    the constraint rows (least squares in the coordinates not given), then the element
+    states' initial values. ``p``: the parameter values in PARAMETERS order."""
+    P = numpy.asarray(p, dtype=float)[None]
+    q, w = initial(P)[0]
+    if N_ROWS:
+        G = constraint_matrix(0.0, P)[0]
+        r, rdot, _ = constraint_motion(0.0, P)[0]
+        for values, given, target in ((q, GIVEN_PHI, r), (w, GIVEN_W, rdot)):
+            free = ~numpy.array(given, dtype=bool)
+            rest = target - G[:, ~free] @ values[~free]
+            values[free] = numpy.linalg.lstsq(G[:, free], rest, rcond=None)[0]
+    return numpy.concatenate([q, w, initial_states(P)[0]])
+
+
+def rhs(t, y, p=DEFAULTS):
+    """dy/dt for scipy.integrate.solve_ivp: y = (angles q [rad], speeds w [rad/s] of every
+    coordinate in COORDINATES order, then the element states). The constraint rows hold at
+    the acceleration level, M q'' = f + G^T lam with G q'' = r'' - G' w (a KKT solve), so
+    start from :func:`initial_state`. ``p``: the parameter values in PARAMETERS order (after
+    changing one that others derive from, pass derive(numpy.array([p]), [False] * N_PARAMS)[0]).
+
+    Example::
+
+        import numpy
+        from scipy.integrate import solve_ivp
+        import model  # this file
+        solution = solve_ivp(model.rhs, (0.0, 1.0), model.initial_state(), rtol=1e-8,
+                             atol=1e-10, args=(model.DEFAULTS,))
+        speeds = solution.y[model.N:2 * model.N]
+    """
+    P = numpy.asarray(p, dtype=float)[None]
+    T = numpy.full(1, float(t))
+    q, w, z = y[None, :N], y[None, N:2 * N], y[None, 2 * N:]
+    modes = numpy.zeros((1, 0))
+    f = forces(T, q, w, z, P, modes)[0]
+    M = mass(P)[0]
+    if N_ROWS:
+        G = constraint_matrix(T, P)[0]
+        accel = constraint_motion(T, P)[0][2] - constraint_rate(T, P)[0] @ w[0]
+        kkt = numpy.block([[M, G.T], [G, numpy.zeros((N_ROWS, N_ROWS))]])
+        qdd = numpy.linalg.solve(kkt, numpy.concatenate([f, accel]))[:N]
+    else:
+        qdd = numpy.linalg.solve(M, f)
+    return numpy.concatenate([w[0], qdd, state_rates(T, q, w, z, P, modes)[0]])
+'''
 
 _RUNTIME_HELPERS = '''
 def _pulse_edge(t0, period, width, k):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import textwrap
@@ -120,3 +121,50 @@ def test_plot_without_matplotlib_is_one_line(monkeypatch, tmp_path, capsys):
     err = capsys.readouterr().err
     assert status == 2 and err.strip().count("\n") == 0 and "pip install 'ptmc[plot]'" in err
     assert (tmp_path / "r.csv").exists()
+
+
+RHS_SCRIPT = """
+import sys, importlib.abc, json
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path, target=None):
+        if name.split(".")[0] in ("sympy", "lark", "ptmc", "mpmath"):
+            raise ImportError("blocked: " + name)
+sys.meta_path.insert(0, Block())
+import numpy
+from scipy.integrate import solve_ivp
+import gen
+p = list(gen.DEFAULTS)
+solution = solve_ivp(gen.rhs, (0.0, 1.0), gen.initial_state(p), args=(p,), rtol=1e-11,
+                     atol=1e-13, t_eval=[0.25, 0.5, 1.0])
+print(json.dumps(solution.y[gen.N:2 * gen.N].T.tolist()))
+"""
+
+
+@pytest.mark.parametrize("name, tweak", [
+    ("modelica_first", ""),
+    # a rigid gear and a massless node, driven from a given initial speed
+    ("seed000_manual_3dof", "initial engine w = 80 rad/s\n"),
+])
+def test_rhs_in_solve_ivp_convention_matches_the_simulation(tmp_path, name, tweak):
+    """The emitted module's rhs(t, y, p) and initial_state(p), with numpy and scipy only,
+    give the same speeds as ptmc's own run (the constraint rows at acceleration level)."""
+    source = (STDLIB / f"{name}.ptm").read_text() + tweak
+    path = tmp_path / f"{name}.ptm"
+    path.write_text(source)
+    model = ptmc.load(str(path))
+    (tmp_path / "gen.py").write_text(model.emit("python")[f"{name}.py"])
+    result = subprocess.run([sys.executable, "-c", RHS_SCRIPT], cwd=tmp_path,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    got = np.array(json.loads(result.stdout))
+    r = model.simulate(1.0, backend="python", dt_out=0.25, rtol=1e-11, atol=1e-13)
+    want = np.array([[r[f"{q}.w"][k] for q in model.equations.coordinates]
+                     for k in (1, 2, 4)])
+    scale = np.max(np.abs(want))
+    assert scale > 0
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-7 * scale)
+
+
+def test_rhs_only_for_models_without_events():
+    text = ptmc.load(str(STDLIB / "modelica_coupled_clutches.ptm")).emit("python")
+    assert "def rhs(" not in next(iter(text.values()))
