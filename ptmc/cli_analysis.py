@@ -1,6 +1,7 @@
-"""The analysis commands of the ``ptmc`` command line: ``spectrum`` (of a results CSV), and
-the model commands ``linearize``, ``frf``, ``steady-state`` and ``campbell``
-(see docs/analysis.md). :func:`add_commands` registers them on the main parser."""
+"""The analysis commands of the ``ptmc`` command line: ``spectrum`` (of a results CSV) here,
+and, registered from :mod:`.cli_linear` and :mod:`.cli_orders`, the model commands ``frf``,
+``linearize``, ``campbell`` and ``order-response`` (see docs/analysis.md).
+:func:`add_commands` registers them all on the main parser."""
 
 from __future__ import annotations
 

@@ -27,6 +27,7 @@ The operating point (time t, every node's angle and speed) is, by choice:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -35,8 +36,17 @@ import sympy as sp
 from .analysis import transformation
 from .core.errors import UsageError
 from .core.ir import evaluate
-from .core.symbols import TIME, Interp1, Interp1Slope, Interp2, angle_of, mode_of, speed_of
-from .core.symbols import constraint_force, torque_of
+from .core.symbols import (
+    TIME,
+    Interp1,
+    Interp1Slope,
+    Interp2,
+    angle_of,
+    constraint_force,
+    mode_of,
+    speed_of,
+    torque_of,
+)
 from .elements import element_kind
 from .runtime import modes as codes
 from .runtime.frequency import Input, LinearSystem, Output
@@ -69,7 +79,7 @@ def linear_system(model, state: str | None = None, point: dict | None = None) ->
     where = {**values, **modes, **point["symbols"]}
     contributions = {e.name: element_kind(e.kind).contribute(e) for e in system.elements}
     # explicit torques not already in K and C: their Jacobians
-    for name, c in contributions.items():
+    for c in contributions.values():
         if not c.linear:
             continue
         for node, force in c.forces:
@@ -215,13 +225,22 @@ def _gradient(expr: sp.Expr, full, where, tables) -> tuple[np.ndarray, np.ndarra
 
 
 def _derivative(expr: sp.Expr, symbol: sp.Symbol, where, tables) -> float:
-    if expr.has(Interp2):
-        x = float(where.get(symbol, 0.0))
-        h = JACOBIAN_STEP * max(1.0, abs(x))
-        up = _value(expr, {**where, symbol: x + h}, tables)
-        down = _value(expr, {**where, symbol: x - h}, tables)
-        return (up - down) / (2 * h)
-    return _value(sp.diff(expr, symbol), where, tables)
+    """∂expr/∂symbol at ``where``: symbolic (the symbol taken real, so that |x| has the
+    derivative sign(x)); a central difference through 2-D maps, or where SymPy leaves a
+    derivative it cannot evaluate."""
+    if not expr.has(Interp2):
+        x = sp.Dummy(str(symbol), real=True)
+        d = sp.diff(expr.xreplace({symbol: x}), x)
+        if not d.has(sp.Derivative, sp.Subs):
+            try:
+                return _value(d, {**where, x: where.get(symbol, 0.0)}, tables)
+            except UsageError:
+                pass
+    x = float(where.get(symbol, 0.0))
+    h = JACOBIAN_STEP * max(1.0, abs(x))
+    up = _value(expr, {**where, symbol: x + h}, tables)
+    down = _value(expr, {**where, symbol: x - h}, tables)
+    return (up - down) / (2 * h)
 
 
 def _value(expr: sp.Expr, where, tables) -> float:
@@ -235,10 +254,13 @@ def _value(expr: sp.Expr, where, tables) -> float:
     if expr.has(Interp1, Interp1Slope, Interp2):
         expr = expr.replace(lambda e: isinstance(e, (Interp1, Interp1Slope, Interp2)),
                             lambda e: sp.Float(_table(e, where, tables)))
-    value = evaluate(expr, {})
+    try:
+        value = evaluate(expr, {})
+    except ValueError:
+        value = math.nan
     if not np.isfinite(value):
-        raise UsageError(f"a torque's derivative is not finite at the operating point "
-                         f"({expr})")
+        raise UsageError(f"an expression of the model is not a finite number at the "
+                         f"operating point ({expr})")
     return value
 
 

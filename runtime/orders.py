@@ -144,8 +144,8 @@ def _order_key(k: float) -> str:
 
 
 def local_maxima(x: np.ndarray, y: np.ndarray, count: int) -> list[tuple[float, float]]:
-    if not len(y):
-        return []
+    if not len(y) or not np.max(y) > 0:
+        return []   # no response at all: no peak
     inner = [k for k in range(1, len(y) - 1) if y[k] > y[k - 1] and y[k] >= y[k + 1]]
     top = int(np.argmax(y))
     if top in (0, len(y) - 1) and top not in inner:

@@ -151,3 +151,22 @@ def test_cli_errors(write_model, args, words):
     result = run_ptmc("linearize", write_model(ROAD), *args)
     assert result.returncode == 2, result.stderr
     assert words in result.stderr and "Traceback" not in result.stderr
+
+
+def test_probes_with_abs_and_max_have_their_real_derivatives(write_model):
+    text = """\
+inertia a J = 1 kg*m^2
+inertia b J = 2 kg*m^2
+shaft s a -- b k = 100 N*m/rad
+probe ratio = b.w / max(abs(a.w), 1e-3 rad/s)
+probe twist_torque = 2 * s.tau
+initial a w = -4 rad/s
+initial b w = 3 rad/s
+free a
+"""
+    lin = ptmc.load(str(write_model(text))).linearize(outputs=["ratio", "twist_torque"])
+    row = dict(zip(lin.states, lin.C_out[0], strict=True))
+    assert row["a.w"] == pytest.approx(-3 * -1 / 16, rel=1e-14)   # −b.w·sign(a.w)/a.w²
+    assert row["b.w"] == pytest.approx(1 / 4, rel=1e-14)
+    torque = dict(zip(lin.states, lin.C_out[1], strict=True))
+    assert (torque["a.phi"], torque["b.phi"]) == (200.0, -200.0)
