@@ -122,6 +122,32 @@ def test_simulated_steady_state_agrees_to_1e_6(write_model, case):
         assert abs(got - amplitude * H) <= 1e-6 * abs(amplitude * H), output  # and phase
 
 
+GEARED = """\
+inertia d
+inertia a J = 0.3 kg*m^2
+inertia b J = 0.2 kg*m^2
+inertia c J = 0.1 kg*m^2
+gear g d -- a ratio = 2, Ja = 0.05 kg*m^2
+shaft s1 a -- b k = 3000 N*m/rad, c = 25 N*m*s/rad
+shaft s2 b -- c k = 1000 N*m/rad, c = 10 N*m*s/rad
+speed drive at d = 0.5 rad/s * sine(11 Hz)
+"""
+
+
+def test_base_excitation_through_a_gear_agrees_with_a_simulation(write_model):
+    """The prescribed speed reaches the chain through a gear (its massless node and the
+    gear's node both eliminated); the gear's and the source's reaction torques come from
+    the constraint forces."""
+    model = ptmc.load(str(write_model(GEARED)))
+    assert model.reduced().coordinates == ("b", "c")
+    results = model.simulate(4.0, dt_out=2e-4, rtol=1e-11, atol=1e-13, backend=BACKEND)
+    for output in ("a.w", "c.phi", "s1.tau", "g.tau", "drive.tau", "d.w"):
+        got = _steady_amplitude(results.time, results[output], 11.0, 3.0)
+        expected = 0.5 * model.frf("drive", output, [11.0]).response[0]
+        assert abs(got - expected) <= 1e-6 * abs(expected), output
+    assert model.frf("drive", "a.w", [11.0]).response[0] == pytest.approx(0.5, rel=1e-14)
+
+
 def test_state_space_reproduces_the_frf(write_model):
     import scipy.signal
     for text, source in ((TWO_DOF, "drive"),
