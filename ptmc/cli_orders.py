@@ -6,12 +6,13 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 
 from .cli_analysis import plot, print_lines
 from .cli_linear import SPEED_UNITS, _outputs, _point, _point_options, parse_grid
 from .core.errors import UsageError
 from .runtime.files import reason
-from .runtime.orders import Excitation
+from .runtime.orders import Excitation, excitation_table
 
 
 def add_commands(sub, common: argparse.ArgumentParser) -> None:
@@ -45,8 +46,8 @@ def add_commands(sub, common: argparse.ArgumentParser) -> None:
                        help="a harmonic torque at a node or torque source AT: order, "
                        "amplitude [N*m], phase [deg] (repeatable)")
     order.add_argument("--harmonics", metavar="CSV",
-                       help="a table of excitations: header at,order,amplitude,phase_deg "
-                       "(amplitude in N*m, phase in deg)")
+                       help="a table of excitations: header at,order,amplitude[,phase_deg]"
+                       "[,speed_rpm] (N*m, deg, rpm; with speed_rpm a table over speed)")
     order.add_argument("--output", action="append", metavar="OUT",
                        help="an output (repeatable; default: every element torque and node "
                        "speed)")
@@ -136,7 +137,14 @@ def parse_excitation(text: str, where: str) -> Excitation:
     return Excitation(parts[0].strip(), *numbers)
 
 
+HARMONIC_COLUMNS = ("at", "order", "amplitude", "phase_deg", "speed_rpm")
+
+
 def read_harmonics(path: str) -> list[Excitation]:
+    """Excitations from a CSV table: the columns ``at``, ``order``, ``amplitude`` [N·m], and
+    optionally ``phase_deg`` [deg] (default 0) and ``speed_rpm``; with ``speed_rpm`` the rows
+    of one (at, order) form a table over the reference speed. Lines starting with ``#`` and
+    blank lines are skipped; an error names the file and line."""
     try:
         with open(path, newline="", encoding="utf-8") as fh:
             rows = list(csv.reader(fh))
@@ -144,12 +152,38 @@ def read_harmonics(path: str) -> list[Excitation]:
         raise UsageError(f"cannot read {path}: {reason(err)}") from None
     except (UnicodeDecodeError, csv.Error):
         raise UsageError(f"{path} is not a CSV table (not UTF-8 text)") from None
-    rows = [(k + 1, r) for k, r in enumerate(rows) if r and not r[0].startswith("#")]
-    if not rows or [c.strip() for c in rows[0][1]][:3] != ["at", "order", "amplitude"]:
-        raise UsageError(f"{path}:1: the header must be at,order,amplitude[,phase_deg]")
-    found = []
+    rows = [(k + 1, [c.strip() for c in r]) for k, r in enumerate(rows)
+            if r and any(c.strip() for c in r) and not r[0].lstrip().startswith("#")]
+    header = rows[0][1] if rows else []
+    if (not {"at", "order", "amplitude"} <= set(header) or len(set(header)) != len(header)
+            or set(header) - set(HARMONIC_COLUMNS)):
+        line = rows[0][0] if rows else 1
+        raise UsageError(f"{path}:{line}: the header must name the columns at, order, "
+                         "amplitude and optionally phase_deg, speed_rpm (each once)")
+    column = {name: k for k, name in enumerate(header)}
+    tables: dict[tuple[str, float], list[tuple[float, float, float]]] = {}
+    found: list[Excitation] = []
     for line, row in rows[1:]:
-        found.append(parse_excitation(":".join(c.strip() for c in row), f"{path}:{line}"))
+        where = f"{path}:{line}"
+        if len(row) != len(header):
+            raise UsageError(f"{where}: {len(row)} values, the header has {len(header)}")
+        try:
+            numbers = {name: float(row[column[name]]) for name in HARMONIC_COLUMNS[1:]
+                       if name in column}
+        except ValueError:
+            raise UsageError(f"{where}: order, amplitude, phase_deg and speed_rpm are "
+                             "numbers") from None
+        if not all(math.isfinite(v) for v in numbers.values()) or not row[column["at"]]:
+            raise UsageError(f"{where}: a value is missing or not a finite number")
+        phase = numbers.get("phase_deg", 0.0)
+        if "speed_rpm" in numbers:
+            key = (row[column["at"]], numbers["order"])
+            tables.setdefault(key, []).append((numbers["speed_rpm"], numbers["amplitude"],
+                                               phase))
+        else:
+            found.append(Excitation(row[column["at"]], numbers["order"],
+                                    numbers["amplitude"], phase))
+    found += [excitation_table(at, order, table) for (at, order), table in tables.items()]
     if not found:
         raise UsageError(f"{path}: no excitation rows")
     return found
@@ -187,10 +221,16 @@ def _order_response(model, args) -> int:
     return 0
 
 
+def _described(e: Excitation) -> str:
+    if e.speed_rpm:
+        return (f"order {e.order:g} at {e.target}: table over {len(e.speed_rpm)} speeds, "
+                f"{min(e.amplitude_table):g} to {max(e.amplitude_table):g} N*m")
+    return (f"{e.amplitude:g} N*m order {e.order:g} at {e.target}"
+            + (f" ({e.phase_deg:g} deg)" if e.phase_deg else ""))
+
+
 def order_text(result, peaks: int) -> list[str]:
-    excite = "; ".join(f"{e.amplitude:g} N*m order {e.order:g} at {e.target}"
-                       + (f" ({e.phase_deg:g} deg)" if e.phase_deg else "")
-                       for e in result.excitations)
+    excite = "; ".join(_described(e) for e in result.excitations)
     lines = [f"order response of model {result.model}, state {result.state}: "
              f"{len(result.speed_rpm)} speeds of {result.reference}, "
              f"{result.speed_rpm.min():.6g} to {result.speed_rpm.max():.6g} rpm",

@@ -13,7 +13,8 @@ none.
 
 **Order response.** Excitation torques T(θ) = A·sin(k·θ + φ) [N·m], θ the reference node's
 angle (θ = 2π·n/60·t at steady speed n), each at a node (reacting on ground) or as a torque
-source's torque; amplitude A and phase φ per order and per node. For every speed and order
+source's torque; amplitude A and phase φ per order and per node, constant or a table over
+the reference speed (linear between its rows, held beyond its ends). For every speed and order
 the steady state is the linear response at f = k·n/60 (all excitations of that order
 together, with their phases); each output's complex amplitude per order Y_k(n). Over the
 orders:
@@ -78,17 +79,45 @@ def check_orders(orders: list[float], option: str = "--orders") -> list[float]:
 
 @dataclass(frozen=True)
 class Excitation:
-    """A harmonic torque A·sin(k·θ + φ) at ``target`` (a node, or a torque source)."""
+    """A harmonic torque A·sin(k·θ + φ) at ``target`` (a node, or a torque source).
+
+    Constant A [N·m] and φ [deg]; or, with ``speed_rpm`` (increasing speeds [rpm]), a table
+    of them over the reference speed (``amplitude_table``, ``phase_table``): linear
+    interpolation between its rows, its end values beyond them."""
 
     target: str
     order: float
     amplitude: float     # [N·m]
     phase_deg: float = 0.0
+    speed_rpm: tuple[float, ...] = ()
+    amplitude_table: tuple[float, ...] = ()
+    phase_table: tuple[float, ...] = ()
 
     @property
     def complex(self) -> complex:
         return self.amplitude * complex(math.cos(math.radians(self.phase_deg)),
                                         math.sin(math.radians(self.phase_deg)))
+
+    def at(self, speed_rpm: float) -> complex:
+        """The complex amplitude A·e^{jφ} [N·m] at a reference speed [rpm]."""
+        if not self.speed_rpm:
+            return self.complex
+        a = float(np.interp(speed_rpm, self.speed_rpm, self.amplitude_table))
+        p = math.radians(float(np.interp(speed_rpm, self.speed_rpm, self.phase_table)))
+        return a * complex(math.cos(p), math.sin(p))
+
+
+def excitation_table(target: str, order: float, rows: list[tuple[float, float, float]]
+                     ) -> Excitation:
+    """An :class:`Excitation` from rows (speed [rpm], amplitude [N·m], phase [deg]); the
+    speeds must differ (they are sorted)."""
+    rows = sorted(rows)
+    speeds = [r[0] for r in rows]
+    if len(set(speeds)) != len(speeds):
+        raise UsageError(f"excitation at '{target}', order {order:g}: a speed is given "
+                         "twice")
+    return Excitation(target, order, max(abs(r[1]) for r in rows), 0.0, tuple(speeds),
+                      tuple(r[1] for r in rows), tuple(r[2] for r in rows))
 
 
 @dataclass
@@ -124,8 +153,7 @@ class OrderResponse:
         return {
             "model": self.model, "state": self.state, "reference": self.reference,
             "speed_rpm": [float(x) for x in self.speed_rpm], "orders": self.orders,
-            "excitation": [{"at": e.target, "order": e.order, "amplitude": e.amplitude,
-                            "phase_deg": e.phase_deg} for e in self.excitations],
+            "excitation": [_excitation_dict(e) for e in self.excitations],
             "responses": {
                 name: {"unit": self.units[name],
                        "sum": [float(x) for x in self.sum(name)],
@@ -137,6 +165,14 @@ class OrderResponse:
                                  for s, a in self.peaks(name, peaks)]}
                 for name in self.amplitudes},
         }
+
+
+def _excitation_dict(e: Excitation) -> dict:
+    if e.speed_rpm:
+        return {"at": e.target, "order": e.order, "speed_rpm": list(e.speed_rpm),
+                "amplitude": list(e.amplitude_table), "phase_deg": list(e.phase_table)}
+    return {"at": e.target, "order": e.order, "amplitude": e.amplitude,
+            "phase_deg": e.phase_deg}
 
 
 def _order_key(k: float) -> str:
@@ -181,22 +217,24 @@ def order_response(system, reference: str, speed_rpm: np.ndarray,
     orders = sorted({e.order for e in excitations})
     ys = [system.output(name) for name in outputs]
     amplitudes = {name: np.zeros((len(orders), len(speed_rpm)), complex) for name in outputs}
+    for e in excitations:
+        if e.target not in index:
+            source = system.inputs.get(e.target)
+            if source is None or source.kind != "torque":
+                raise UsageError(f"excitation at '{e.target}': not a node or a torque "
+                                 "source of the model")
     for i, k in enumerate(orders):
-        force = np.zeros(n, complex)
-        direct: dict[str, complex] = {}
-        for e in excitations:
-            if e.order != k:
-                continue
-            if e.target in index:
-                force[index[e.target]] += e.complex
-            else:
-                source = system.inputs.get(e.target)
-                if source is None or source.kind != "torque":
-                    raise UsageError(f"excitation at '{e.target}': not a node or a torque "
-                                     "source of the model")
-                force += source.vector * e.complex
-                direct[e.target] = direct.get(e.target, 0) + e.complex
+        mine = [e for e in excitations if e.order == k]
         for j, speed in enumerate(speed_rpm):
+            force = np.zeros(n, complex)
+            direct: dict[str, complex] = {}
+            for e in mine:
+                u = e.at(float(speed))
+                if e.target in index:
+                    force[index[e.target]] += u
+                else:
+                    force = force + system.inputs[e.target].vector * u
+                    direct[e.target] = direct.get(e.target, 0) + u
             f = k * speed / 60.0
             Q, lam = system.harmonic(f, force)
             for name, y in zip(outputs, ys, strict=True):

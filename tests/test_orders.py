@@ -182,3 +182,49 @@ def test_order_response_errors(write_model, args, words):
     result = run_ptmc("order-response", write_model(SDOF), *args)
     assert result.returncode == 2, result.stderr
     assert words in result.stderr and "Traceback" not in result.stderr
+
+
+def test_a_harmonic_table_over_speed(write_model, tmp_path):
+    """Amplitude and phase per order as tables of the reference speed: linear between the
+    rows, held beyond them."""
+    path = write_model(SDOF)
+    table = tmp_path / "engine.csv"
+    table.write_text("# engine harmonics\nspeed_rpm,at,order,amplitude,phase_deg\n"
+                     "500,a,2,10,0\n2000,a,2,40,90\n1000,a,3,5,0\n")
+    speeds = np.array([300.0, 500.0, 800.0, 1250.0, 2000.0, 2500.0])
+    result = run_ptmc("order-response", path, "--of", "a", "--speed", "300,500,800,1250,"
+                      "2000,2500", "--harmonics", table, "--json", "--output", "a.phi")
+    assert result.returncode == 0, result.stderr
+    doc = json.loads(result.stdout)
+    got2 = doc["responses"]["a.phi"]["orders"]["2"]
+    got3 = doc["responses"]["a.phi"]["orders"]["3"]
+    amplitude = np.interp(speeds, [500, 2000], [10, 40])
+    np.testing.assert_allclose(got2, amplitude * np.abs(_closed_form_sdof(
+        TWO_PI * 2 * speeds / 60)), rtol=1e-12)
+    np.testing.assert_allclose(got3, 5 * np.abs(_closed_form_sdof(TWO_PI * 3 * speeds / 60)),
+                               rtol=1e-12)
+    model = ptmc.load(str(path))
+    from ptmc.cli_orders import read_harmonics
+    (two, three) = sorted(read_harmonics(str(table)), key=lambda e: e.order)
+    assert two.speed_rpm == (500.0, 2000.0) and three.speed_rpm == (1000.0,)
+    phase = model.order_response([two], [1250.0], "a", outputs=["a.phi"]).amplitudes["a.phi"][0, 0]
+    closed = 25 * np.exp(1j * math.radians(45)) * _closed_form_sdof(TWO_PI * 2 * 1250 / 60)
+    assert phase == pytest.approx(closed, rel=1e-12)
+
+
+@pytest.mark.parametrize("text, words", [
+    ("at,order\na,2\n", "the header must name"),
+    ("at,order,amplitude,phase\na,2,3,0\n", "the header must name"),
+    ("at,order,amplitude\na,2\n", ":2: 2 values, the header has 3"),
+    ("at,order,amplitude\na,two,3\n", ":2: order, amplitude"),
+    ("at,order,amplitude\na,2,nan\n", ":2: a value is missing"),
+    ("at,order,amplitude,speed_rpm\na,2,3,100\na,2,4,100\n", "a speed is given twice"),
+    ("at,order,amplitude\n", "no excitation rows"),
+])
+def test_harmonic_table_errors(write_model, tmp_path, text, words):
+    table = tmp_path / "h.csv"
+    table.write_text(text)
+    result = run_ptmc("order-response", write_model(SDOF), "--of", "a", "--speed", "300:900",
+                      "--harmonics", table)
+    assert result.returncode == 2, result.stderr
+    assert words in result.stderr and "Traceback" not in result.stderr
