@@ -126,7 +126,8 @@ def linear_system(model, state: str | None = None, point: dict | None = None) ->
             dq, dw = _gradient(expr, full, where, system.tables)
         else:   # backlash in contact: the torque on b of its linear(ised) local matrices
             dq, dw = _local_row(c, index, values)
-        force = np.array([evaluate(sp.diff(expr, lam), where) if expr.has(lam) else 0.0
+        present = expr.free_symbols if isinstance(expr, sp.Basic) else set()
+        force = np.array([evaluate(sp.diff(expr, lam), where) if lam in present else 0.0
                           for lam in lambdas])
         direct = {e.name: 1.0} if e.kind == "torque" else {}
         torques[e.name] = Output(f"{e.name}.tau", "N*m", dq, dw, force, direct)
@@ -212,16 +213,44 @@ def _probe(p, torques, full, where, tables, rows: int, n: int) -> Output:
 # ---- derivatives ----------------------------------------------------------------------------
 
 def _gradient(expr: sp.Expr, full, where, tables) -> tuple[np.ndarray, np.ndarray]:
-    """(∂expr/∂q, ∂expr/∂q̇) over the full coordinates at ``where``."""
+    """(∂expr/∂q, ∂expr/∂q̇) over the full coordinates at ``where``. An expression linear in
+    the angles and speeds (a spring's or shaft's torque) gives its coefficients directly;
+    any other is differentiated symbol by symbol."""
     n = len(full)
     dq, dw = np.zeros(n), np.zeros(n)
     if not isinstance(expr, sp.Basic):
         return dq, dw
+    slots = {}
+    names = {s.name: s for s in expr.free_symbols if isinstance(s, sp.Symbol)}
     for i, node in enumerate(full):
         for target, symbol in ((dq, angle_of(node)), (dw, speed_of(node))):
-            if expr.has(symbol):
-                target[i] = _derivative(expr, symbol, where, tables)
+            if symbol.name in names:
+                slots[names[symbol.name]] = (target, i)
+    if not slots:
+        return dq, dw
+    linear = _linear_terms(expr, tuple(slots))
+    if linear is not None:
+        for symbol, coeff in linear.items():
+            target, i = slots[symbol]
+            target[i] += _value(coeff, where, tables)
+        return dq, dw
+    for symbol, (target, i) in slots.items():
+        target[i] = _derivative(expr, symbol, where, tables)
     return dq, dw
+
+
+def _linear_terms(expr: sp.Expr, symbols: tuple) -> dict | None:
+    """{symbol: coefficient} when ``expr`` is a sum of terms each a coefficient free of the
+    symbols times one of them (or free of them); None otherwise."""
+    found: dict = {}
+    for term in sp.Add.make_args(sp.expand(expr)):
+        coeff, rest = term.as_independent(*symbols, as_Add=False)
+        if rest == 1:
+            continue
+        if rest not in symbols:
+            return None
+        found[rest] = found.get(rest, 0) + coeff
+    return found
 
 
 def _derivative(expr: sp.Expr, symbol: sp.Symbol, where, tables) -> float:

@@ -43,6 +43,11 @@ from ..core.errors import UsageError
 UNITS = {"torque": "N*m", "angle": "rad", "speed": "rad/s"}
 """Input kinds → the unit of u."""
 
+UNBOUNDED = 1e-13
+"""A frequency response whose amplification ‖X‖(‖K‖ + ω²‖M‖ + ω‖C‖)/‖b‖ exceeds 1/UNBOUNDED
+is an undamped resonance (or a rigid-body mode at 0 Hz) that double precision cannot
+resolve: an error, never a huge number."""
+
 PROPER_TOLERANCE = 1e-12
 """An output's coefficient on an input's derivative, relative to its other coefficients,
 above which the output is not proper (the state space refuses it)."""
@@ -165,7 +170,15 @@ class LinearSystem:
             X = np.linalg.solve(Zr, b) if len(b) else np.zeros(0, complex)
         except np.linalg.LinAlgError:
             X = np.full(len(b), np.nan, complex)
-        if not np.all(np.isfinite(X)) or (len(b) and np.linalg.cond(Zr) > 1e15):
+        # the response resolves the cancellation in K − ω²M + jωC only while
+        # ‖X‖·(‖K‖ + ω²‖M‖ + ω‖C‖)/‖b‖ (a lower bound of its condition) is below 1/UNBOUNDED
+        parts = (np.linalg.norm(Kr, np.inf) + w * w * np.linalg.norm(Mr, np.inf)
+                 + w * np.linalg.norm(Cr, np.inf)) if len(b) else 0.0
+        size = float(np.linalg.norm(b, np.inf)) if len(b) else 0.0
+        with np.errstate(all="ignore"):
+            amplification = (float(np.linalg.norm(X, np.inf)) * parts / size
+                             if size > 0 else 0.0)
+        if not np.all(np.isfinite(X)) or not amplification * UNBOUNDED < 1:
             raise UsageError(f"the response is unbounded at {frequency_hz:.9g} Hz (an "
                              "undamped resonance, or a rigid-body mode at 0 Hz): leave that "
                              "frequency out of the range")
