@@ -15,7 +15,7 @@ _here = _Path(__file__).resolve().parent
 if not (_here / "dsl").is_dir() and (_here.parent / "dsl" / "grammar.lark").is_file():
     __path__.append(str(_here.parent))  # noqa: F821 (the package's own __path__)
 
-from .api import Model, StateMatrices, load  # noqa: E402
+from .api import CampbellDiagram, Model, StateMatrices, load  # noqa: E402
 from .core.errors import (  # noqa: E402
     CompilerError,
     ConstraintError,
@@ -28,10 +28,15 @@ from .core.errors import (  # noqa: E402
     UsageError,
     ZenoError,
 )
+from .linear import Linearization  # noqa: E402
+from .runtime.frequency import FrequencyResponse  # noqa: E402
 from .runtime.modal import Mode  # noqa: E402
+from .runtime.orders import Excitation, OrderResponse, excitation_table  # noqa: E402
 from .runtime.results import Results  # noqa: E402
 
 __version__ = "0.1.0"
-__all__ = ["CompilerError", "ConstraintError", "IntegrationError", "ModalError", "Model",
-           "ModelError", "Mode", "OutputError", "PtmcError", "Results", "SimulationError",
-           "StateMatrices", "UsageError", "ZenoError", "load", "__version__"]
+__all__ = ["CampbellDiagram", "CompilerError", "ConstraintError", "Excitation",
+           "FrequencyResponse", "IntegrationError", "Linearization", "ModalError", "Model",
+           "ModelError", "Mode", "OrderResponse", "OutputError", "PtmcError", "Results",
+           "SimulationError", "StateMatrices", "UsageError", "ZenoError", "excitation_table",
+           "load", "__version__"]
