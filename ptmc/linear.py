@@ -77,6 +77,12 @@ def linear_system(model, state: str | None = None, point: dict | None = None) ->
     dC, dK = np.zeros((n, n)), np.zeros((n, n))
     modes = _modes(model, gear, point)
     where = {**values, **modes, **point["symbols"]}
+    # constraint forces enter the torques linearly: any value will do where an expression
+    # holding one is evaluated for a derivative (that of an open clutch's lock row, say)
+    counts: dict[str, int] = {}
+    for r in assembly.constraints:
+        where[constraint_force(r.element, counts.get(r.element, 0))] = 0.0
+        counts[r.element] = counts.get(r.element, 0) + 1
     contributions = {e.name: element_kind(e.kind).contribute(e) for e in system.elements}
     # explicit torques not already in K and C: their Jacobians
     for c in contributions.values():

@@ -170,3 +170,25 @@ free a
     assert row["b.w"] == pytest.approx(1 / 4, rel=1e-14)
     torque = dict(zip(lin.states, lin.C_out[1], strict=True))
     assert (torque["a.phi"], torque["b.phi"]) == (200.0, -200.0)
+
+
+def test_a_sliding_clutch_with_falling_friction_gives_negative_damping(write_model):
+    """An open clutch slides at the point (ω_rel = −30 rad/s): its torque +μ(|ω_rel|)·cgeo·fn
+    on b changes with the slip by the table's slope, −0.002·0.1·100 N*m*s/rad."""
+    text = """\
+inertia a J = 1 kg*m^2
+inertia b J = 1 kg*m^2
+damper d1 a -- ground c = 1 N*m*s/rad
+damper d2 b -- ground c = 1 N*m*s/rad
+table mu = [0 rad/s, 0.2; 50 rad/s, 0.1]
+clutch c1 a -- b mu = mu, cgeo = 0.1 m, fn = 100 N
+probe ct = 2 * c1.tau
+initial a w = 30 rad/s
+"""
+    lin = ptmc.load(str(write_model(text))).linearize()
+    slope = -0.002 * 0.1 * 100
+    np.testing.assert_allclose(lin.dC, [[slope, -slope], [-slope, slope]], rtol=1e-12)
+    for name, factor in (("c1.tau", 1), ("ct", 2)):
+        row = dict(zip(lin.states, lin.C_out[lin.outputs.index(name)], strict=True))
+        assert row["a.w"] == pytest.approx(factor * slope, rel=1e-12)
+        assert row["b.w"] == pytest.approx(-factor * slope, rel=1e-12)
