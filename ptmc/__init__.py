@@ -32,13 +32,18 @@ from .core.errors import (  # noqa: E402  (light: no third-party imports)
 )
 
 __version__ = "0.1.0"
-__all__ = ["CompilerError", "ConstraintError", "IntegrationError", "ModalError", "Model",
-           "ModelError", "Mode", "OutputError", "PtmcError", "Results", "SimulationError",
-           "StateMatrices", "UsageError", "ZenoError", "load", "__version__"]
+__all__ = ["CampbellDiagram", "CompilerError", "ConstraintError", "Excitation",
+           "FrequencyResponse", "IntegrationError", "Linearization", "ModalError", "Model",
+           "ModelError", "Mode", "OrderResponse", "OutputError", "PtmcError", "Results",
+           "SimulationError", "StateMatrices", "UsageError", "ZenoError", "excitation_table",
+           "load", "__version__"]
 
 # name → module (relative to this package) that defines it, imported on first access
-_LAZY = {"Model": ".api", "StateMatrices": ".api", "load": ".api",
-         "Mode": ".runtime.modal", "Results": ".runtime.results"}
+_LAZY = {"Model": ".api", "StateMatrices": ".api", "load": ".api", "CampbellDiagram": ".api",
+         "Mode": ".runtime.modal", "Results": ".runtime.results",
+         "Linearization": ".linear", "FrequencyResponse": ".runtime.frequency",
+         "Excitation": ".runtime.orders", "OrderResponse": ".runtime.orders",
+         "excitation_table": ".runtime.orders"}
 
 
 def __getattr__(name: str):

@@ -27,6 +27,7 @@ The operating point (time t, every node's angle and speed) is, by choice:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -80,6 +81,12 @@ def linear_system(model, state: str | None = None, point: dict | None = None) ->
     dC, dK = np.zeros((n, n)), np.zeros((n, n))
     modes = _modes(model, gear, point)
     where = {**values, **modes, **point["symbols"]}
+    # constraint forces enter the torques linearly: any value will do where an expression
+    # holding one is evaluated for a derivative (that of an open clutch's lock row, say)
+    counts: dict[str, int] = {}
+    for r in assembly.constraints:
+        where[constraint_force(r.element, counts.get(r.element, 0))] = 0.0
+        counts[r.element] = counts.get(r.element, 0) + 1
     contributions = {e.name: element_kind(e.kind).contribute(e) for e in system.elements}
     # explicit torques not already in K and C: their Jacobians
     for c in contributions.values():
@@ -129,7 +136,8 @@ def linear_system(model, state: str | None = None, point: dict | None = None) ->
             dq, dw = _gradient(expr, full, where, system.tables)
         else:   # backlash in contact: the torque on b of its linear(ised) local matrices
             dq, dw = _local_row(c, index, values)
-        force = np.array([evaluate(sp.diff(expr, lam), where) if expr.has(lam) else 0.0
+        present = expr.free_symbols if isinstance(expr, sp.Basic) else set()
+        force = np.array([evaluate(sp.diff(expr, lam), where) if lam in present else 0.0
                           for lam in lambdas])
         direct = {e.name: 1.0} if e.kind == "torque" else {}
         torques[e.name] = Output(f"{e.name}.tau", "N*m", dq, dw, force, direct)
@@ -235,26 +243,63 @@ def _probe(p, torques, full, where, tables, rows: int, n: int) -> Output:
 # ---- derivatives ----------------------------------------------------------------------------
 
 def _gradient(expr: sp.Expr, full, where, tables) -> tuple[np.ndarray, np.ndarray]:
-    """(∂expr/∂q, ∂expr/∂q̇) over the full coordinates at ``where``."""
+    """(∂expr/∂q, ∂expr/∂q̇) over the full coordinates at ``where``. An expression linear in
+    the angles and speeds (a spring's or shaft's torque) gives its coefficients directly;
+    any other is differentiated symbol by symbol."""
     n = len(full)
     dq, dw = np.zeros(n), np.zeros(n)
     if not isinstance(expr, sp.Basic):
         return dq, dw
+    slots = {}
+    names = {s.name: s for s in expr.free_symbols if isinstance(s, sp.Symbol)}
     for i, node in enumerate(full):
         for target, symbol in ((dq, angle_of(node)), (dw, speed_of(node))):
-            if expr.has(symbol):
-                target[i] = _derivative(expr, symbol, where, tables)
+            if symbol.name in names:
+                slots[names[symbol.name]] = (target, i)
+    if not slots:
+        return dq, dw
+    linear = _linear_terms(expr, tuple(slots))
+    if linear is not None:
+        for symbol, coeff in linear.items():
+            target, i = slots[symbol]
+            target[i] += _value(coeff, where, tables)
+        return dq, dw
+    for symbol, (target, i) in slots.items():
+        target[i] = _derivative(expr, symbol, where, tables)
     return dq, dw
 
 
+def _linear_terms(expr: sp.Expr, symbols: tuple) -> dict | None:
+    """{symbol: coefficient} when ``expr`` is a sum of terms each a coefficient free of the
+    symbols times one of them (or free of them); None otherwise."""
+    found: dict = {}
+    for term in sp.Add.make_args(sp.expand(expr)):
+        coeff, rest = term.as_independent(*symbols, as_Add=False)
+        if rest == 1:
+            continue
+        if rest not in symbols:
+            return None
+        found[rest] = found.get(rest, 0) + coeff
+    return found
+
+
 def _derivative(expr: sp.Expr, symbol: sp.Symbol, where, tables) -> float:
-    if expr.has(Interp2):
-        x = float(where.get(symbol, 0.0))
-        h = JACOBIAN_STEP * max(1.0, abs(x))
-        up = _value(expr, {**where, symbol: x + h}, tables)
-        down = _value(expr, {**where, symbol: x - h}, tables)
-        return (up - down) / (2 * h)
-    return _value(sp.diff(expr, symbol), where, tables)
+    """∂expr/∂symbol at ``where``: symbolic (the symbol taken real, so that |x| has the
+    derivative sign(x)); a central difference through 2-D maps, or where SymPy leaves a
+    derivative it cannot evaluate."""
+    if not expr.has(Interp2):
+        x = sp.Dummy(str(symbol), real=True)
+        d = sp.diff(expr.xreplace({symbol: x}), x)
+        if not d.has(sp.Derivative, sp.Subs):
+            try:
+                return _value(d, {**where, x: where.get(symbol, 0.0)}, tables)
+            except UsageError:
+                pass
+    x = float(where.get(symbol, 0.0))
+    h = JACOBIAN_STEP * max(1.0, abs(x))
+    up = _value(expr, {**where, symbol: x + h}, tables)
+    down = _value(expr, {**where, symbol: x - h}, tables)
+    return (up - down) / (2 * h)
 
 
 def _value(expr: sp.Expr, where, tables) -> float:
@@ -268,10 +313,13 @@ def _value(expr: sp.Expr, where, tables) -> float:
     if expr.has(Interp1, Interp1Slope, Interp2):
         expr = expr.replace(lambda e: isinstance(e, (Interp1, Interp1Slope, Interp2)),
                             lambda e: sp.Float(_table(e, where, tables)))
-    value = evaluate(expr, {})
+    try:
+        value = evaluate(expr, {})
+    except ValueError:
+        value = math.nan
     if not np.isfinite(value):
-        raise UsageError(f"a torque's derivative is not finite at the operating point "
-                         f"({expr})")
+        raise UsageError(f"an expression of the model is not a finite number at the "
+                         f"operating point ({expr})")
     return value
 
 
