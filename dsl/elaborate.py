@@ -535,10 +535,10 @@ class _Elaborator:
                 return None
         else:
             element = next((e for e in elements if e.name == target), None)
-            if element is None or element.kind not in ("dog", "coupling"):
+            if element is None or not _commanded(element):
                 what = element.kind if element else self._what(target)
-                self.sink.error(decl.target.span, f"'{action}' takes a dog clutch or a "
-                                f"coupling; '{target}' is "
+                self.sink.error(decl.target.span, f"'{action}' takes a dog clutch, a "
+                                f"coupling or a synchro; '{target}' is "
                                 + (_a(what) if what else "not declared"))
                 return None
         return Schedule(q.expr, action, target, decl.span)
@@ -583,6 +583,13 @@ class _Elaborator:
                 elif ident.name not in keep:
                     keep.append(ident.name)
         return tuple(keep)
+
+
+def _commanded(element: Element) -> bool:
+    """Whether schedules may engage and disengage the element: its kind's modes answer
+    those commands (dog clutches, couplings, synchronisers)."""
+    discrete = element_kind(element.kind).contribute(element).discrete
+    return discrete is not None and bool(discrete.commands)
 
 
 def _bound_problems(specs: tuple[AttributeSpec, ...], numeric: dict[str, float],

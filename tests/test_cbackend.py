@@ -469,6 +469,8 @@ EVENT_RUNS = {
     "modelica_backlash": (1.0, {"dt_out": 0.01, "method": "rk4", "dt": 1e-3}),
     # kHz mesh modes and mesh backlash: RK4 below the stability limit
     "seed001_ptu": (0.02, {"dt_out": 5e-4, "method": "rk4", "dt": 5e-5}),
+    # the 1-2 shift at 1.05 s, the clutch closing again from 1.5 s
+    "manual_gearbox_synchro": (2.0, {"dt_out": 0.01, **TIGHT}),
 }
 
 

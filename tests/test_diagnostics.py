@@ -242,7 +242,7 @@ CASES = [
      5, 4, "a schedule time must not be negative (it is -2 s; simulations start at 0)"),
     ("schedule-engages-a-clutch",
      with_nodes("clutch c a -- b capacity = 1 N*m", "at 1 s: engage c"), 5, 16,
-     "'engage' takes a dog clutch or a coupling; 'c' is a clutch"),
+     "'engage' takes a dog clutch, a coupling or a synchro; 'c' is a clutch"),
 ]
 
 
