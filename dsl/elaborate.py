@@ -245,7 +245,15 @@ class _Elaborator:
                                 (spans[name], "first given here"))
                 continue
             spans[name] = attr.span
-            if (spec.table_argument is not None and isinstance(attr.value, ast.Name)
+            if spec.choices:
+                word = attr.value.name if isinstance(attr.value, ast.Name) else None
+                if word not in spec.choices:
+                    self.sink.error(attr.value.span, f"'{name}' of {owner} is one of "
+                                    f"{', '.join(spec.choices)}, not "
+                                    f"'{attr.value.span.text}'")
+                    continue
+                q = Quantity(sp.Integer(spec.choices.index(word)), spec.dim)
+            elif (spec.table_argument is not None and isinstance(attr.value, ast.Name)
                     and attr.value.name in self.tables):
                 q = self._table_attribute(attr, spec, ports, owner)
                 if q is None:

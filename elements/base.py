@@ -40,7 +40,9 @@ class AttributeSpec:
     :data:`POSITIVE`, checked by elaboration wherever the value is known (constants and
     expressions of parameters, at the parameter values; a table's entries) and by the
     runtime where it varies in time; ``noun`` names the attribute in those messages
-    ("the base radius 'ra'"; default: its quantity).
+    ("the base radius 'ra'"; default: its quantity). ``choices``: the value is one of these
+    words (``lash_law = deadzone``), written bare, and the attribute is its index (an
+    Integer; the default, when given, is an index too).
     """
 
     name: str
@@ -53,6 +55,7 @@ class AttributeSpec:
     table_argument: Callable[[tuple[str | None, ...]], sp.Expr] | None = None
     bound: str | None = None
     noun: str | None = None
+    choices: tuple[str, ...] = ()
 
     @property
     def required(self) -> bool:

@@ -8,6 +8,11 @@ is continuous at contact (the rule of Modelica's ElastoBacklash):
     δ >  b/2:  τ = 0 if τc + τd ≤ 0, else τc + min(τc, τd)
     δ < −b/2:  τ = 0 if τc + τd ≥ 0, else τc + max(τc, τd)
 
+With ``lash_law = deadzone`` the element follows the dead-zone law of seed 002, eq. 30,
+instead: F = k·f(δ) + d·ḟ(δ) with f(δ) = δ − b/2 beyond b/2, 0 inside, δ + b/2 below −b/2,
+and ḟ = δ̇ outside the gap, 0 inside: full damping in contact, so the force may pull
+(``elastobacklash``, the rule above, is the default).
+
 Which side is in contact is the element's mode (gap, contact+, contact−), switched by the
 runtime at the events δ = ±b/2, so the integrator never steps across a contact. The
 returned law is the torque (or line force) on the b side.
@@ -21,9 +26,15 @@ import sympy as sp
 
 from ..core.constants import LASH_TOLERANCE
 from ..core.symbols import mode_of
+from ..core.units import DIMENSIONLESS
+from .base import AttributeSpec
 from .hybrid import Discrete, Mode, rule
 
 GAP, CONTACT_POS, CONTACT_NEG = range(3)  # its modes
+LAWS = ("elastobacklash", "deadzone")  # the values of ``lash_law``
+LASH_LAW = AttributeSpec("lash_law", DIMENSIONLESS, "backlash law", "with lash: "
+                         "elastobacklash (never pulls; default) or deadzone (seed 002 eq. 30)",
+                         default=sp.Integer(0), choices=LAWS)
 
 
 @dataclass(frozen=True)
@@ -52,6 +63,33 @@ def backlash(name: str, k: sp.Expr, d: sp.Expr, delta: sp.Expr, rate: sp.Expr,
     dissipation = sp.Piecewise(((push - spring_pos) * rate, pos),
                                ((pull - spring_neg) * rate, neg), (0, True))
     return BacklashLaw(force, potential, dissipation, contact(delta, rate, half))
+
+
+def deadzone(name: str, k: sp.Expr, d: sp.Expr, delta: sp.Expr, rate: sp.Expr,
+             lash: sp.Expr) -> BacklashLaw:
+    """The dead-zone law of seed 002, eq. 30: k·f(δ) + d·ḟ(δ), zero in the gap."""
+    half = lash / 2
+    mode = mode_of(name)
+    pos, neg = sp.Eq(mode, CONTACT_POS), sp.Eq(mode, CONTACT_NEG)
+    force = sp.Piecewise((k * (delta - half) + d * rate, pos),
+                         (k * (delta + half) + d * rate, neg), (0, True))
+    potential = sp.Piecewise((k * (delta - half) ** 2 / 2, pos),
+                             (k * (delta + half) ** 2 / 2, neg), (0, True))
+    dissipation = sp.Piecewise((d * rate**2, pos | neg), (0, True))
+    return BacklashLaw(force, potential, dissipation, contact(delta, rate, half))
+
+
+def lash_law(choice: sp.Expr, name: str, k: sp.Expr, d: sp.Expr, delta: sp.Expr,
+             rate: sp.Expr, lash: sp.Expr) -> BacklashLaw:
+    """The law ``lash_law`` chooses (an index into :data:`LAWS`)."""
+    law = deadzone if LAWS[int(choice)] == "deadzone" else backlash
+    return law(name, k, d, delta, rate, lash)
+
+
+def lash_law_problems(given: set[str]) -> list[tuple[str | None, str]]:
+    if "lash_law" in given and "lash" not in given:
+        return [("lash_law", "a backlash law 'lash_law' needs the backlash 'lash'")]
+    return []
 
 
 def contact(delta: sp.Expr, rate: sp.Expr, half: sp.Expr) -> Discrete:

@@ -8,8 +8,8 @@ base helix angle β (seed 002). F acts −ra·F on a and +rb·F on b, so
 
 At rest (δ = 0) the kinematic ratio is ω_a/ω_b = rb/ra. Optional gear inertias Ja, Jb.
 Its ``.tau`` is the torque on gear b, rb·F [N·m]. With ``lash = b`` (total backlash on the
-line of action [m]) F follows the backlash law of :mod:`.lash` in simulation; free-vibration
-analysis takes the mesh in contact.
+line of action [m]) F follows the backlash law of :mod:`.lash` in simulation (``lash_law =
+deadzone``: seed 002's dead zone, eq. 30); free-vibration analysis takes the mesh in contact.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from .base import (
     register,
     speed,
 )
-from .lash import backlash
+from .lash import LASH_LAW, lash_law, lash_law_problems
 
 ZERO = sp.Integer(0)
 
@@ -61,7 +61,11 @@ class Mesh(ElementKind):
                       default=ZERO, bound=NONNEGATIVE),
         AttributeSpec("lash", LENGTH, "length", "total backlash on the line of action [m] "
                       "(0: none)", default=ZERO, bound=NONNEGATIVE, noun="backlash"),
+        LASH_LAW,
     )
+
+    def check_given(self, given):
+        return lash_law_problems(given)
 
     def contribute(self, element: Element) -> Contribution:
         ra, rb = element.attr("ra"), element.attr("rb")
@@ -73,8 +77,9 @@ class Mesh(ElementKind):
         rate = ra * speed(a) - rb * speed(b)
         force = projection * (element.attr("k") * deflection + c * rate)
         if element.attr("lash") != 0:
-            law = backlash(element.name, projection * element.attr("k"), projection * c,
-                           deflection, rate, element.attr("lash"))
+            law = lash_law(element.attr("lash_law"), element.name,
+                           projection * element.attr("k"), projection * c, deflection, rate,
+                           element.attr("lash"))
             return Contribution(
                 element.ports,
                 mass=lumped(ja, jb) if (ja, jb) != (0, 0) else None,

@@ -3,7 +3,8 @@
 Its torque on b is τ = k·(θ_a − θ_b) + c·(ω_a − ω_b) [N·m] (and −τ acts on a). An optional
 shaft inertia J [kg·m²] is lumped half on each end (the half on a ground end is dropped).
 With ``lash = b`` the shaft has a total backlash b and follows the backlash law of
-:mod:`.lash` in simulation; free-vibration analysis takes it in contact (k, c).
+:mod:`.lash` in simulation (``lash_law = deadzone``: seed 002's dead zone, eq. 30);
+free-vibration analysis takes it in contact (k, c).
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ from .base import (
     speed,
     two_port,
 )
-from .lash import backlash
+from .lash import LASH_LAW, lash_law, lash_law_problems
 
 ZERO = sp.Integer(0)
 
@@ -41,7 +42,11 @@ class Shaft(ElementKind):
                       "[kg*m^2]", default=ZERO, bound=NONNEGATIVE),
         AttributeSpec("lash", ANGLE, "angle", "total backlash [rad] (0: none)", default=ZERO,
                       bound=NONNEGATIVE, noun="backlash"),
+        LASH_LAW,
     )
+
+    def check_given(self, given):
+        return lash_law_problems(given)
 
     def contribute(self, element: Element) -> Contribution:
         half = element.attr("J") / 2
@@ -49,7 +54,8 @@ class Shaft(ElementKind):
         k, c = element.attr("k"), element.attr("c")
         twist, rate = angle(a) - angle(b), speed(a) - speed(b)
         if element.attr("lash") != 0:
-            law = backlash(element.name, k, c, twist, rate, element.attr("lash"))
+            law = lash_law(element.attr("lash_law"), element.name, k, c, twist, rate,
+                           element.attr("lash"))
             return Contribution(
                 element.ports,
                 mass=lumped(half, half) if element.attr("J") != 0 else None,
