@@ -10,8 +10,8 @@ At rest (δ = 0) the kinematic ratio is ω_a/ω_b = rb/ra. Instead of the base r
 tooth counts ``za``, ``zb`` and the ``module`` m [m] may be given, with the pressure angle
 ``pressure`` α (default 20°): r = m·z·cos(α)/2. Optional gear inertias Ja, Jb.
 Its ``.tau`` is the torque on gear b, rb·F [N·m]. With ``lash = b`` (total backlash on the
-line of action [m]) F follows the backlash law of :mod:`.lash` in simulation; free-vibration
-analysis takes the mesh in contact.
+line of action [m]) F follows the backlash law of :mod:`.lash` in simulation (``lash_law =
+deadzone``: seed 002's dead zone, eq. 30); free-vibration analysis takes the mesh in contact.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from .base import (
     register,
     speed,
 )
-from .lash import backlash
+from .lash import LASH_LAW, lash_law, lash_law_problems
 
 ZERO = sp.Integer(0)
 PRESSURE_ANGLE = 20 * sp.pi / 180  # the standard pressure angle of involute gears [rad]
@@ -75,6 +75,7 @@ class Mesh(ElementKind):
                       default=ZERO, bound=NONNEGATIVE),
         AttributeSpec("lash", LENGTH, "length", "total backlash on the line of action [m] "
                       "(0: none)", default=ZERO, bound=NONNEGATIVE, noun="backlash"),
+        LASH_LAW,
     )
 
     def required(self, given: set[str]) -> tuple[str, ...]:
@@ -88,7 +89,7 @@ class Mesh(ElementKind):
         if "pressure" in given and not teeth:
             return [("pressure", "the pressure angle serves the tooth counts 'za', 'zb' and "
                                  "the 'module'")]
-        return []
+        return lash_law_problems(given)
 
     def derive(self, values: dict[str, sp.Expr], given: set[str]) -> dict[str, sp.Expr]:
         if "za" not in given:
@@ -106,8 +107,9 @@ class Mesh(ElementKind):
         rate = ra * speed(a) - rb * speed(b)
         force = projection * (element.attr("k") * deflection + c * rate)
         if element.attr("lash") != 0:
-            law = backlash(element.name, projection * element.attr("k"), projection * c,
-                           deflection, rate, element.attr("lash"))
+            law = lash_law(element.attr("lash_law"), element.name,
+                           projection * element.attr("k"), projection * c, deflection, rate,
+                           element.attr("lash"))
             return Contribution(
                 element.ports,
                 mass=lumped(ja, jb) if (ja, jb) != (0, 0) else None,

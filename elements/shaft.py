@@ -5,7 +5,8 @@ shaft inertia J [kg·m²] is lumped half on each end (the half on a ground end i
 or with ``mass = consistent`` distributed as the consistent mass matrix of a uniform shaft,
 J/6·[[2, 1], [1, 2]] (linear shape functions, as OpenTorsion's shaft element).
 With ``lash = b`` the shaft has a total backlash b and follows the backlash law of
-:mod:`.lash` in simulation; free-vibration analysis takes it in contact (k, c).
+:mod:`.lash` in simulation (``lash_law = deadzone``: seed 002's dead zone, eq. 30);
+free-vibration analysis takes it in contact (k, c).
 
 From geometry (a solid or hollow circular shaft): shear modulus ``G``, outer diameter ``D``,
 inner diameter ``Di`` (0: solid) and length ``L`` give k = G·π·(D⁴ − Di⁴)/(32·L) instead of
@@ -39,7 +40,7 @@ from .base import (
     speed,
     two_port,
 )
-from .lash import backlash
+from .lash import LASH_LAW, lash_law, lash_law_problems
 
 ZERO = sp.Integer(0)
 MASS_MODELS = ("lumped", "consistent")  # the words of ``mass = …``
@@ -82,6 +83,7 @@ class Shaft(ElementKind):
                       bound=POSITIVE),
         AttributeSpec("mass", DIMENSIONLESS, "mass model", "lumped (J/2 on each end) or "
                       "consistent (J/6*[[2, 1], [1, 2]])", default=LUMPED, choices=MASS_MODELS),
+        LASH_LAW,
     )
 
     def required(self, given: set[str]) -> tuple[str, ...]:
@@ -102,7 +104,7 @@ class Shaft(ElementKind):
         if unused:
             problems.append((unused[0], f"the geometry ({', '.join(unused)}) serves 'G' "
                                         "(stiffness) or 'rho' (inertia), and neither is given"))
-        return problems
+        return problems + lash_law_problems(given)
 
     def derive(self, values: dict[str, sp.Expr], given: set[str]) -> dict[str, sp.Expr]:
         derived: dict[str, sp.Expr] = {}
@@ -130,7 +132,8 @@ class Shaft(ElementKind):
             mass = (consistent(element.attr("J")) if element.attrs.get("mass") == CONSISTENT
                     else lumped(half, half))
         if element.attr("lash") != 0:
-            law = backlash(element.name, k, c, twist, rate, element.attr("lash"))
+            law = lash_law(element.attr("lash_law"), element.name, k, c, twist, rate,
+                           element.attr("lash"))
             return Contribution(
                 element.ports,
                 mass=mass,
