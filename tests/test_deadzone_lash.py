@@ -108,7 +108,8 @@ initial a w = 2 rad/s
 @pytest.mark.parametrize("attrs, where, message", [
     ("k = 1 N*m/rad, lash = 0.01 rad, lash_law = dead", "dead",
      "'lash_law' of shaft 's' is 'elastobacklash' or 'deadzone', not 'dead'"),
-    ("k = 1 N*m/rad, lash = 0.01 rad, lash_law = 1", "1", "is 'elastobacklash' or 'deadzone', not '1'"),
+    ("k = 1 N*m/rad, lash = 0.01 rad, lash_law = 1", "1",
+     "is 'elastobacklash' or 'deadzone', not '1'"),
     ("k = 1 N*m/rad, lash_law = deadzone", "lash_law", "needs the backlash 'lash'"),
 ])
 def test_bad_values_are_located_errors(write_model, attrs, where, message):
