@@ -202,8 +202,14 @@ class _Elaborator:
         return result
 
     def _builder(self, **options) -> ExpressionBuilder:
-        return ExpressionBuilder(self.params, all_names=frozenset(self.declared),
-                                 failed=frozenset(self.failed), **options)
+        # the name sets, made again only when they grew (once per parameter would make a
+        # model's parameters cost quadratic time)
+        key = (len(self.declared), len(self.failed))
+        if getattr(self, "_names_key", None) != key:
+            self._names_key = key
+            self._name_sets = (frozenset(self.declared), frozenset(self.failed))
+        all_names, failed = self._name_sets
+        return ExpressionBuilder(self.params, all_names=all_names, failed=failed, **options)
 
     def _override(self, name: str, dim: Dim) -> Quantity:
         raw = self.overrides[name]
