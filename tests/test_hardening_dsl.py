@@ -419,3 +419,26 @@ def test_unknown_long_name_is_reported_quickly(write_model):
     assert time.perf_counter() - start < 2.0  # the edit distance to a long name is skipped
     assert_first(err, 2, 11, f"unknown name '{long}'")
     assert "did you mean" not in err.diagnostics[0].message
+
+
+def test_a_long_doc_string_costs_about_its_own_size(write_model):
+    """A 2 MB doc string is lexed without per-character regex state (the unrolled STRING
+    terminal): the parse allocates a small multiple of the text, not hundreds of bytes per
+    character, and the doc arrives whole."""
+    import tracemalloc
+
+    from ptmc.dsl.includes import load_program
+
+    doc = "x" * 2_000_000
+    path = write_model(f'model d\ninertia a J = 1 kg*m^2 "{doc}"\n'
+                       'spring s a -- ground k = 1 N*m/rad\n')
+    load_program(str(path))  # the parser itself, once
+    tracemalloc.start()
+    try:
+        program = load_program(str(path))
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 25 * len(doc)  # the old terminal kept ~150 bytes per character
+    node = next(s for s in program.statements if getattr(s, "doc", None))
+    assert len(node.doc) >= len(doc)
