@@ -27,8 +27,10 @@ __all__ = ["PtmLexer"]
 
 STATEMENTS = ("model", "include", "param", "inertia", "state", "keep", "free", "torque",
               "speed", "angle", "initial", "probe", "table", "map", "at")
-ELEMENT_KINDS = ("spring", "damper", "shaft", "gear", "mesh", "planetary", "clutch", "brake",
-                 "one_way", "dog", "coupling")
+# An element kind is any other word that starts a statement and is followed by its name
+# (``shaft clutch …``), as in dsl/grammar.lark: the grammar and this lexer list no kinds,
+# so a new element kind needs neither.
+ELEMENT_KIND = r"(?m)^([ \t]*)([A-Za-z_][A-Za-z0-9_]*)(?=[ \t]+[A-Za-z_])"
 CLAUSES = ("lock", "open", "engage", "disengage")
 FUNCTIONS = ("sqrt", "exp", "sin", "cos", "tan", "atan2", "abs", "min", "max", "step", "ramp",
              "pulse", "sine", "csv")
@@ -59,8 +61,7 @@ class PtmLexer(RegexLexer):
             # a statement keyword or an element kind where a statement starts
             (words(STATEMENTS, prefix=r"(?m)^([ \t]*)", suffix=r"\b"),
              bygroups(Whitespace, Keyword.Declaration)),
-            (words(ELEMENT_KINDS, prefix=r"(?m)^([ \t]*)", suffix=r"\b"),
-             bygroups(Whitespace, Keyword.Type)),
+            (ELEMENT_KIND, bygroups(Whitespace, Keyword.Type)),
             (words(CLAUSES + ("state",), suffix=r"\b"), Keyword),
             (r"(" + NUMBER + r")([ \t]*)(" + UNIT + r")",
              bygroups(Number.Float, Whitespace, Name.Constant)),

@@ -31,7 +31,14 @@ import pytest
 
 import ptmc
 from ptmc.compiler.emit_c import emit_c
-from ptmc.core.errors import CompilerError, IntegrationError, SimulationError, UsageError, ZenoError
+from ptmc.core.errors import (
+    CompilerError,
+    ConstraintError,
+    IntegrationError,
+    SimulationError,
+    UsageError,
+    ZenoError,
+)
 from ptmc.runtime.cbackend import compiler_command
 from ptmc.runtime.cengine import engine_files
 from ptmc.runtime.integrate import Options
@@ -405,10 +412,16 @@ def test_right_hand_sides_agree_at_random_states(model_dir):
             modes = [None] * 20 + [_random_modes(module, rng) for _ in range(20)]
             want, got = [], []
             for t, y, m in zip(ts, ys, modes, strict=True):
-                if m is not None:
-                    system.set_modes(m)
-                want.append(system.rhs(np.array([0]), np.array([t]), y[None])[0])
+                try:
+                    if m is not None:
+                        system.set_modes(m)
+                    want.append(system.rhs(np.array([0]), np.array([t]), y[None])[0])
+                except ConstraintError:  # these random modes tie the drive up (two gears
+                    with pytest.raises(SimulationError, match="tie-up"):  # engaged): so must C
+                        library.rhs(p[0], index, t, y, modes=m)
+                    continue
                 got.append(library.rhs(p[0], index, t, y, modes=m))
+            assert len(want) >= 20, (path.stem, state)
             want, got = np.array(want), np.array(got)
             scale = np.maximum(np.max(np.abs(want), axis=0), 1e-300)
             assert np.max(np.abs(got - want) / scale) <= 1e-12, (path.stem, state)

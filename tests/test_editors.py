@@ -50,8 +50,13 @@ def test_the_lexer_finds_no_error_token(name, text):
 
 
 def test_the_lexer_knows_the_language():
-    sources = {"torque", "speed", "angle"}  # statements that are also element kinds
-    assert set(highlight.ELEMENT_KINDS) | sources == set(element_kinds())
+    """Every registered element kind (the lexer lists none) starts a declaration as a type;
+    the statement keywords stay keywords."""
+    for kind in element_kinds():
+        tokens = [t for t in highlight.PtmLexer().get_tokens(f"{kind} e a -- b\n")
+                  if t[1].strip()]
+        expected = Keyword.Declaration if kind in highlight.STATEMENTS else Keyword.Type
+        assert tokens[0] == (expected, kind)
     assert set(highlight.STATEMENTS) >= set(KEYWORDS)
     assert set(highlight.FUNCTIONS) >= set(FUNCTIONS) | set(TIME_HELPERS) | {"csv"}
 
@@ -91,8 +96,8 @@ def test_the_textmate_grammar_is_complete_and_compiles():
                                           for p in grammar["patterns"]}
     for rule in grammar["repository"].values():
         assert "name" in rule or "captures" in rule
-    words = grammar["repository"]["kind"]["match"]
-    assert all(k in words for k in highlight.ELEMENT_KINDS)
+    kind = re.compile(grammar["repository"]["kind"]["match"])
+    assert all(kind.match(f"{k} e a -- b") for k in element_kinds())
     assert len(patterns) == len(grammar["patterns"])
 
 
