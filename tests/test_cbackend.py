@@ -31,7 +31,14 @@ import pytest
 
 import ptmc
 from ptmc.compiler.emit_c import emit_c
-from ptmc.core.errors import CompilerError, IntegrationError, SimulationError, UsageError, ZenoError
+from ptmc.core.errors import (
+    CompilerError,
+    ConstraintError,
+    IntegrationError,
+    SimulationError,
+    UsageError,
+    ZenoError,
+)
 from ptmc.runtime.cbackend import compiler_command
 from ptmc.runtime.cengine import engine_files
 from ptmc.runtime.integrate import Options
@@ -406,7 +413,10 @@ def test_right_hand_sides_agree_at_random_states(model_dir):
             want, got = [], []
             for t, y, m in zip(ts, ys, modes, strict=True):
                 if m is not None:
-                    system.set_modes(m)
+                    try:
+                        system.set_modes(m)
+                    except ConstraintError:  # random modes may tie it up (two gears engaged)
+                        continue
                 want.append(system.rhs(np.array([0]), np.array([t]), y[None])[0])
                 got.append(library.rhs(p[0], index, t, y, modes=m))
             want, got = np.array(want), np.array(got)
