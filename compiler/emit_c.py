@@ -147,6 +147,16 @@ class ModelPrinter(C99CodePrinter):
                 f"{len(table.y)}, model_table{k}_z, {self._print(expr.args[1])}, "
                 f"{self._print(expr.args[2])})")
 
+    def _print_Modulo(self, expr) -> str:
+        # the floored remainder (numpy.mod), not C's fmod, which keeps the sign of x
+        return f"ptmc_mod({self._print(expr.args[0])}, {self._print(expr.args[1])})"
+
+    def _print_sign(self, expr) -> str:
+        # a double (SymPy's C printing, (x > 0) - (x < 0), is an int: 1/2*sign(x) would
+        # divide integers), NaN for NaN as numpy.sign
+        x = self._print(expr.args[0])
+        return f"(({x}) > 0 ? 1.0 : (({x}) < 0 ? -1.0 : ({x}) * 0.0))"
+
     def _print_Float(self, expr) -> str:
         return c_double(float(expr))
 

@@ -83,6 +83,10 @@ class ModulePrinter(NumPyPrinter):
         k, x, y = expr.args
         return f"_interp2({int(k)}, {self._print(x)}, {self._print(y)})"
 
+    def _print_Modulo(self, expr) -> str:
+        # the floored remainder, as the C engine's ptmc_mod
+        return f"numpy.mod({self._print(expr.args[0])}, {self._print(expr.args[1])})"
+
 
 def emit_python(eqs: Equations) -> str:
     """The source text of the generated module. Same equations → same bytes."""

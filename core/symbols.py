@@ -10,7 +10,9 @@
   ``ELEMENT.switched`` and the speed tolerance :data:`STILL`, which the runtime provides;
 - table look-ups, as SymPy functions that every printer knows: :class:`Interp1` (linear
   interpolation in a 1-D table, held constant beyond its ends) and :class:`Interp2`
-  (bilinear in a 2-D map), with the derivative of a 1-D table, :class:`Interp1Slope`.
+  (bilinear in a 2-D map), with the derivative of a 1-D table, :class:`Interp1Slope`;
+- :class:`Modulo`, the floored remainder of ``mod(x, y)`` (and of periodic tables, whose
+  argument is wrapped into their x range).
 
 The time helpers ``step``, ``ramp``, ``pulse`` and ``sine`` are Piecewise/sin expressions in
 :data:`TIME`, built by :func:`time_helper`.
@@ -91,6 +93,12 @@ class Table:
     x_dim: Dim
     y_dim: Dim
     z_dim: Dim | None
+    periodic: bool = False  # repeats its x range: x is wrapped into [x[0], x[-1])
+
+    @property
+    def period(self) -> float:
+        """The length of the x range [x unit, SI]; 0 for a one-row table."""
+        return self.x[-1] - self.x[0]
 
     @property
     def is_map(self) -> bool:
@@ -125,6 +133,29 @@ class Interp2(sp.Function):
     """Interp2(k, x, y): map number k at (x, y), bilinear, clamped to the map's range."""
 
     nargs = 3
+
+
+class Modulo(sp.Function):
+    """Modulo(x, y) = x − y·⌊x/y⌋: the floored remainder, in [0, y) for y > 0 and in (y, 0]
+    for y < 0 (as numpy.mod and Python's %; C's fmod differs for negative x). Its
+    derivative is 1 in x (away from the jumps) and −⌊x/y⌋ in y. Evaluated when both
+    arguments are numbers (y ≠ 0); printed by both backends."""
+
+    nargs = 2
+
+    @classmethod
+    def eval(cls, x, y):
+        if x.is_number and y.is_number and y.is_zero is False and x.is_real and y.is_real:
+            return x - y * sp.floor(x / y)
+        return None
+
+    def fdiff(self, argindex: int = 1):
+        if argindex == 1:
+            return sp.Integer(1)
+        if argindex == 2:
+            x, y = self.args
+            return -sp.floor(x / y)
+        raise sp.ArgumentIndexError(self, argindex)
 
 
 def frozen(expr: sp.Expr, t: float, tables: tuple[Table, ...]) -> sp.Expr:

@@ -215,6 +215,7 @@ class TableDecl:
     file: TableFile | None
     doc: str | None
     span: Span
+    periodic: Span | None = None  # where ``periodic`` is written; None: not periodic
 
 
 @dataclass(frozen=True)

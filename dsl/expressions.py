@@ -24,6 +24,7 @@ from ..core.symbols import (
     TIME,
     Interp1,
     Interp2,
+    Modulo,
     Table,
     angle_of,
     mode_of,
@@ -60,7 +61,7 @@ class Quantity:
 class _Function:
     arity: tuple[int, int | None]  # min, max (None: any)
     build: Callable[..., sp.Expr]
-    rule: str  # "dimensionless" | "same" | "sqrt" | "atan2"
+    rule: str  # "dimensionless" | "same" | "sqrt" | "atan2" | "sign" | "mod"
 
 
 FUNCTIONS: dict[str, _Function] = {
@@ -73,6 +74,10 @@ FUNCTIONS: dict[str, _Function] = {
     "abs": _Function((1, 1), sp.Abs, "same"),
     "min": _Function((2, None), sp.Min, "same"),
     "max": _Function((2, None), sp.Max, "same"),
+    # sign(x): −1, 0 or 1 (dimensionless, for x of any unit); mod(x, y) = x − y·⌊x/y⌋,
+    # in [0, y) for y > 0 (the unit of x; y of the same dimension, not 0)
+    "sign": _Function((1, 1), sp.sign, "sign"),
+    "mod": _Function((2, 2), Modulo, "mod"),
 }
 
 CONSTANTS: dict[str, sp.Expr] = {"pi": sp.pi}
@@ -299,7 +304,12 @@ class ExpressionBuilder:
                     raise ModelError.at(arg.span, f"the argument of {name}() must be "
                                                   f"dimensionless, not {describe_dim(q.dim)}")
             return Quantity(_apply(fn.build, args, node), DIMENSIONLESS)
-        if fn.rule in ("same", "atan2"):
+        if fn.rule == "sign":
+            return Quantity(_apply(fn.build, args, node), DIMENSIONLESS)
+        if fn.rule == "mod" and args[1].expr.is_number and args[1].expr.is_zero:
+            raise ModelError.at(node.args[1].span, f"mod() by zero: the divisor "
+                                                   f"{_quote(node.args[1].span)} is 0")
+        if fn.rule in ("same", "atan2", "mod"):
             for arg, q in zip(node.args[1:], args[1:], strict=True):
                 if not q.dim.compatible(args[0].dim):
                     raise ModelError.at(arg.span, f"the arguments of {name}() must have the "
@@ -330,7 +340,11 @@ class ExpressionBuilder:
             if q.expr == TIME:
                 self.breakpoints.extend(sp.Float(v) for v in axis)
         func = Interp2 if table.is_map else Interp1
-        return Quantity(func(sp.Integer(index), *[q.expr for q in args]), table.value_dim)
+        exprs = [q.expr for q in args]
+        if table.periodic:  # x wrapped into [x0, x0 + period): x0 + mod(x − x0, period)
+            x0 = sp.Float(table.x[0]) if table.x[0] != 0 else sp.Integer(0)
+            exprs[0] = x0 + Modulo(exprs[0] - x0, sp.Float(table.period))
+        return Quantity(func(sp.Integer(index), *exprs), table.value_dim)
 
     def _time_helper(self, node: ast.Call) -> Quantity:
         name = node.func.name

@@ -231,8 +231,10 @@ class _Builder(Transformer_NonRecursive):
         body = rest[3]
         rows = body if isinstance(body, tuple) else None
         file = body if isinstance(body, ast.TableFile) else None
+        periodic = next((self._tok(c) for c in rest[4:]
+                         if isinstance(c, Token) and c.type == "PERIODIC"), None)
         return ast.TableDecl(self._ident(rest[0]), self._ident(rest[1]), rows, file, doc,
-                             self._span(meta))
+                             self._span(meta), periodic)
 
     @v_args(meta=True)
     def schedule_decl(self, meta, children):

@@ -16,6 +16,7 @@ taken as a header. A CSV file is a regular file of at most
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import itertools
 import math
@@ -35,11 +36,19 @@ from .includes import STDLIB_PREFIX, FileProblem, decode, read_file, stdlib_name
 
 
 def build_table(decl: ast.TableDecl, builder: ExpressionBuilder) -> Table:
-    """The Table of one declaration (SI values). Raises ModelError."""
+    """The Table of one declaration (SI values). Raises ModelError.
+
+    A ``periodic`` table (or map, periodic in x) repeats its x range x[0] … x[-1]: its
+    period is that range's length, which must not be 0 (one row)."""
     is_map = decl.kind.name == "map"
-    if decl.rows is not None:
-        return _inline(decl, builder, is_map)
-    return _from_file(decl, is_map)
+    table = _inline(decl, builder, is_map) if decl.rows is not None else _from_file(decl, is_map)
+    if decl.periodic is None:
+        return table
+    if not table.period > 0:
+        raise ModelError.at(decl.periodic, f"{'map' if is_map else 'table'} '{table.name}' "
+                            "cannot be periodic: its x values span a period of zero length "
+                            "(it needs at least two rows)")
+    return dataclasses.replace(table, periodic=True)
 
 
 def _constant(expr: ast.Expr, builder: ExpressionBuilder) -> tuple[float, Dim]:

@@ -229,6 +229,10 @@ double ptmc_interp1_slope(const double *xs, const double *ys, int n, double x);
 double ptmc_interp2(const double *xs, int nx, const double *ys, int ny, const double *zs,
                     double x, double y);
 
+/* The floored remainder x - y*floor(x/y), computed as numpy.mod (fmod, then shifted by y
+ * where the signs differ): mod(x, y) and periodic tables. NaN for y = 0. */
+double ptmc_mod(double x, double y);
+
 #ifdef __cplusplus
 }
 #endif

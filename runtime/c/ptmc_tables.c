@@ -69,3 +69,20 @@ double ptmc_interp2(const double *xs, int nx, const double *ys, int ny,
     return ((1 - dx) * (1 - dy) * zs[i * ny + j] + dx * (1 - dy) * zs[i1 * ny + j]
             + (1 - dx) * dy * zs[i * ny + j1] + dx * dy * zs[i1 * ny + j1]);
 }
+
+/* The floored remainder of x by y, as numpy.mod computes it: C's fmod (the sign of x),
+ * then shifted by y where its sign differs from y's; an exact 0 takes the sign of y. */
+double ptmc_mod(double x, double y)
+{
+    double r;
+    if (y == 0.0)
+        return NAN;
+    r = fmod(x, y);
+    if (r != 0.0) {
+        if ((y < 0.0) != (r < 0.0))
+            r += y;
+    } else {
+        r = copysign(0.0, y);
+    }
+    return r;
+}
