@@ -52,6 +52,8 @@ class Assembly:
     no_free_vibration: tuple[tuple[str, str], ...] = ()
     # (element, its named regimes: conditions on the angles), see Contribution.regimes
     regimes: tuple[tuple[str, tuple[tuple[str, sp.Basic], ...]], ...] = ()
+    # (results column ELEMENT.NAME, expression, SI unit): an element's further outputs
+    outputs: tuple[tuple[str, sp.Expr, str], ...] = ()
 
     def index(self, name: str) -> int:
         return self.coordinates.index(name)
@@ -85,6 +87,7 @@ def assemble(system: System) -> Assembly:
     element_dissipation: dict[str, sp.Expr] = {}
     no_free_vibration: list[tuple[str, str]] = []
     regimes = []
+    outputs: list[tuple[str, sp.Expr, str]] = []
     for element, contribution in zip(system.elements, contributions(system), strict=True):
         slots = [index.get(p) if p is not None else None for p in contribution.ports]
         for key, local in (("M", contribution.mass), ("C", contribution.damping),
@@ -105,6 +108,8 @@ def assemble(system: System) -> Assembly:
         dissipation_terms.append(contribution.dissipation)
         element_dissipation[element.name] = contribution.dissipation
         torques[element.name] = contribution.torque
+        outputs.extend((f"{element.name}.{name}", expr, unit)
+                       for name, expr, unit in contribution.outputs)
         if contribution.regimes:
             regimes.append((element.name, contribution.regimes))
         if contribution.no_free_vibration is not None:
@@ -119,7 +124,8 @@ def assemble(system: System) -> Assembly:
                     massless, dict(forces), sp.Add(*power_terms), torques,
                     sp.Add(*potential_terms), sp.Add(*dissipation_terms),
                     matrices["C_sim"], matrices["K_sim"], tuple(discrete), tuple(states),
-                    element_dissipation, tuple(no_free_vibration), tuple(regimes))
+                    element_dissipation, tuple(no_free_vibration), tuple(regimes),
+                    tuple(outputs))
 
 
 def _check_rules(element, discrete: Discrete) -> None:

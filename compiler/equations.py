@@ -156,6 +156,7 @@ def build_equations(system: System, assembly: Assembly) -> Equations:
     torques = {torque_of(name): expr for name, expr in assembly.torques.items()}
     outputs = [Output(f"{e.name}.tau", assembly.torques[e.name], "N*m")
                for e in system.elements]
+    outputs += [Output(name, expr, unit) for name, expr, unit in assembly.outputs]
     outputs += [Output(p.name, p.expr.xreplace(torques), p.unit) for p in system.probes]
 
     row_of = {r.element: k for k, r in enumerate(assembly.constraints) if r.lockable}

@@ -81,6 +81,16 @@ class Call:
 Expr = Number | Name | Member | Unary | Binary | Call
 
 
+@dataclass(frozen=True)
+class ListValue:
+    """``[v1, v2, …] unit`` as an attribute value (one value per cylinder, say); the unit,
+    if written, multiplies every item."""
+
+    items: tuple[Expr, ...]
+    unit: UnitText | None
+    span: Span
+
+
 # --- statements --------------------------------------------------------------------------
 
 
@@ -136,6 +146,7 @@ class ElementDecl:
     attrs: tuple[Attr, ...]
     doc: str | None
     span: Span
+    at: bool = False  # written ``KIND NAME at NODE …`` (one node, acting against ground)
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ from ..core.ir import (
     evaluate,
 )
 from ..core.symbols import Interp1, Table
-from ..core.units import ANGLE, ANGULAR_SPEED, TIME, Dim, format_si
+from ..core.units import ANGLE, ANGULAR_SPEED, TIME, Dim, format_si, parse_unit
 from ..elements import NODE_ATTRIBUTES, AttributeSpec, element_kind, element_kinds
 from . import ast
 from .expressions import (
@@ -245,7 +245,11 @@ class _Elaborator:
                                 (spans[name], "first given here"))
                 continue
             spans[name] = attr.span
-            if (spec.table_argument is not None and isinstance(attr.value, ast.Name)
+            if spec.many or isinstance(attr.value, ast.ListValue):
+                q = self._list_attribute(attr, spec, owner)
+                if q is None:
+                    continue
+            elif (spec.table_argument is not None and isinstance(attr.value, ast.Name)
                     and attr.value.name in self.tables):
                 q = self._table_attribute(attr, spec, ports, owner)
                 if q is None:
@@ -272,6 +276,31 @@ class _Elaborator:
             elif spec.default is not None:
                 values[spec.name] = spec.default
         return values, spans
+
+    def _list_attribute(self, attr: ast.Attr, spec: AttributeSpec, owner: str
+                        ) -> Quantity | None:
+        """``[v1, v2, …] unit`` for an attribute that takes a list: a Tuple of constants."""
+        name, value = attr.name.name, attr.value
+        if not isinstance(value, ast.ListValue) or not spec.many:
+            self.sink.error(value.span, f"'{name}' of {owner} takes "
+                            + ("a list of values, as in '[0, 180, 540, 360] deg'" if spec.many
+                               else "one value, not a list"))
+            return None
+        unit = (parse_unit(value.unit.text, value.unit.span, frozenset(self.declared))
+                if value.unit is not None else None)
+        items, dim = [], None
+        for item in value.items:
+            q = self._build(item, PARAMETERS_ONLY)
+            if q is None:
+                return None
+            expr, d = (q.expr * unit.factor, q.dim * unit.dim) if unit else (q.expr, q.dim)
+            if dim is not None and not d.compatible(dim):
+                self.sink.error(item.span, f"every value of '{name}' has one dimension: "
+                                f"{describe_dim(dim)}, not {describe_dim(d)}")
+                return None
+            items.append(expr)
+            dim = d
+        return Quantity(sp.Tuple(*items), dim)
 
     def _table_attribute(self, attr: ast.Attr, spec: AttributeSpec, ports: tuple, owner: str
                          ) -> Quantity | None:
@@ -316,6 +345,13 @@ class _Elaborator:
                                or f" (kinds: {', '.join(_element_kinds())})"))
             return None
         owner = f"{decl.kind.name} '{decl.name.name}'"
+        if decl.at != kind.at_node:
+            form = (f"'{decl.kind.name} NAME at NODE …'" if kind.at_node else
+                    f"'{decl.kind.name} NAME {' -- '.join(kind.port_names)} …'")
+            self.sink.error(decl.kind.span, f"{_a(decl.kind.name)} is declared {form}")
+            return None
+        if decl.at:
+            return self._element_at(decl, kind, owner)
         if len(decl.ports) != len(kind.port_names):
             joined = " -- ".join(kind.port_names)
             self.sink.error(decl.ports[min(len(decl.ports), len(kind.port_names)) - 1].span,
@@ -345,14 +381,35 @@ class _Elaborator:
             self.sink.error(decl.ports[-1].span, f"a {decl.kind.name} holds a node against "
                             f"ground: '{decl.kind.name} NAME node -- ground …'")
             return None
+        return self._checked(decl, kind, owner, ports, values, spans)
+
+    def _element_at(self, decl: ast.ElementDecl, kind, owner: str) -> Element | None:
+        """``KIND NAME at NODE attrs``: ports (None, NODE)."""
+        node = self._port(decl.ports[0], owner)
+        if node is None:
+            self.sink.error(decl.ports[0].span, f"{owner} acts at a node, not at ground")
+        ports = (None, None if node is False else node)
+        values, spans = self._attributes(decl.attrs, kind.attributes, owner, decl.name.span,
+                                         ports)
+        if not node or any(a.required and a.name not in values for a in kind.attributes) or (
+                set(spans) - set(values)):
+            return None
+        return self._checked(decl, kind, owner, ports, values, spans)
+
+    def _checked(self, decl: ast.ElementDecl, kind, owner: str, ports: tuple,
+                 values: dict[str, sp.Expr], spans: dict[str, Span]) -> Element | None:
+        """The element, once its constant attribute values pass the kind's checks."""
         constant = {k: v for k, v in values.items()
                     if not (v.free_symbols - set(self.values)) and not v.has(Interp1)}
-        bad = next((k for k, v in constant.items() if not _evaluates(v, self.values)), None)
+        bad = next((k for k, v in constant.items() if not all(
+            _evaluates(x, self.values) for x in (v if isinstance(v, sp.Tuple) else (v,)))),
+            None)
         if bad is not None:
             self.sink.error(spans.get(bad, decl.name.span),
                             f"'{bad}' of {owner} is not a finite number")
             return None
-        numeric = {k: evaluate(v, self.values) for k, v in constant.items()}
+        numeric = {k: tuple(evaluate(x, self.values) for x in v) if isinstance(v, sp.Tuple)
+                   else evaluate(v, self.values) for k, v in constant.items()}
         problems = [(a, m) for a, m in kind.check_given(set(spans))]
         problems += _bound_problems(kind.attributes, numeric, values) if not problems else []
         problems += kind.check(numeric) if not problems else []

@@ -182,8 +182,9 @@ class _Builder(Transformer_NonRecursive):
     def element_decl(self, meta, children):
         rest, attrs, doc = self._split(children)
         kind, name, *ports = [t for t in rest if t.type == "NAME"]
+        at = any(t.type == "AT" for t in rest)
         return ast.ElementDecl(self._ident(kind), self._ident(name),
-                               tuple(map(self._ident, ports)), attrs, doc, self._span(meta))
+                               tuple(map(self._ident, ports)), attrs, doc, self._span(meta), at)
 
     @v_args(meta=True)
     def state_decl(self, meta, children):
@@ -262,6 +263,13 @@ class _Builder(Transformer_NonRecursive):
     @v_args(meta=True)
     def attr(self, meta, children):
         return ast.Attr(self._ident(children[0]), children[2], self._span(meta))
+
+    @v_args(meta=True)
+    def list_value(self, meta, children):
+        items = tuple(c for c in children if not isinstance(c, Token))
+        unit = next((ast.UnitText(str(c), self._tok(c)) for c in children
+                     if isinstance(c, Token) and c.type == "UNIT"), None)
+        return ast.ListValue(items, unit, self._span(meta))
 
     def doc(self, children):
         return _Doc(_unquote(children[0]))

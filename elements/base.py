@@ -36,11 +36,12 @@ class AttributeSpec:
     kind's ``check`` decides which combinations are complete). ``time``: the value may
     depend on time (``t``, the time helpers, tables of time), e.g. a clutch's normal force.
     ``table_argument``: the value may be a bare table name, meaning that table evaluated at
-    ``table_argument(ports)`` (a clutch's μ at |ω_rel|). ``bound``: :data:`NONNEGATIVE` or
-    :data:`POSITIVE`, checked by elaboration wherever the value is known (constants and
-    expressions of parameters, at the parameter values; a table's entries) and by the
-    runtime where it varies in time; ``noun`` names the attribute in those messages
-    ("the base radius 'ra'"; default: its quantity).
+    ``table_argument(ports)`` (a clutch's μ at |ω_rel|). ``many``: the value is a list
+    ``[v1, v2, …] unit`` of constants, a SymPy ``Tuple`` (an engine's firing angles).
+    ``bound``: :data:`NONNEGATIVE` or :data:`POSITIVE`, checked by elaboration wherever the
+    value is known (constants and expressions of parameters, at the parameter values; a
+    table's entries) and by the runtime where it varies in time; ``noun`` names the
+    attribute in those messages ("the base radius 'ra'"; default: its quantity).
     """
 
     name: str
@@ -53,6 +54,7 @@ class AttributeSpec:
     table_argument: Callable[[tuple[str | None, ...]], sp.Expr] | None = None
     bound: str | None = None
     noun: str | None = None
+    many: bool = False
 
     @property
     def required(self) -> bool:
@@ -141,6 +143,9 @@ class Contribution:
     # matrix then depends on the angles): free vibration takes the stiffness at the
     # operating angles and reports which of these holds there
     regimes: tuple[tuple[str, sp.Basic], ...] = ()
+    # further outputs: (NAME, expression, SI unit), results column ``ELEMENT.NAME`` (an
+    # engine's torque per cylinder), after every element's ``.tau`` and before the probes
+    outputs: tuple[tuple[str, sp.Expr, str], ...] = ()
 
 
 class ElementKind(ABC):
@@ -154,6 +159,9 @@ class ElementKind(ABC):
     is_source: ClassVar[bool] = False  # declared with a source statement: KIND NAME at N = v
     port_names: ClassVar[tuple[str, ...]] = ("a", "b")  # what the ports are, in order
     requires_ground: ClassVar[bool] = False  # the b port must be ground (a brake)
+    # declared ``KIND NAME at NODE attrs`` (not with ``--``): it acts on NODE against
+    # ground, and its ports are (None, NODE) as a source's
+    at_node: ClassVar[bool] = False
 
     @abstractmethod
     def contribute(self, element: Element) -> Contribution:
