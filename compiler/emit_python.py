@@ -145,6 +145,7 @@ def _metadata(eqs: Equations) -> str:
         f"MODEL = {eqs.model!r}",
         f"DESCRIPTION = {eqs.description!r}",
         f"COORDINATES = {tuple(eqs.coordinates)!r}",
+        f"TRANSLATIONAL = {tuple(eqs.translational)!r}",
         f"PARAMETERS = {tuple(p.name for p in eqs.parameters)!r}",
         f"PARAMETER_UNITS = {tuple(p.unit for p in eqs.parameters)!r}",
         f"DEFAULTS = {tuple(p.value for p in eqs.parameters)!r}",

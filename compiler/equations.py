@@ -125,6 +125,7 @@ class Equations:
     schedules: tuple[ScheduleSpec, ...] = ()
     bounds: tuple[Bound, ...] = ()
     element_states: tuple[StateSpec, ...] = ()
+    translational: tuple[str, ...] = ()  # coordinates that are masses: x [m], v [m/s]
 
     @property
     def n(self) -> int:
@@ -154,8 +155,8 @@ def build_equations(system: System, assembly: Assembly) -> Equations:
         for s in system.states)
 
     torques = {torque_of(name): expr for name, expr in assembly.torques.items()}
-    outputs = [Output(f"{e.name}.tau", assembly.torques[e.name], "N*m")
-               for e in system.elements]
+    outputs = [Output(f"{e.name}.tau", assembly.torques[e.name],
+                      element_kind(e.kind).torque_unit) for e in system.elements]
     outputs += [Output(name, expr, unit) for name, expr, unit in assembly.outputs]
     outputs += [Output(p.name, p.expr.xreplace(torques), p.unit) for p in system.probes]
 
@@ -181,7 +182,8 @@ def build_equations(system: System, assembly: Assembly) -> Equations:
         tuple(sorted(assembly.M.items())), tuple(forces), rows,
         tuple(index[c] for c in assembly.elimination_order), states, tuple(outputs),
         assembly.power_in, assembly.dissipation, assembly.potential, initial_phi, initial_w,
-        system.breakpoints, hybrids, schedules, bounds, element_states)
+        system.breakpoints, hybrids, schedules, bounds, element_states,
+        tuple(n.name for n in system.nodes if n.translational))
 
 
 def _bounds(system: System):

@@ -47,13 +47,17 @@ class Parameter:
 @dataclass(frozen=True)
 class Node:
     """A rotational coordinate θ [rad] with inertia J [kg·m²] and viscous loss c to ground
-    [N·m·s/rad]. A node whose total inertia is zero is massless."""
+    [N·m·s/rad], or a translational one (a mass). A node whose total inertia is zero is
+    massless."""
 
     name: str
     inertia: sp.Expr
     damping: sp.Expr
     doc: str | None
     span: Span
+    # a mass (``mass NAME m = …``): the coordinate is a position x [m], its speed v [m/s],
+    # ``inertia`` a mass [kg], ``damping`` a viscous loss [N·s/m]; results NAME.x, NAME.v
+    translational: bool = False
 
 
 @dataclass(frozen=True)

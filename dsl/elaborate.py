@@ -29,8 +29,14 @@ from ..core.ir import (
     evaluate,
 )
 from ..core.symbols import Interp1, Table
-from ..core.units import ANGLE, ANGULAR_SPEED, TIME, Dim, format_si, parse_unit
-from ..elements import NODE_ATTRIBUTES, AttributeSpec, element_kind, element_kinds
+from ..core.units import ANGLE, ANGULAR_SPEED, LENGTH, TIME, Dim, format_si, parse_unit
+from ..elements import (
+    MASS_ATTRIBUTES,
+    NODE_ATTRIBUTES,
+    AttributeSpec,
+    element_kind,
+    element_kinds,
+)
 from . import ast
 from .expressions import (
     CONSTANTS,
@@ -56,6 +62,10 @@ RESERVED = (
 INITIAL_ATTRIBUTES = (
     AttributeSpec("phi", ANGLE, "angle", "initial angle [rad]", default=sp.Integer(0)),
     AttributeSpec("w", ANGULAR_SPEED, "speed", "initial speed [rad/s]", default=sp.Integer(0)),
+)
+MASS_INITIAL_ATTRIBUTES = (  # of a mass
+    AttributeSpec("x", LENGTH, "length", "initial position [m]", default=sp.Integer(0)),
+    AttributeSpec("v", LENGTH / TIME, "speed", "initial speed [m/s]", default=sp.Integer(0)),
 )
 
 
@@ -319,22 +329,26 @@ class _Elaborator:
         return Quantity(Interp1(sp.Integer(index), spec.table_argument(ports)), spec.dim)
 
     def _node(self, decl: ast.NodeDecl) -> Node | None:
-        owner = f"inertia '{decl.name.name}'"
-        values, spans = self._attributes(decl.attrs, NODE_ATTRIBUTES, owner, decl.name.span)
-        if set(values) != {"J", "c"}:
+        mass = decl.kind.name == "mass"  # a translational node: m [kg], c [N*s/m]
+        owner = f"{decl.kind.name} '{decl.name.name}'"
+        specs = MASS_ATTRIBUTES if mass else NODE_ATTRIBUTES
+        inertia = specs[0].name
+        values, spans = self._attributes(decl.attrs, specs, owner, decl.name.span)
+        if set(values) != {inertia, "c"}:
             return None
-        bad = next((k for k in ("J", "c") if not _evaluates(values[k], self.values)), None)
+        bad = next((k for k in (inertia, "c") if not _evaluates(values[k], self.values)),
+                   None)
         if bad is not None:
             self.sink.error(spans.get(bad, decl.span),
                             f"'{bad}' of {owner} is not a finite number")
             return None
         numeric = {k: evaluate(v, self.values) for k, v in values.items()}
-        problems = _bound_problems(NODE_ATTRIBUTES, numeric, values)
+        problems = _bound_problems(specs, numeric, values)
         for attr, message in problems:
             self.sink.error(spans.get(attr, decl.span), f"{owner}: {message}")
         if problems:
             return None
-        return Node(decl.name.name, values["J"], values["c"], decl.doc, decl.span)
+        return Node(decl.name.name, values[inertia], values["c"], decl.doc, decl.span, mass)
 
     def _element(self, decl: ast.ElementDecl) -> Element | None:
         try:
@@ -383,6 +397,26 @@ class _Elaborator:
             return None
         return self._checked(decl, kind, owner, ports, values, spans)
 
+    def _motions_fit(self, decl, kind, ports: tuple, owner: str) -> bool:
+        """Each port joins the node kind it needs: a mass where the kind's
+        ``translational_ports`` says so, an inertia elsewhere. Reports the first misfit."""
+        masses = self._masses()
+        want = kind.translational_ports or (False,) * len(ports)
+        idents = decl.ports if len(decl.ports) == len(ports) else (None, *decl.ports)
+        for port, ident, translational in zip(ports, idents, want, strict=True):
+            if port is None or (port in masses) == translational:
+                continue
+            what = "a mass" if translational else "an inertia (a rotational node)"
+            self.sink.error(ident.span, f"{owner} needs {what} here; '{port}' is "
+                            + ("a mass" if port in masses else "an inertia"))
+            return False
+        return True
+
+    def _masses(self) -> frozenset[str]:
+        """The translational nodes (``mass NAME …``)."""
+        return frozenset(s.name.name for s in self.program.statements
+                         if isinstance(s, ast.NodeDecl) and s.kind.name == "mass")
+
     def _element_at(self, decl: ast.ElementDecl, kind, owner: str) -> Element | None:
         """``KIND NAME at NODE attrs``: ports (None, NODE)."""
         node = self._port(decl.ports[0], owner)
@@ -399,6 +433,8 @@ class _Elaborator:
     def _checked(self, decl: ast.ElementDecl, kind, owner: str, ports: tuple,
                  values: dict[str, sp.Expr], spans: dict[str, Span]) -> Element | None:
         """The element, once its constant attribute values pass the kind's checks."""
+        if not self._motions_fit(decl, kind, ports, f"{owner}"):
+            return None
         constant = {k: v for k, v in values.items()
                     if not (v.free_symbols - set(self.values)) and not v.has(Interp1)}
         bad = next((k for k, v in constant.items() if not all(
@@ -424,7 +460,7 @@ class _Elaborator:
     def _source(self, decl: ast.SourceDecl) -> Element | None:
         kind = element_kind(decl.kind.name)
         owner = f"{decl.kind.name} source '{decl.name.name}'"
-        prescribed = decl.kind.name != "torque"
+        prescribed = decl.kind.name not in ("torque", "force")
         if prescribed and len(decl.ports) != 1:
             self.sink.error(decl.ports[0].span, f"a prescribed {decl.kind.name} acts at one "
                             f"node: '{decl.kind.name} NAME at NODE = …'")
@@ -441,12 +477,14 @@ class _Elaborator:
             self.sink.error(decl.ports[1].span, f"both ends of {owner} are "
                             f"'{decl.ports[1].name}'")
             return None
+        if not self._motions_fit(decl, kind, ports, owner):
+            return None
         nodes = frozenset() if prescribed else self._node_names()
-        where = f"a prescribed {decl.kind.name}" if prescribed else "a torque source"
+        where = f"a prescribed {decl.kind.name}" if prescribed else f"a {decl.kind.name} source"
         spec = kind.attributes[0]
         engaged = frozenset() if prescribed else self._engageable()
         q = self._build(decl.value, Scope(where, time=True, nodes=nodes, tables=self.tables,
-                                          engaged=engaged))
+                                          engaged=engaged, masses=self._masses() & nodes))
         if q is None:
             return None
         if not q.dim.compatible(spec.dim):
@@ -499,8 +537,13 @@ class _Elaborator:
                                 "twice", (seen[node], "first given here"))
                 continue
             seen[node] = decl.node.span
-            values, spans = self._attributes(decl.attrs, INITIAL_ATTRIBUTES,
-                                             f"initial '{node}'", decl.node.span)
+            mass = node in self._masses()  # x [m], v [m/s] for a mass
+            values, spans = self._attributes(decl.attrs, MASS_INITIAL_ATTRIBUTES if mass
+                                             else INITIAL_ATTRIBUTES, f"initial '{node}'",
+                                             decl.node.span)
+            if mass:
+                values = {{"x": "phi", "v": "w"}[k]: v for k, v in values.items()}
+                spans = {{"x": "phi", "v": "w"}[k]: v for k, v in spans.items()}
             source = prescribed.get(node)
             for attr in ("w",) if source is not None and source.kind == "speed" else (
                     ("phi", "w") if source is not None else ()):
@@ -516,7 +559,7 @@ class _Elaborator:
         torques = frozenset(n for n, d in self.declared.items() if d.what in ("element",
                                                                                "source"))
         scope = Scope("a probe", time=True, nodes=self._node_names(), torques=torques,
-                      tables=self.tables, engaged=self._engageable())
+                      tables=self.tables, engaged=self._engageable(), masses=self._masses())
         q = self._build(decl.value, scope)
         if q is None:
             return None

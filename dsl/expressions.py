@@ -37,6 +37,7 @@ from ..core.units import (
     ANGULAR_SPEED,
     DIMENSIONLESS,
     FREQUENCY,
+    LENGTH,
     TORQUE,
     UNITS,
     Dim,
@@ -91,6 +92,8 @@ TIME_HELPERS: dict[str, tuple[int, int, tuple[Dim, ...]]] = {
 }
 
 _NODE_QUANTITIES = {"phi": (angle_of, ANGLE), "w": (speed_of, ANGULAR_SPEED)}
+# a mass's coordinate is its position x [m], its speed v [m/s] (the same symbols)
+_MASS_QUANTITIES = {"x": (angle_of, LENGTH), "v": (speed_of, LENGTH / TIME_DIM)}
 
 
 @dataclass(frozen=True)
@@ -108,6 +111,7 @@ class Scope:
     nodes: frozenset[str] = frozenset()
     torques: frozenset[str] = frozenset()
     engaged: frozenset[str] = frozenset()  # dogs and couplings: NAME.engaged is 1 or 0
+    masses: frozenset[str] = frozenset()  # of ``nodes``, the masses: NAME.x and NAME.v
     tables: Mapping[str, tuple[int, Table]] = field(default_factory=dict)
 
 
@@ -189,6 +193,12 @@ class ExpressionBuilder:
 
     def _member(self, node: ast.Member) -> Quantity:
         base, attr = node.base.name, node.attr.name
+        if base in self.scope.masses:
+            if attr not in _MASS_QUANTITIES:
+                raise ModelError.at(node.attr.span, f"a mass has 'x' (position) and 'v' "
+                                                    f"(speed), not '{attr}'")
+            symbol, dim = _MASS_QUANTITIES[attr]
+            return Quantity(symbol(base), dim)
         if base in self.scope.nodes and attr in _NODE_QUANTITIES:
             symbol, dim = _NODE_QUANTITIES[attr]
             return Quantity(symbol(base), dim)

@@ -21,6 +21,7 @@ KEYWORDS = ("model", "include", "param", "inertia", "state", "keep", "torque", "
 _NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 _VALUE_START = {"NUMBER", "LPAR", "MINUS", "PLUS"}  # tokens that can only start a value
 _KEYWORD_TERMINALS = {k.upper() for k in KEYWORDS} | {"LOCK", "OPEN", "ENGAGE", "DISENGAGE",
+                                                     "MASS", "FORCE", "PERIODIC",
                                                      "FREE"}
 _TERMINAL_WORDS = {
     "NAME": "a name",

@@ -10,6 +10,7 @@ import importlib
 import pkgutil
 
 from .base import (
+    MASS_ATTRIBUTES,
     NODE_ATTRIBUTES,
     AttributeSpec,
     ConstraintRow,
@@ -24,6 +25,7 @@ for _module in sorted(m.name for m in pkgutil.iter_modules(__path__)):
     importlib.import_module(f"{__name__}.{_module}")
 
 __all__ = [
+    "MASS_ATTRIBUTES",
     "NODE_ATTRIBUTES",
     "AttributeSpec",
     "ConstraintRow",

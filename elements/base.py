@@ -19,7 +19,7 @@ import sympy as sp
 
 from ..core.ir import Element
 from ..core.symbols import angle_of, speed_of
-from ..core.units import INERTIA, TORSIONAL_DAMPING, Dim
+from ..core.units import INERTIA, LINEAR_DAMPING, MASS, TORSIONAL_DAMPING, Dim
 from .hybrid import Discrete
 
 LocalMatrix = tuple[tuple[sp.Expr, ...], ...]
@@ -162,6 +162,10 @@ class ElementKind(ABC):
     # declared ``KIND NAME at NODE attrs`` (not with ``--``): it acts on NODE against
     # ground, and its ports are (None, NODE) as a source's
     at_node: ClassVar[bool] = False
+    # which ports join a mass (a translational node): a wheel's (False, True); () for a
+    # kind whose ports are all rotational nodes
+    translational_ports: ClassVar[tuple[bool, ...]] = ()
+    torque_unit: ClassVar[str] = "N*m"  # the SI unit of its ``.tau`` (a force source's: N)
 
     @abstractmethod
     def contribute(self, element: Element) -> Contribution:
@@ -184,6 +188,13 @@ class ElementKind(ABC):
     def attribute(cls, name: str) -> AttributeSpec | None:
         return next((a for a in cls.attributes if a.name == name), None)
 
+
+# The attributes of a mass (``mass NAME m = …, c = …``), a translational node.
+MASS_ATTRIBUTES = (
+    AttributeSpec("m", MASS, "mass", "mass [kg]", default=sp.Integer(0), bound=NONNEGATIVE),
+    AttributeSpec("c", LINEAR_DAMPING, "linear damping", "viscous loss to ground [N*s/m]",
+                  default=sp.Integer(0), bound=NONNEGATIVE),
+)
 
 # The attributes of a node (``inertia NAME J = …, c = …``).
 NODE_ATTRIBUTES = (

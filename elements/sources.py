@@ -2,6 +2,8 @@
 
     torque NAME at NODE = τ       τ [N·m] acts on NODE, reacting on ground
     torque NAME a -- b = τ        +τ on b, −τ on a
+    force  NAME at MASS = F       F [N] acts on MASS (a translational node), reacting on
+                                  ground; ``force NAME a -- b = F`` between two masses
     speed  NAME at NODE = ω(t)    the node turns at ω(t) [rad/s] (its angle is integrated)
     angle  NAME at NODE = θ(t)    the node's angle is θ(t) [rad]
 
@@ -17,7 +19,7 @@ import sympy as sp
 
 from ..core.ir import Element
 from ..core.symbols import TIME, constraint_force
-from ..core.units import ANGLE, ANGULAR_SPEED, TORQUE
+from ..core.units import ANGLE, ANGULAR_SPEED, FORCE, TORQUE
 from .base import (
     AttributeSpec,
     ConstraintRow,
@@ -41,6 +43,26 @@ class TorqueSource(ElementKind):
         a, b = element.ports
         return Contribution(element.ports, forces=torque_pair(element.ports, tau), torque=tau,
                             power_in=tau * (speed(b) - speed(a)))
+
+
+@register
+class ForceSource(ElementKind):
+    """The translational twin of ``torque``: F [N] on a mass (positive in the mass's own
+    direction), an expression of time, positions ``MASS.x``, speeds ``MASS.v``, node
+    angles and speeds, tables and parameters (a road load). Its ``.tau`` is F [N]."""
+
+    keyword = "force"
+    summary = "force source at a mass (reacting on ground) or between two masses"
+    is_source = True
+    translational_ports = (True, True)
+    torque_unit = "N"
+    attributes = (AttributeSpec("value", FORCE, "force", "force [N]"),)
+
+    def contribute(self, element: Element) -> Contribution:
+        force = element.attr("value")
+        a, b = element.ports
+        return Contribution(element.ports, forces=torque_pair(element.ports, force),
+                            torque=force, power_in=force * (speed(b) - speed(a)))
 
 
 class _Prescribed(ElementKind):

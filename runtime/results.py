@@ -1,6 +1,7 @@
 """Simulation results: a time grid and named signals, for one run or a batch.
 
-Columns (SI units): ``NODE.phi`` [rad] and ``NODE.w`` [rad/s] for every node,
+Columns (SI units): ``NODE.phi`` [rad] and ``NODE.w`` [rad/s] for every node (``MASS.x``
+[m] and ``MASS.v`` [m/s] for a mass),
 ``ELEMENT.tau`` [N·m] for every element and source (the torque it applies to its b end;
 for a prescribed speed or angle, the reaction torque on its node), then the probes.
 Energies [J] are kept beside them: kinetic, potential, dissipated, input (work of the
@@ -52,10 +53,12 @@ class Results:
         raise KeyError(f"no signal '{name}' (signals: time, {', '.join(self.columns)})")
 
     def angle(self, node: str) -> np.ndarray:
-        return self[f"{node}.phi"]
+        """θ [rad] of a node; x [m] of a mass."""
+        return self[f"{node}.x" if f"{node}.x" in self.columns else f"{node}.phi"]
 
     def speed(self, node: str) -> np.ndarray:
-        return self[f"{node}.w"]
+        """ω [rad/s] of a node; v [m/s] of a mass."""
+        return self[f"{node}.v" if f"{node}.v" in self.columns else f"{node}.w"]
 
     def torque(self, element: str) -> np.ndarray:
         return self[f"{element}.tau"]

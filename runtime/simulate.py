@@ -302,10 +302,12 @@ def _assemble(module: ModuleType, p: np.ndarray, grid: np.ndarray, rows: list[di
     stack = (lambda f: np.stack([f(r) for r in rows])) if batch else (lambda f: f(rows[0]))
     columns: dict[str, np.ndarray] = {}
     units: dict[str, str] = {}
+    masses = frozenset(getattr(mod, "TRANSLATIONAL", ()))
     for i, node in enumerate(mod.COORDINATES):
-        columns[f"{node}.phi"], units[f"{node}.phi"] = stack(lambda r, i=i: r["y"][:, i]), "rad"
-        columns[f"{node}.w"], units[f"{node}.w"] = stack(lambda r, i=i: r["y"][:, n + i]), \
-            "rad/s"
+        (q, qu), (w, wu) = (((".x", "m"), (".v", "m/s")) if node in masses
+                            else ((".phi", "rad"), (".w", "rad/s")))
+        columns[node + q], units[node + q] = stack(lambda r, i=i: r["y"][:, i]), qu
+        columns[node + w], units[node + w] = stack(lambda r, i=i: r["y"][:, n + i]), wu
     for i, (name, unit) in enumerate(mod.ELEMENT_STATES):
         columns[name], units[name] = stack(lambda r, i=i: r["y"][:, 2 * n + i]), unit
     for k, name in enumerate(mod.OUTPUTS):
