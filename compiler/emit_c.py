@@ -348,7 +348,7 @@ def _definition(eqs: Equations) -> str:
         "model_coordinates", "model_parameters", "model_parameter_units", "model_defaults",
         "model_outputs_names", "model_output_units", "model_states", str(len(eqs.hybrids)),
         "model_hybrid_names", str(int(has_events(eqs))), str(nz), "model_element_states",
-        "model_element_state_units"])
+        "model_element_state_units", "model_translational"])
     sizes = [n, len(eqs.parameters), len(eqs.rows), len(eqs.hybrids), nz, len(eqs.outputs),
              len(eqs.breakpoints), len(eqs.states), len(eqs.schedules), len(eqs.mass),
              tables.events, len(tables.rule_target),
@@ -419,6 +419,8 @@ def _metadata(eqs: Equations) -> str:
         c_char_array("model_name", eqs.model),
         c_char_array("model_description", eqs.description or ""),
         _array("char *const ", "model_coordinates", [c_string(c) for c in eqs.coordinates]),
+        "/* per coordinate: 1 for a mass (columns NAME.x [m], NAME.v [m/s]) */",
+        _ints("model_translational", [c in eqs.translational for c in eqs.coordinates]),
         _array("char *const ", "model_parameters", [c_string(p.name) for p in eqs.parameters]),
         _array("char *const ", "model_parameter_units",
                [c_string(p.unit) for p in eqs.parameters]),

@@ -164,7 +164,9 @@ def state_labels(module: ModuleType) -> tuple[str, ...]:
     ELEMENT.STATE, energy.input, energy.dissipated, energy.dissipated.ELEMENT (as the C
     runtime's ptmc_component_label)."""
     coords = module.COORDINATES
-    return (tuple(f"{c}.phi" for c in coords) + tuple(f"{c}.w" for c in coords)
+    masses = frozenset(getattr(module, "TRANSLATIONAL", ()))  # x [m], v [m/s]
+    return (tuple(f"{c}.x" if c in masses else f"{c}.phi" for c in coords)
+            + tuple(f"{c}.v" if c in masses else f"{c}.w" for c in coords)
             + tuple(column for column, _ in module.ELEMENT_STATES)
             + ("energy.input", "energy.dissipated")
             + tuple(f"energy.dissipated.{name}" for name in module.HYBRIDS))

@@ -8,6 +8,7 @@ from __future__ import annotations
 import csv
 import io
 import shutil
+import subprocess
 
 import numpy as np
 import pytest
@@ -131,3 +132,17 @@ def test_misuse_is_located(line, message, write_model):
         ptmc.load(str(path))
     assert message in str(err.value)
     assert "model.ptm:9:" in str(err.value)
+
+
+def test_standalone_c_program_labels_masses(write_model, tmp_path):
+    if not HAS_CC:
+        pytest.skip("no C compiler")
+    out = tmp_path / "emit"
+    result = run_ptmc("emit", str(write_model(LAUNCH)), "--target", "c", "-o", str(out))
+    assert result.returncode == 0, result.stderr
+    sources = sorted(str(p) for p in out.glob("*.c"))
+    subprocess.run([compiler_command()[0], "-std=c99", "-O1", "-o", str(out / "prog"),
+                    *sources, "-lm"], check=True, capture_output=True, timeout=300)
+    run = subprocess.run([str(out / "prog"), "--t-end", "0.1", "--dt-out", "0.1"],
+                         capture_output=True, text=True, timeout=60, check=True)
+    assert run.stdout.splitlines()[0].startswith("time,axle.phi,axle.w,car.x,car.v,")

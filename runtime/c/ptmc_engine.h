@@ -96,6 +96,7 @@ typedef struct ptmc_info {
     int n_element_states;                /* continuous element states */
     const char *const *element_states;   /* their results columns, ELEMENT.NAME */
     const char *const *element_state_units;
+    const int *translational;            /* per coordinate: 1 for a mass (x [m], v [m/s]) */
 } ptmc_info;
 
 /* A model, as its generated .c describes it. */

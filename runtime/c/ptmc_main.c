@@ -71,7 +71,8 @@ static void ptmc_write_csv(const ptmc_model *d, const ptmc_result *r, int energi
     int i, k, n = d->n;
     fputs("time", stdout);
     for (i = 0; i < n; ++i)
-        printf(",%s.phi,%s.w", info->coordinates[i], info->coordinates[i]);
+        printf(info->translational[i] ? ",%s.x,%s.v" : ",%s.phi,%s.w", info->coordinates[i],
+               info->coordinates[i]);
     for (k = 0; k < d->nz; ++k)
         printf(",%s", info->element_states[k]);
     for (k = 0; k < d->no; ++k)

@@ -201,9 +201,11 @@ static void ptmc_component_label(const ptmc_model *d, int i, char *label, size_t
 {
     const ptmc_info *info = d->info;
     if (i < d->n)
-        snprintf(label, size, "%s.phi", info->coordinates[i]);
+        snprintf(label, size, info->translational[i] ? "%s.x" : "%s.phi",
+                 info->coordinates[i]);
     else if (i < 2 * d->n)
-        snprintf(label, size, "%s.w", info->coordinates[i - d->n]);
+        snprintf(label, size, info->translational[i - d->n] ? "%s.v" : "%s.w",
+                 info->coordinates[i - d->n]);
     else if (i < 2 * d->n + d->nz)
         snprintf(label, size, "%s", info->element_states[i - 2 * d->n]);
     else if (i == 2 * d->n + d->nz)
