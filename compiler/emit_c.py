@@ -155,6 +155,16 @@ class ModelPrinter(C99CodePrinter):
                 f"{len(table.y)}, model_table{k}_z, {self._print(expr.args[1])}, "
                 f"{self._print(expr.args[2])})")
 
+    def _print_Modulo(self, expr) -> str:
+        # the floored remainder (numpy.mod), not C's fmod, which keeps the sign of x
+        return f"ptmc_mod({self._print(expr.args[0])}, {self._print(expr.args[1])})"
+
+    def _print_sign(self, expr) -> str:
+        # a double (SymPy's C printing, (x > 0) - (x < 0), is an int: 1/2*sign(x) would
+        # divide integers), NaN for NaN as numpy.sign
+        x = self._print(expr.args[0])
+        return f"(({x}) > 0 ? 1.0 : (({x}) < 0 ? -1.0 : ({x}) * 0.0))"
+
     def _print_Float(self, expr) -> str:
         return c_double(float(expr))
 
@@ -346,7 +356,7 @@ def _definition(eqs: Equations) -> str:
         "model_coordinates", "model_parameters", "model_parameter_units", "model_defaults",
         "model_outputs_names", "model_output_units", "model_states", str(len(eqs.hybrids)),
         "model_hybrid_names", str(int(has_events(eqs))), str(nz), "model_element_states",
-        "model_element_state_units"])
+        "model_element_state_units", "model_translational"])
     sizes = [n, len(eqs.parameters), len(eqs.rows), len(eqs.hybrids), nz, len(eqs.outputs),
              len(eqs.breakpoints), len(eqs.states), len(eqs.schedules), len(eqs.mass),
              tables.events, len(tables.rule_target),
@@ -417,6 +427,8 @@ def _metadata(eqs: Equations) -> str:
         c_char_array("model_name", eqs.model),
         c_char_array("model_description", eqs.description or ""),
         _array("char *const ", "model_coordinates", [c_string(c) for c in eqs.coordinates]),
+        "/* per coordinate: 1 for a mass (columns NAME.x [m], NAME.v [m/s]) */",
+        _ints("model_translational", [c in eqs.translational for c in eqs.coordinates]),
         _array("char *const ", "model_parameters", [c_string(p.name) for p in eqs.parameters]),
         _array("char *const ", "model_parameter_units",
                [c_string(p.unit) for p in eqs.parameters]),

@@ -29,8 +29,14 @@ from ..core.ir import (
     evaluate,
 )
 from ..core.symbols import Interp1, Table
-from ..core.units import ANGLE, ANGULAR_SPEED, TIME, Dim, format_si
-from ..elements import NODE_ATTRIBUTES, AttributeSpec, element_kind, element_kinds
+from ..core.units import ANGLE, ANGULAR_SPEED, LENGTH, TIME, Dim, format_si, parse_unit
+from ..elements import (
+    MASS_ATTRIBUTES,
+    NODE_ATTRIBUTES,
+    AttributeSpec,
+    element_kind,
+    element_kinds,
+)
 from . import ast
 from .expressions import (
     CONSTANTS,
@@ -56,6 +62,10 @@ RESERVED = (
 INITIAL_ATTRIBUTES = (
     AttributeSpec("phi", ANGLE, "angle", "initial angle [rad]", default=sp.Integer(0)),
     AttributeSpec("w", ANGULAR_SPEED, "speed", "initial speed [rad/s]", default=sp.Integer(0)),
+)
+MASS_INITIAL_ATTRIBUTES = (  # of a mass
+    AttributeSpec("x", LENGTH, "length", "initial position [m]", default=sp.Integer(0)),
+    AttributeSpec("v", LENGTH / TIME, "speed", "initial speed [m/s]", default=sp.Integer(0)),
 )
 
 
@@ -253,7 +263,11 @@ class _Elaborator:
                     continue
                 values[name] = sp.Integer(spec.choices.index(word))
                 continue
-            if (spec.table_argument is not None and isinstance(attr.value, ast.Name)
+            if spec.many or isinstance(attr.value, ast.ListValue):
+                q = self._list_attribute(attr, spec, owner)
+                if q is None:
+                    continue
+            elif (spec.table_argument is not None and isinstance(attr.value, ast.Name)
                     and attr.value.name in self.tables):
                 q = self._table_attribute(attr, spec, ports, owner)
                 if q is None:
@@ -283,6 +297,31 @@ class _Elaborator:
                 values[spec.name] = spec.default
         return values, spans
 
+    def _list_attribute(self, attr: ast.Attr, spec: AttributeSpec, owner: str
+                        ) -> Quantity | None:
+        """``[v1, v2, …] unit`` for an attribute that takes a list: a Tuple of constants."""
+        name, value = attr.name.name, attr.value
+        if not isinstance(value, ast.ListValue) or not spec.many:
+            self.sink.error(value.span, f"'{name}' of {owner} takes "
+                            + ("a list of values, as in '[0, 180, 540, 360] deg'" if spec.many
+                               else "one value, not a list"))
+            return None
+        unit = (parse_unit(value.unit.text, value.unit.span, frozenset(self.declared))
+                if value.unit is not None else None)
+        items, dim = [], None
+        for item in value.items:
+            q = self._build(item, PARAMETERS_ONLY)
+            if q is None:
+                return None
+            expr, d = (q.expr * unit.factor, q.dim * unit.dim) if unit else (q.expr, q.dim)
+            if dim is not None and not d.compatible(dim):
+                self.sink.error(item.span, f"every value of '{name}' has one dimension: "
+                                f"{describe_dim(dim)}, not {describe_dim(d)}")
+                return None
+            items.append(expr)
+            dim = d
+        return Quantity(sp.Tuple(*items), dim)
+
     def _table_attribute(self, attr: ast.Attr, spec: AttributeSpec, ports: tuple, owner: str
                          ) -> Quantity | None:
         """A bare table name as an attribute: the table at the kind's argument."""
@@ -300,22 +339,26 @@ class _Elaborator:
         return Quantity(Interp1(sp.Integer(index), spec.table_argument(ports)), spec.dim)
 
     def _node(self, decl: ast.NodeDecl) -> Node | None:
-        owner = f"inertia '{decl.name.name}'"
-        values, spans = self._attributes(decl.attrs, NODE_ATTRIBUTES, owner, decl.name.span)
-        if set(values) != {"J", "c"}:
+        mass = decl.kind.name == "mass"  # a translational node: m [kg], c [N*s/m]
+        owner = f"{decl.kind.name} '{decl.name.name}'"
+        specs = MASS_ATTRIBUTES if mass else NODE_ATTRIBUTES
+        inertia = specs[0].name
+        values, spans = self._attributes(decl.attrs, specs, owner, decl.name.span)
+        if set(values) != {inertia, "c"}:
             return None
-        bad = next((k for k in ("J", "c") if not _evaluates(values[k], self.values)), None)
+        bad = next((k for k in (inertia, "c") if not _evaluates(values[k], self.values)),
+                   None)
         if bad is not None:
             self.sink.error(spans.get(bad, decl.span),
                             f"'{bad}' of {owner} is not a finite number")
             return None
         numeric = {k: evaluate(v, self.values) for k, v in values.items()}
-        problems = _bound_problems(NODE_ATTRIBUTES, numeric, values)
+        problems = _bound_problems(specs, numeric, values)
         for attr, message in problems:
             self.sink.error(spans.get(attr, decl.span), f"{owner}: {message}")
         if problems:
             return None
-        return Node(decl.name.name, values["J"], values["c"], decl.doc, decl.span)
+        return Node(decl.name.name, values[inertia], values["c"], decl.doc, decl.span, mass)
 
     def _element(self, decl: ast.ElementDecl) -> Element | None:
         try:
@@ -329,6 +372,13 @@ class _Elaborator:
                                 + (hint or f" (kinds: {', '.join(_element_kinds())})"))
             return None
         owner = f"{decl.kind.name} '{decl.name.name}'"
+        if decl.at != kind.at_node:
+            form = (f"'{decl.kind.name} NAME at NODE …'" if kind.at_node else
+                    f"'{decl.kind.name} NAME {' -- '.join(kind.port_names)} …'")
+            self.sink.error(decl.kind.span, f"{_a(decl.kind.name)} is declared {form}")
+            return None
+        if decl.at:
+            return self._element_at(decl, kind, owner)
         idents, attrs = self._port_idents(decl, kind, owner)
         if idents is None:
             return None
@@ -355,17 +405,63 @@ class _Elaborator:
             self.sink.error(idents[-1].span, f"a {decl.kind.name} holds a node against "
                             f"ground: '{decl.kind.name} NAME node -- ground …'")
             return None
+        return self._checked(decl, kind, owner, ports, values, spans, idents)
+
+    def _motions_fit(self, kind, ports: tuple, idents: tuple, owner: str) -> bool:
+        """Each port joins the node kind it needs: a mass where the kind's
+        ``translational_ports`` says so, an inertia elsewhere. Reports the first misfit."""
+        masses = self._masses()
+        want = kind.translational_ports or (False,) * len(ports)
+        idents = idents if len(idents) == len(ports) else (None, *idents)
+        for port, ident, translational in zip(ports, idents, want, strict=True):
+            if port is None or (port in masses) == translational:
+                continue
+            what = "a mass" if translational else "an inertia (a rotational node)"
+            self.sink.error(ident.span, f"{owner} needs {what} here; '{port}' is "
+                            + ("a mass" if port in masses else "an inertia"))
+            return False
+        return True
+
+    def _masses(self) -> frozenset[str]:
+        """The translational nodes (``mass NAME …``)."""
+        return frozenset(s.name.name for s in self.program.statements
+                         if isinstance(s, ast.NodeDecl) and s.kind.name == "mass")
+
+    def _element_at(self, decl: ast.ElementDecl, kind, owner: str) -> Element | None:
+        """``KIND NAME at NODE attrs``: ports (None, NODE)."""
+        node = self._port(decl.ports[0], owner)
+        if node is None:
+            self.sink.error(decl.ports[0].span, f"{owner} acts at a node, not at ground")
+        ports = (None, None if node is False else node)
+        values, spans = self._attributes(decl.attrs, kind.attributes, owner, decl.name.span,
+                                         ports, kind)
+        if not node or any(name not in values for name in kind.required(set(spans))) or (
+                set(spans) - set(values)):
+            return None
+        return self._checked(decl, kind, owner, ports, values, spans, decl.ports)
+
+    def _checked(self, decl: ast.ElementDecl, kind, owner: str, ports: tuple,
+                 values: dict[str, sp.Expr], spans: dict[str, Span], idents: tuple
+                 ) -> Element | None:
+        """The element, once its constant attribute values pass the kind's checks (and
+        those derived from them, such as a ratio from tooth counts)."""
+        if not self._motions_fit(kind, ports, idents, owner):
+            return None
         problems = [(a, m) for a, m in kind.check_given(set(spans))]
         if not problems:
             values = {**values, **kind.derive(values, set(spans))}
         constant = {k: v for k, v in values.items()
                     if not (v.free_symbols - set(self.values)) and not v.has(Interp1)}
-        numeric = {k: _finite_value(v, self.values) for k, v in constant.items()}
-        bad = next((k for k, v in numeric.items() if v is None), None)
+        numeric = {k: tuple(_finite_value(x, self.values) for x in v)
+                   if isinstance(v, sp.Tuple) else _finite_value(v, self.values)
+                   for k, v in constant.items()}
+        bad = next((k for k, v in numeric.items()
+                    if v is None or (isinstance(v, tuple) and None in v)), None)
         if bad is not None and not problems and bad not in spans:
             # a derived value (a ratio zb/za) that is not finite: say first what is wrong
             # with the given ones it comes from (za = 0)
-            given = {k: v for k, v in numeric.items() if k in spans and v is not None}
+            given = {k: v for k, v in numeric.items() if k in spans and v is not None
+                     and not isinstance(v, tuple)}
             problems = _bound_problems(kind.attributes, given, values)
         if bad is not None and not problems:
             self.sink.error(spans.get(bad, decl.name.span),
@@ -433,7 +529,7 @@ class _Elaborator:
     def _source(self, decl: ast.SourceDecl) -> Element | None:
         kind = element_kind(decl.kind.name)
         owner = f"{decl.kind.name} source '{decl.name.name}'"
-        prescribed = decl.kind.name != "torque"
+        prescribed = decl.kind.name not in ("torque", "force")
         if prescribed and len(decl.ports) != 1:
             self.sink.error(decl.ports[0].span, f"a prescribed {decl.kind.name} acts at one "
                             f"node: '{decl.kind.name} NAME at NODE = …'")
@@ -450,13 +546,16 @@ class _Elaborator:
             self.sink.error(decl.ports[1].span, f"both ends of {owner} are "
                             f"'{decl.ports[1].name}'")
             return None
+        if not self._motions_fit(kind, ports, decl.ports, owner):
+            return None
         nodes = frozenset() if prescribed else self._node_names()
-        where = f"a prescribed {decl.kind.name}" if prescribed else "a torque source"
+        where = f"a prescribed {decl.kind.name}" if prescribed else f"a {decl.kind.name} source"
         spec = kind.attributes[0]
         engaged = frozenset() if prescribed else self._engageable()
         relative = {} if prescribed else self._relative_ports()
         q = self._build(decl.value, Scope(where, time=True, nodes=nodes, tables=self.tables,
-                                          engaged=engaged, relative=relative))
+                                          engaged=engaged, relative=relative,
+                                          masses=self._masses() & nodes))
         if q is None:
             return None
         if not q.dim.compatible(spec.dim):
@@ -558,8 +657,13 @@ class _Elaborator:
                                 "twice", (seen[node], "first given here"))
                 continue
             seen[node] = decl.node.span
-            values, spans = self._attributes(decl.attrs, INITIAL_ATTRIBUTES,
-                                             f"initial '{node}'", decl.node.span)
+            mass = node in self._masses()  # x [m], v [m/s] for a mass
+            values, spans = self._attributes(decl.attrs, MASS_INITIAL_ATTRIBUTES if mass
+                                             else INITIAL_ATTRIBUTES, f"initial '{node}'",
+                                             decl.node.span)
+            if mass:
+                values = {{"x": "phi", "v": "w"}[k]: v for k, v in values.items()}
+                spans = {{"x": "phi", "v": "w"}[k]: v for k, v in spans.items()}
             source = prescribed.get(node)
             for attr in ("w",) if source is not None and source.kind == "speed" else (
                     ("phi", "w") if source is not None else ()):
@@ -576,7 +680,7 @@ class _Elaborator:
                                                                                "source"))
         scope = Scope("a probe", time=True, nodes=self._node_names(), torques=torques,
                       tables=self.tables, engaged=self._engageable(),
-                      relative=self._relative_ports())
+                      relative=self._relative_ports(), masses=self._masses())
         q = self._build(decl.value, scope)
         if q is None:
             return None

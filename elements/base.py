@@ -19,7 +19,7 @@ import sympy as sp
 
 from ..core.ir import Element
 from ..core.symbols import angle_of, speed_of
-from ..core.units import INERTIA, TORSIONAL_DAMPING, Dim
+from ..core.units import INERTIA, LINEAR_DAMPING, MASS, TORSIONAL_DAMPING, Dim
 from .hybrid import Discrete
 
 LocalMatrix = tuple[tuple[sp.Expr, ...], ...]
@@ -36,13 +36,15 @@ class AttributeSpec:
     kind's ``check`` decides which combinations are complete). ``time``: the value may
     depend on time (``t``, the time helpers, tables of time), e.g. a clutch's normal force.
     ``table_argument``: the value may be a bare table name, meaning that table evaluated at
-    ``table_argument(ports)`` (a clutch's μ at |ω_rel|). ``bound``: :data:`NONNEGATIVE` or
-    :data:`POSITIVE`, checked by elaboration wherever the value is known (constants and
-    expressions of parameters, at the parameter values; a table's entries) and by the
-    runtime where it varies in time; ``noun`` names the attribute in those messages
-    ("the base radius 'ra'"; default: its quantity). ``choices``: the value is one of
-    these words, not an expression (``mass = consistent``); it is stored as the word's
-    index (an Integer), and ``default`` is the index of the default word.
+    ``table_argument(ports)`` (a clutch's μ at |ω_rel|). ``many``: the value is a list
+    ``[v1, v2, …] unit`` of constants, a SymPy ``Tuple`` (an engine's firing angles).
+    ``bound``: :data:`NONNEGATIVE` or :data:`POSITIVE`, checked by elaboration wherever the
+    value is known (constants and expressions of parameters, at the parameter values; a
+    table's entries) and by the runtime where it varies in time; ``noun`` names the
+    attribute in those messages ("the base radius 'ra'"; default: its quantity).
+    ``choices``: the value is one of these words, not an expression (``mass = consistent``);
+    it is stored as the word's index (an Integer), and ``default`` is the index of the
+    default word.
     """
 
     name: str
@@ -56,6 +58,7 @@ class AttributeSpec:
     bound: str | None = None
     noun: str | None = None
     choices: tuple[str, ...] = ()
+    many: bool = False
 
     @property
     def required(self) -> bool:
@@ -144,6 +147,9 @@ class Contribution:
     # matrix then depends on the angles): free vibration takes the stiffness at the
     # operating angles and reports which of these holds there
     regimes: tuple[tuple[str, sp.Basic], ...] = ()
+    # further outputs: (NAME, expression, SI unit), results column ``ELEMENT.NAME`` (an
+    # engine's torque per cylinder), after every element's ``.tau`` and before the probes
+    outputs: tuple[tuple[str, sp.Expr, str], ...] = ()
 
 
 class ElementKind(ABC):
@@ -157,6 +163,13 @@ class ElementKind(ABC):
     is_source: ClassVar[bool] = False  # declared with a source statement: KIND NAME at N = v
     port_names: ClassVar[tuple[str, ...]] = ("a", "b")  # what the ports are, in order
     requires_ground: ClassVar[bool] = False  # the b port must be ground (a brake)
+    # declared ``KIND NAME at NODE attrs`` (not with ``--``): it acts on NODE against
+    # ground, and its ports are (None, NODE) as a source's
+    at_node: ClassVar[bool] = False
+    # which ports join a mass (a translational node): a wheel's (False, True); () for a
+    # kind whose ports are all rotational nodes
+    translational_ports: ClassVar[tuple[bool, ...]] = ()
+    torque_unit: ClassVar[str] = "N*m"  # the SI unit of its ``.tau`` (a force source's: N)
 
     @abstractmethod
     def contribute(self, element: Element) -> Contribution:
@@ -191,6 +204,13 @@ class ElementKind(ABC):
     def attribute(cls, name: str) -> AttributeSpec | None:
         return next((a for a in cls.attributes if a.name == name), None)
 
+
+# The attributes of a mass (``mass NAME m = …, c = …``), a translational node.
+MASS_ATTRIBUTES = (
+    AttributeSpec("m", MASS, "mass", "mass [kg]", default=sp.Integer(0), bound=NONNEGATIVE),
+    AttributeSpec("c", LINEAR_DAMPING, "linear damping", "viscous loss to ground [N*s/m]",
+                  default=sp.Integer(0), bound=NONNEGATIVE),
+)
 
 # The attributes of a node (``inertia NAME J = …, c = …``).
 NODE_ATTRIBUTES = (

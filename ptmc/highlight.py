@@ -32,8 +32,8 @@ STATEMENTS = ("model", "include", "param", "inertia", "state", "keep", "free", "
 # so a new element kind needs neither.
 ELEMENT_KIND = r"(?m)^([ \t]*)([A-Za-z_][A-Za-z0-9_]*)(?=[ \t]+[A-Za-z_])"
 CLAUSES = ("lock", "open", "engage", "disengage")
-FUNCTIONS = ("sqrt", "exp", "sin", "cos", "tan", "atan2", "abs", "min", "max", "step", "ramp",
-             "pulse", "sine", "csv")
+FUNCTIONS = ("sqrt", "exp", "sin", "cos", "tan", "atan2", "abs", "min", "max", "sign", "mod",
+             "step", "ramp", "pulse", "sine", "csv")
 CONSTANTS = ("ground", "pi", "t")
 MEMBERS = ("phi_rel", "w_rel", "phi", "w", "tau", "engaged")
 

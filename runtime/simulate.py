@@ -164,7 +164,9 @@ def state_labels(module: ModuleType) -> tuple[str, ...]:
     ELEMENT.STATE, energy.input, energy.dissipated, energy.dissipated.ELEMENT (as the C
     runtime's ptmc_component_label)."""
     coords = module.COORDINATES
-    return (tuple(f"{c}.phi" for c in coords) + tuple(f"{c}.w" for c in coords)
+    masses = frozenset(getattr(module, "TRANSLATIONAL", ()))  # x [m], v [m/s]
+    return (tuple(f"{c}.x" if c in masses else f"{c}.phi" for c in coords)
+            + tuple(f"{c}.v" if c in masses else f"{c}.w" for c in coords)
             + tuple(column for column, _ in module.ELEMENT_STATES)
             + ("energy.input", "energy.dissipated")
             + tuple(f"energy.dissipated.{name}" for name in module.HYBRIDS))
@@ -302,10 +304,12 @@ def _assemble(module: ModuleType, p: np.ndarray, grid: np.ndarray, rows: list[di
     stack = (lambda f: np.stack([f(r) for r in rows])) if batch else (lambda f: f(rows[0]))
     columns: dict[str, np.ndarray] = {}
     units: dict[str, str] = {}
+    masses = frozenset(getattr(mod, "TRANSLATIONAL", ()))
     for i, node in enumerate(mod.COORDINATES):
-        columns[f"{node}.phi"], units[f"{node}.phi"] = stack(lambda r, i=i: r["y"][:, i]), "rad"
-        columns[f"{node}.w"], units[f"{node}.w"] = stack(lambda r, i=i: r["y"][:, n + i]), \
-            "rad/s"
+        (q, qu), (w, wu) = (((".x", "m"), (".v", "m/s")) if node in masses
+                            else ((".phi", "rad"), (".w", "rad/s")))
+        columns[node + q], units[node + q] = stack(lambda r, i=i: r["y"][:, i]), qu
+        columns[node + w], units[node + w] = stack(lambda r, i=i: r["y"][:, n + i]), wu
     for i, (name, unit) in enumerate(mod.ELEMENT_STATES):
         columns[name], units[name] = stack(lambda r, i=i: r["y"][:, 2 * n + i]), unit
     for k, name in enumerate(mod.OUTPUTS):

@@ -96,6 +96,7 @@ typedef struct ptmc_info {
     int n_element_states;                /* continuous element states */
     const char *const *element_states;   /* their results columns, ELEMENT.NAME */
     const char *const *element_state_units;
+    const int *translational;            /* per coordinate: 1 for a mass (x [m], v [m/s]) */
 } ptmc_info;
 
 /* A model, as its generated .c describes it. */
@@ -231,6 +232,10 @@ double ptmc_interp1(const double *xs, const double *ys, int n, double x);
 double ptmc_interp1_slope(const double *xs, const double *ys, int n, double x);
 double ptmc_interp2(const double *xs, int nx, const double *ys, int ny, const double *zs,
                     double x, double y);
+
+/* The floored remainder x - y*floor(x/y), computed as numpy.mod (fmod, then shifted by y
+ * where the signs differ): mod(x, y) and periodic tables. NaN for y = 0. */
+double ptmc_mod(double x, double y);
 
 #ifdef __cplusplus
 }
