@@ -37,6 +37,7 @@ class Parameter:
     doc: str | None
     span: Span
     overridden: bool = False
+    input: bool = False  # ``NAME.tau`` of an ``input torque`` source (an FMU input)
 
     @property
     def unit(self) -> str:

@@ -173,6 +173,7 @@ class SourceDecl:
     value: Expr
     doc: str | None
     span: Span
+    input: bool = False  # ``input torque …``: an FMU input, the value its start
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ from ..core.ir import (
     evaluate,
 )
 from ..core.symbols import Interp1, Table
-from ..core.units import ANGLE, ANGULAR_SPEED, TIME, Dim, format_si
+from ..core.units import ANGLE, ANGULAR_SPEED, TIME, TORQUE, Dim, format_si
 from ..elements import NODE_ATTRIBUTES, AttributeSpec, element_kind, element_kinds
 from . import ast
 from .expressions import (
@@ -86,6 +86,7 @@ class _Elaborator:
         self.tables: dict[str, tuple[int, Table]] = {}
         self.breakpoints: list[sp.Expr] = []
         self.ramps: list = []  # ramp(t0, t1) calls, for the reversed-times warning
+        self.inputs: list[Parameter] = []  # NAME.tau of the ``input torque`` sources
 
     def run(self) -> System:
         stmts = self.program.statements
@@ -98,6 +99,7 @@ class _Elaborator:
         elements = [self._element(s) if isinstance(s, ast.ElementDecl) else self._source(s)
                     for s in stmts if isinstance(s, ast.ElementDecl | ast.SourceDecl)]
         elements = [e for e in elements if e]
+        parameters += self.inputs
         self._one_prescribed_motion_per_node(elements)
         initial = self._initial([s for s in stmts if isinstance(s, ast.InitialDecl)], elements)
         probes = [self._probe(s) for s in stmts if isinstance(s, ast.ProbeDecl)]
@@ -141,6 +143,8 @@ class _Elaborator:
                                 f"as {_a(first.what)}", (first.span, "first declared here"))
             else:
                 self.declared[ident.name] = _Declared(what, ident.span)
+                if isinstance(stmt, ast.SourceDecl) and stmt.input:
+                    self.declared[f"{ident.name}.tau"] = _Declared("parameter", ident.span)
 
     def _what(self, name: str) -> str | None:
         d = self.declared.get(name)
@@ -384,6 +388,8 @@ class _Elaborator:
             self.sink.error(decl.ports[1].span, f"both ends of {owner} are "
                             f"'{decl.ports[1].name}'")
             return None
+        if decl.input:
+            return self._input(decl, ports)
         nodes = frozenset() if prescribed else self._node_names()
         where = f"a prescribed {decl.kind.name}" if prescribed else "a torque source"
         spec = kind.attributes[0]
@@ -398,6 +404,41 @@ class _Elaborator:
                             f"{describe_dim(q.dim)}")
             return None
         return Element(decl.name.name, decl.kind.name, ports, {"value": q.expr}, decl.span,
+                       {"value": decl.value.span}, decl.doc)
+
+    def _input(self, decl: ast.SourceDecl, ports: tuple) -> Element | None:
+        """``input torque NAME … = START``: a torque source whose value is the parameter
+        ``NAME.tau`` (an FMU input; START, of parameters only, its value)."""
+        owner = f"input '{decl.name.name}'"
+        if decl.kind.name != "torque":
+            self.sink.error(decl.kind.span, f"{owner}: only a torque can be an input "
+                            "('input torque NAME at NODE = START')")
+            return None
+        q = self._build(decl.value, Scope(f"the start value of {owner}"))
+        if q is None:
+            return None
+        name = f"{decl.name.name}.tau"
+        if not q.dim.compatible(TORQUE):
+            self.sink.error(decl.value.span, f"{owner} must be a torque (N*m), but "
+                            f"'{decl.value.span.text}' is {describe_dim(q.dim)}")
+            return None
+        overridden = name in self.overrides
+        if overridden:
+            q = self._override(name, q.dim)
+        try:
+            value = evaluate(q.expr, self.values)
+        except (TypeError, ValueError):
+            value = float("nan")
+        if not _finite(value):
+            self.sink.error(decl.value.span, f"the start value of {owner} is not a finite "
+                            "number")
+            return None
+        symbol = sp.Symbol(name)
+        self.values[symbol] = value
+        doc = decl.doc or f"input torque of source {decl.name.name} [N*m]"
+        self.inputs.append(Parameter(name, symbol, value, TORQUE, q.expr, doc, decl.span,
+                                     overridden, input=True))
+        return Element(decl.name.name, decl.kind.name, ports, {"value": symbol}, decl.span,
                        {"value": decl.value.span}, decl.doc)
 
     def _build(self, expr: ast.Expr, scope: Scope) -> Quantity | None:

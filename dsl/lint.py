@@ -135,7 +135,7 @@ def _unused(statements: tuple[ast.Statement, ...], parameters: list[Parameter]
         if prm.name in used:
             used.update(definitions.get(prm.name, ()))
     return [_warning(spans.get(prm.name, prm.span), f"parameter '{prm.name}' is never used")
-            for prm in parameters if prm.name not in used]
+            for prm in parameters if prm.name not in used and not prm.input]
 
 
 def _names(node: object) -> Iterable[str]:

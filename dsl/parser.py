@@ -10,6 +10,8 @@ than the Python stack allows.
 
 from __future__ import annotations
 
+import dataclasses
+
 from functools import cache
 from importlib import resources
 
@@ -214,6 +216,11 @@ class _Builder(Transformer_NonRecursive):
         value = next(c for c in rest if not isinstance(c, Token))
         return ast.SourceDecl(self._ident(rest[0]), self._ident(names[0]),
                               tuple(map(self._ident, names[1:])), value, doc, self._span(meta))
+
+    @v_args(meta=True)
+    def input_decl(self, meta, children):
+        source = next(c for c in children if isinstance(c, ast.SourceDecl))
+        return dataclasses.replace(source, input=True, span=self._span(meta))
 
     @v_args(meta=True)
     def initial_decl(self, meta, children):

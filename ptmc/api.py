@@ -6,6 +6,7 @@ import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import scipy.linalg
@@ -337,6 +338,14 @@ class Model:
             from .simulation import engine_files
             return {**emit_c(self.equations), **engine_files()}
         raise UsageError(f"unknown target '{target}' (python or c)")
+
+    def export_fmu(self, path: str | Path) -> Path:
+        """Write an FMI 2.0 co-simulation FMU of the model to ``path`` (a ``.fmu`` zip):
+        every parameter (SI unit, start, description), the ``input torque`` sources as
+        inputs [N*m], every results column as an output, a binary for this platform built
+        with the system C compiler. Needs the fmpy package (its FMI headers)."""
+        from .runtime.fmu import build_fmu
+        return build_fmu(self, path)
 
     def simulate(self, t_end: float, *, backend: str = "c",
                  params: Mapping[str, object] | None = None, dt_out: float | None = None,

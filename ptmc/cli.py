@@ -142,8 +142,12 @@ def _parser() -> argparse.ArgumentParser:
 
     emit = sub.add_parser("emit", parents=[common], help="write generated code",
                           description="Write the standalone generated code of the model.")
-    emit.add_argument("--target", choices=("python", "c"), required=True)
-    emit.add_argument("-o", "--output", metavar="DIR", required=True, help="output folder")
+    emit.add_argument("--target", choices=("python", "c", "fmu"), required=True,
+                      help="python or c (files in the folder -o), or fmu (an FMI 2.0 "
+                      "co-simulation FMU written to the file -o, built with $CC; needs "
+                      "fmpy's FMI headers)")
+    emit.add_argument("-o", "--output", metavar="DIR|FMU", required=True,
+                      help="output folder (python, c) or .fmu file (fmu)")
     emit.set_defaults(run=_emit)
     add_commands(sub, common)
     return parser
@@ -334,6 +338,13 @@ def _writing(path: str | Path | None) -> Iterator[None]:
 
 
 def _emit(model: Model, args: argparse.Namespace) -> int:
+    if args.target == "fmu":
+        if not args.output.endswith(".fmu"):
+            raise UsageError(f"-o {args.output}: an FMU file ends in .fmu")
+        check_writable(args.output)
+        with _writing(args.output):
+            print(model.export_fmu(args.output))
+        return 0
     files = model.emit(args.target)
     folder = Path(args.output)
     with _writing(folder):

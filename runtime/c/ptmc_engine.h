@@ -48,6 +48,7 @@ extern "C" {
 #define PTMC_ERROR_NOT_FINITE 10      /* the state became NaN or infinite */
 #define PTMC_ERROR_EQUATIONS 11       /* the equations gave a non-finite rate */
 #define PTMC_ERROR_TIE_UP 12          /* conflicting rigid constraints hold nodes still */
+#define PTMC_INTERRUPTED 13           /* the caller asked the run to stop (a monitor) */
 
 /* Integration methods. */
 #define PTMC_DOPRI5 0                 /* adaptive Dormand-Prince 5(4), dense output */
@@ -197,6 +198,40 @@ int ptmc_simulate(const ptmc_model *m, const double *p, double t_end, double dt_
                   int method, double rtol, double atol, double dt, int state, long max_steps,
                   ptmc_result **result);
 void ptmc_free_result(ptmc_result *result);
+
+/* A run's link to its caller, polled once per integration step: another thread or a
+ * signal handler sets `stop` to end the run (status PTMC_INTERRUPTED, the rows computed so
+ * far kept as for a failure); the engine writes the time reached [s] into `time` (for a
+ * progress display). It belongs to one run: several concurrent runs use several. */
+typedef struct ptmc_monitor {
+    volatile int stop;
+    volatile double time;
+} ptmc_monitor;
+
+/* ptmc_simulate() that polls `monitor` (NULL: never interrupted). */
+int ptmc_simulate_monitored(const ptmc_model *m, const double *p, double t_end,
+                            double dt_out, int method, double rtol, double atol, double dt,
+                            int state, long max_steps, ptmc_monitor *monitor,
+                            ptmc_result **result);
+
+/*
+ * A stepper: one simulation advanced piece by piece (co-simulation, an FMU's doStep), from
+ * t = 0 with the modes settled and the actions due at 0 applied. Each ptmc_stepper_advance()
+ * integrates from the current time to t_next [s] (events, schedules and input edges inside
+ * handled as in ptmc_simulate, a stop that falls on t_next applied there); the integrator
+ * restarts at every call. Parameter k may be changed between calls only if it enters the
+ * forces alone (an FMU input: a torque). The row (see ptmc_result) is that at the current
+ * time. On an error the stepper keeps its last good state; *message says why.
+ */
+typedef struct ptmc_stepper ptmc_stepper;
+ptmc_stepper *ptmc_stepper_new(const ptmc_model *m, const double *p, int state, int method,
+                               double rtol, double atol, double dt, int *status,
+                               char *message, size_t size);
+int ptmc_stepper_advance(ptmc_stepper *stepper, double t_next, char *message, size_t size);
+double ptmc_stepper_time(const ptmc_stepper *stepper);
+const double *ptmc_stepper_row(const ptmc_stepper *stepper);
+void ptmc_stepper_set_parameter(ptmc_stepper *stepper, int k, double value);
+void ptmc_stepper_free(ptmc_stepper *stepper);
 
 /* Whether parameters p can be simulated in `state` (constraints, mass matrix, initial
  * conditions), without integrating; `member` is the parameter set that messages name. */

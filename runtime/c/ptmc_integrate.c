@@ -32,6 +32,7 @@ typedef struct {
     int method;
     double rtol, atol, dt;
     long max_steps;
+    ptmc_monitor *monitor;   /* polled once per step (NULL: none) */
 } ptmc_settings;
 
 
@@ -578,6 +579,14 @@ static int ptmc_integrate(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w,
     while (!done) {
         double t_stop = stops[stop_k], t_target = t_stop, t_limit = HUGE_VAL, h_i, t_new;
         int hits, accept = 1;
+        if (o->monitor != NULL) {
+            o->monitor->time = t;
+            if (o->monitor->stop) {
+                s->failure.time = t;
+                return ptmc_fail(message, size, PTMC_INTERRUPTED, "interrupted at t = %.9g "
+                                 "s of %g s", t, t_end);
+            }
+        }
         if (out->steps + out->rejected > o->max_steps) {
             char label[160];
             s->failure.time = t;

@@ -261,6 +261,15 @@ int ptmc_simulate(const ptmc_model *m, const double *p, double t_end, double dt_
                   int method, double rtol, double atol, double dt, int state, long max_steps,
                   ptmc_result **result)
 {
+    return ptmc_simulate_monitored(m, p, t_end, dt_out, method, rtol, atol, dt, state,
+                                   max_steps, NULL, result);
+}
+
+int ptmc_simulate_monitored(const ptmc_model *m, const double *p, double t_end,
+                            double dt_out, int method, double rtol, double atol, double dt,
+                            int state, long max_steps, ptmc_monitor *monitor,
+                            ptmc_result **result)
+{
     ptmc_result *r = calloc(1, sizeof *r);
     ptmc_settings o;
     *result = r;
@@ -273,6 +282,7 @@ int ptmc_simulate(const ptmc_model *m, const double *p, double t_end, double dt_
     o.atol = atol;
     o.dt = dt;
     o.max_steps = max_steps > 0 ? max_steps : PTMC_MAX_STEPS;
+    o.monitor = monitor;
     r->status = ptmc_run(m, p, t_end, dt_out, &o, state, r);
     return r->status;
 }
