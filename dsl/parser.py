@@ -11,7 +11,6 @@ than the Python stack allows.
 from __future__ import annotations
 
 import dataclasses
-
 from functools import cache
 from importlib import resources
 
