@@ -118,6 +118,12 @@ class ConstraintError(SimulationError):
         self.rows = rows
 
 
+class Interrupted(SimulationError):
+    """The run was stopped before its end: Ctrl-C (SIGINT), or a monitor's stop request
+    (:mod:`ptmc.runtime.monitor`). ``results`` holds the rows computed so far (a single
+    run), ``time`` the time reached [s]."""
+
+
 class ZenoError(SimulationError):
     """Events of one element accumulate: chattering or a Zeno model. ``element``: its
     name (the CLI points at its declaration)."""

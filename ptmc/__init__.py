@@ -20,6 +20,7 @@ from .core.errors import (  # noqa: E402
     CompilerError,
     ConstraintError,
     IntegrationError,
+    Interrupted,
     ModalError,
     ModelError,
     OutputError,
@@ -32,6 +33,7 @@ from .runtime.modal import Mode  # noqa: E402
 from .runtime.results import Results  # noqa: E402
 
 __version__ = "0.1.0"
-__all__ = ["CompilerError", "ConstraintError", "IntegrationError", "ModalError", "Model",
+__all__ = ["CompilerError", "ConstraintError", "IntegrationError", "Interrupted", "ModalError",
+           "Model",
            "ModelError", "Mode", "OutputError", "PtmcError", "Results", "SimulationError",
            "StateMatrices", "UsageError", "ZenoError", "load", "__version__"]

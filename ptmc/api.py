@@ -350,9 +350,14 @@ class Model:
     def simulate(self, t_end: float, *, backend: str = "c",
                  params: Mapping[str, object] | None = None, dt_out: float | None = None,
                  method: str = "dopri5", rtol: float = 1e-6, atol: float = 1e-9,
-                 dt: float | None = None, state: str | None = None) -> Results:
+                 dt: float | None = None, state: str | None = None,
+                 progress: bool = False) -> Results:
         """Simulate from t = 0 to ``t_end`` [s]. ``params`` maps parameter names to SI
         numbers or to arrays (a batch: one run per element, stacked results).
+        ``progress``: a progress bar (tqdm, on standard error) when that is a terminal and
+        the run lasts longer than about a second. Ctrl-C (SIGINT) stops the run within a
+        fraction of a second in either backend with :class:`~ptmc.Interrupted`, whose
+        ``results`` holds the rows computed so far.
 
         A run that cannot go on raises :class:`~ptmc.SimulationError` (an
         :class:`~ptmc.IntegrationError` when the solution diverges or the equations stop
@@ -361,7 +366,7 @@ class Model:
         try:
             results = run(self.compiled, t_end, backend=backend, params=params,
                           dt_out=dt_out, method=method, rtol=rtol, atol=atol, dt=dt,
-                          state=state)
+                          state=state, progress=progress)
         except IntegrationError as err:
             err.reword(f"{err}; {self._likely_cause(err.reason, method, dt, state)}")
             raise

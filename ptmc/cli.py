@@ -19,7 +19,14 @@ from .api import Model, load
 from .cli_analysis import add_commands, plot
 from .compiler import printing
 from .core.diagnostics import Diagnostic, Span
-from .core.errors import ModelError, OutputError, PtmcError, SimulationError, UsageError
+from .core.errors import (
+    Interrupted,
+    ModelError,
+    OutputError,
+    PtmcError,
+    SimulationError,
+    UsageError,
+)
 from .runtime.files import atomic_path, check_writable, reason, write_atomic
 from .runtime.modal import describe_instability
 from .runtime.modal_report import FREQUENCY_UNITS, frequency_unit, mode_table
@@ -46,6 +53,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UsageError as err:
         print(f"ptmc: error: {err}", file=sys.stderr)
         return 2
+    except Interrupted as err:
+        print(f"ptmc: interrupted: {err}", file=sys.stderr)
+        if getattr(err, "note", None):
+            print(f"ptmc: note: {err.note}", file=sys.stderr)
+        return 130
     except SimulationError as err:
         print(Diagnostic(_failure_span(model, err), f"simulation failed: {err}").render(),
               file=sys.stderr)
@@ -138,6 +150,9 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--plot", metavar="PNG", help="plot speeds and torques to a PNG file")
     sim.add_argument("--events", metavar="CSV",
                      help="write the event log (time,element,from,to) to a CSV file")
+    sim.add_argument("-q", "--quiet", action="store_true",
+                     help="no progress bar (it shows only on a terminal, for runs longer "
+                     "than about a second)")
     sim.set_defaults(run=_simulate)
 
     emit = sub.add_parser("emit", parents=[common], help="write generated code",
@@ -274,7 +289,7 @@ def _simulate(model: Model, args: argparse.Namespace) -> int:
     try:
         results = model.simulate(args.t_end, backend=args.backend, dt_out=args.dt_out,
                                  method=args.method, rtol=args.rtol, atol=args.atol,
-                                 dt=args.dt, state=args.state)
+                                 dt=args.dt, state=args.state, progress=not args.quiet)
     except SimulationError as err:
         if err.results is not None and len(err.results.time):
             _write_results(err.results, args)

@@ -22,6 +22,7 @@ from .core.naming import content_hash
 from .runtime.cache import load_module
 from .runtime.cengine import engine_files  # noqa: F401  (re-exported for emit)
 from .runtime.integrate import Options
+from .runtime.monitor import monitoring
 from .runtime.results import Results
 from .runtime.simulate import check_output
 from .runtime.simulate import simulate as simulate_python
@@ -49,16 +50,23 @@ class Compiled:
         return load_module(self.python_source, key, _identifier(self.eqs.model))
 
     @cached_property
+    def c_files(self) -> dict[str, str]:
+        """The model's generated ``.c`` and ``.h`` (:func:`~ptmc.compiler.emit_c.emit_c`)."""
+        from .compiler.emit_c import emit_c
+        return emit_c(self.eqs)
+
+    @cached_property
     def c_library(self):
-        return build_c_library(self.eqs)
+        return build_c_library(self.eqs, self.c_files)
 
 
-def build_c_library(eqs: Equations):
-    """The model's C library: emitted by the compiler, compiled (or found in the cache) and
-    loaded by the runtime (imported here: only the C backend needs them)."""
+def build_c_library(eqs: Equations, files: dict[str, str] | None = None):
+    """The model's C library: emitted by the compiler (unless ``files`` are given),
+    compiled (or found in the cache) and loaded by the runtime (imported here: only the C
+    backend needs them)."""
     from .compiler.emit_c import emit_c
     from .runtime.cbackend import CLibrary
-    return CLibrary.build(emit_c(eqs), eqs.model, GENERATOR_VERSION)
+    return CLibrary.build(files or emit_c(eqs), eqs.model, GENERATOR_VERSION)
 
 
 def parameter_matrix(compiled: Compiled, params: Mapping | None) -> tuple[np.ndarray, bool]:
@@ -151,7 +159,11 @@ def check_options(t_end: float, dt_out: float | None, method: str, rtol: float, 
 
 def run(compiled: Compiled, t_end: float, *, backend: str = "c", params: Mapping | None = None,
         dt_out: float | None = None, method: str = "dopri5", rtol: float = 1e-6,
-        atol: float = 1e-9, dt: float | None = None, state: str | None = None) -> Results:
+        atol: float = 1e-9, dt: float | None = None, state: str | None = None,
+        progress: bool = False) -> Results:
+    """Simulate (see :meth:`ptmc.Model.simulate`); ``progress``: a tqdm bar on a terminal
+    for runs longer than about a second. Ctrl-C raises :class:`~ptmc.core.errors.Interrupted`
+    with the rows computed so far."""
     if backend not in BACKENDS:
         raise UsageError(f"unknown backend '{backend}' (backends: {', '.join(BACKENDS)})")
     check_options(t_end, dt_out, method, rtol, atol, dt)
@@ -161,11 +173,13 @@ def run(compiled: Compiled, t_end: float, *, backend: str = "c", params: Mapping
         raise UsageError(f"no state '{state}' (states: "
                          f"{', '.join(s for s, _ in compiled.module.STATES)})")
     check_output(compiled.module, t_end, dt_out, len(p))  # before a C build or a run
-    if backend == "python":
-        return simulate_python(compiled.module, p, t_end, dt_out=dt_out, options=options,
-                               state=state, batch=batch)
-    return compiled.c_library.simulate(compiled.module, p, t_end, dt_out=dt_out,
-                                       options=options, state=state, batch=batch)
+    library = compiled.c_library if backend == "c" else None  # built before the bar shows
+    with monitoring(t_end, len(p), progress):
+        if library is None:
+            return simulate_python(compiled.module, p, t_end, dt_out=dt_out, options=options,
+                                   state=state, batch=batch)
+        return library.simulate(compiled.module, p, t_end, dt_out=dt_out, options=options,
+                                state=state, batch=batch)
 
 
 def _identifier(name: str) -> str:

@@ -32,6 +32,7 @@ from ..core.errors import (
     CompilerError,
     ConstraintError,
     IntegrationError,
+    Interrupted,
     SimulationError,
     ZenoError,
 )
@@ -40,6 +41,7 @@ from .cache import cache_dir, fallback_dir
 from .cengine import HEADER, engine_files
 from .files import atomic_path, write_atomic
 from .integrate import Options, Trajectory
+from .monitor import CMonitor, call_interruptible, current
 from .results import Results
 from .simulate import _assemble, check_output, is_hybrid, output_grid
 from .system import mode_name
@@ -56,7 +58,7 @@ DIGEST_SUFFIX = ".sha256"  # beside each cached library: the SHA-256 of its byte
 
 # Status codes of runtime/c/ptmc_engine.h.
 (OK, ARGUMENT, MEMORY, DEGENERATE, SINGULAR_MASS, INCONSISTENT, STEP_UNDERFLOW, TOO_MANY, ZENO,
- DIVERGED, NOT_FINITE, EQUATIONS, TIE_UP) = range(13)
+ DIVERGED, NOT_FINITE, EQUATIONS, TIE_UP, INTERRUPTED) = range(14)
 _REASONS = {DIVERGED: "diverged", NOT_FINITE: "not finite", EQUATIONS: "equations not finite",
             STEP_UNDERFLOW: "step underflow", TOO_MANY: "too many steps"}
 METHODS = {"dopri5": 0, "rk4": 1}
@@ -228,6 +230,14 @@ class CLibrary:
             ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_long,
             ctypes.POINTER(ctypes.POINTER(_Result))])
         self._free_result = self._function("free_result", None, [ctypes.POINTER(_Result)])
+        self._definition = self._function("definition", ctypes.c_void_p, [])
+        # the engine's own entry point (linked into the library): a run that polls a monitor
+        self._monitored = self.lib.ptmc_simulate_monitored
+        self._monitored.restype = ctypes.c_int
+        self._monitored.argtypes = [
+            ctypes.c_void_p, double_p, ctypes.c_double, ctypes.c_double, ctypes.c_int,
+            ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_long,
+            ctypes.POINTER(CMonitor), ctypes.POINTER(ctypes.POINTER(_Result))]
         self._check = self._function("check", ctypes.c_int, [
             double_p, ctypes.c_int, ctypes.c_int, ctypes.c_char_p, ctypes.c_size_t])
         self._info = self._function("info", ctypes.POINTER(_Info), [])
@@ -310,8 +320,13 @@ class CLibrary:
             raise ValueError(f"unknown method '{options.method}' (dopri5 or rk4)")
         if options.method == "rk4" and not options.dt > 0:
             raise ValueError("rk4 needs a positive step dt")
+        monitor = current()
+        runs = []
         try:
-            runs = [self._run(row, t_end, dt_out or 0.0, options, index) for row in p]
+            for b, row in enumerate(p):
+                if monitor is not None:
+                    monitor.start_member(b)
+                runs.append(self._run(row, t_end, dt_out or 0.0, options, index, monitor))
         except SimulationError as err:
             if not batch and hasattr(err, "run"):  # keep the rows computed before it
                 stats = Trajectory(grid, None, *(np.array([getattr(err.run, key)])
@@ -337,12 +352,19 @@ class CLibrary:
         return result
 
     def _run(self, row: np.ndarray, t_end: float, dt_out: float, options: Options,
-             state: int) -> _Run:
+             state: int, monitor=None) -> _Run:
+        """One C run; with a monitor (:mod:`ptmc.runtime.monitor`) in a worker thread that
+        Ctrl-C can stop (PTMC_INTERRUPTED: the rows so far, as for a failure)."""
         row = np.ascontiguousarray(row, dtype=float)
         result = ctypes.POINTER(_Result)()
-        status = self._simulate(_pointer(row), t_end, dt_out, METHODS[options.method],
-                                options.rtol, options.atol, float(options.dt or 0.0), state,
-                                int(options.max_steps), ctypes.byref(result))
+        args = (_pointer(row), t_end, dt_out, METHODS[options.method], options.rtol,
+                options.atol, float(options.dt or 0.0), state, int(options.max_steps))
+        if monitor is None:
+            status = self._simulate(*args, ctypes.byref(result))
+        else:
+            status = call_interruptible(
+                lambda: self._monitored(self._definition(), *args, ctypes.byref(monitor.c),
+                                        ctypes.byref(result)), monitor)
         if not result:
             raise MemoryError("the C runtime could not allocate its result")
         try:
@@ -520,6 +542,8 @@ def _error(status: int, message: str, result=None, info=None) -> Exception:
         return ConstraintError(message, element, **where)
     if status == ZENO:
         return ZenoError(message, element, **where)
+    if status == INTERRUPTED:
+        return Interrupted(message, **where)
     if status in _REASONS:
         return IntegrationError(message, _REASONS[status], **where)
     return SimulationError(message, element, **where)

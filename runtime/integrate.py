@@ -39,7 +39,8 @@ from ..core.constants import (
     STEP_UNDERFLOW,
     TIME_TOLERANCE,
 )
-from ..core.errors import IntegrationError, SimulationError
+from ..core.errors import IntegrationError, Interrupted, SimulationError
+from .monitor import current
 
 # Dormand–Prince 5(4) tableau (Hairer, Nørsett & Wanner, Solving ODE I, table 5.2).
 C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
@@ -141,7 +142,13 @@ def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
         watch = Watch((), np.full(y0.shape[1], np.inf))
     state = _Progress(grid, y0.shape, events)
     try:
-        return _integrate(rhs, y0, grid, stops, options, on_stop, events, watch, state)
+        try:
+            return _integrate(rhs, y0, grid, stops, options, on_stop, events, watch, state)
+        except KeyboardInterrupt:  # Ctrl-C: stop here, keep the rows computed so far
+            reached = state.time
+            raise Interrupted(f"interrupted at t = {reached:.9g} s of "
+                              f"{float(np.max(stops[np.isfinite(stops)])):g} s",
+                              time=reached) from None
     except SimulationError as err:
         err.trajectory = state.trajectory()
         err.filled = state.g.copy()
@@ -160,6 +167,7 @@ class _Progress:
         self.rejected = np.zeros(batch, dtype=int)
         self.evaluations = np.zeros(batch, dtype=int)
         self.row_modes = None
+        self.time = float(grid[0])  # the time reached by the slowest member [s]
         self.event_rows: list = []
         if events is not None:
             self.row_modes = np.zeros((len(grid), len(events.modes)))
@@ -204,8 +212,14 @@ def _integrate(rhs, y0, grid, stops, options, on_stop, events, watch, state):
         row_modes[: g[0]] = events.modes
         g_prev = _restart_values(events, float(t[0]), y[0])
 
+    monitor = current()
     while not done.all():
         idx = np.flatnonzero(~done)
+        state.time = float(np.min(t[idx]))
+        if monitor is not None:
+            monitor.time = state.time
+            if monitor.stopping:
+                raise KeyboardInterrupt
         over = idx[steps[idx] + rejected[idx] > options.max_steps]
         if over.size:
             check.too_many(int(over[0]), t, h, options.max_steps, t_end)

@@ -23,6 +23,7 @@ from ..core.constants import GRID_END_TOLERANCE, TIME_TOLERANCE
 from ..core.errors import SimulationError, UsageError
 from .hybrid import HybridEvents
 from .integrate import DIVERGENCE_BOUND, Options, Trajectory, Watch, integrate
+from .monitor import current
 from .results import Results
 from .system import PythonSystem, initial_state
 
@@ -85,8 +86,12 @@ def _simulate(module: ModuleType, params: np.ndarray, t_end: float, *, dt_out: f
             raise
         rows = [_member_rows(system, b, grid, trajectory.y[b], None) for b in range(len(p))]
         return _assemble(module, system.p, grid, rows, trajectory, "python", batch, options)
-    runs = [_hybrid_member(module, p[b:b + 1], state, grid, t_end, options, batch)
-            for b in range(len(p))]
+    monitor = current()
+    runs = []
+    for b in range(len(p)):
+        if monitor is not None:
+            monitor.start_member(b)
+        runs.append(_hybrid_member(module, p[b:b + 1], state, grid, t_end, options, batch))
     rows = [run[0] for run in runs]
     stats = Trajectory(grid, None, *(np.array([getattr(r[1], k)[0] for r in runs])
                                       for k in ("steps", "rejected", "evaluations")))
