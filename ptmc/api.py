@@ -347,6 +347,26 @@ class Model:
         from .runtime.fmu import build_fmu
         return build_fmu(self, path)
 
+    def sweep(self, params, t_end: float, *, backend: str = "c", dt_out: float | None = None,
+              method: str = "dopri5", rtol: float = 1e-6, atol: float = 1e-9,
+              dt: float | None = None, state: str | None = None, client=None,
+              scheduler: str | None = None, workers: int | None = None,
+              progress: bool = False):
+        """Simulate many parameter sets on Dask distributed; a :class:`ptmc.sweep.SweepResult`.
+
+        ``params``: a mapping of parameter names to value lists (SI; the full-factorial
+        product, the last name varying fastest) or a list of mappings (the listed sets).
+        ``client``: a ``distributed.Client`` to use; otherwise ``scheduler`` (an address)
+        or a new LocalCluster of ``workers`` single-threaded processes (default: every
+        core), closed at the end. Each member runs from t = 0 to ``t_end`` [s] with the
+        options of :meth:`simulate` on the output grid (no event rows); one that fails is
+        in ``failures`` with its parameters and error, the others are kept. ``progress``:
+        a bar over the members on a terminal."""
+        from .sweep import sweep
+        return sweep(self, params, t_end, backend=backend, dt_out=dt_out, method=method,
+                     rtol=rtol, atol=atol, dt=dt, state=state, client=client,
+                     scheduler=scheduler, workers=workers, progress=progress)
+
     def simulate(self, t_end: float, *, backend: str = "c",
                  params: Mapping[str, object] | None = None, dt_out: float | None = None,
                  method: str = "dopri5", rtol: float = 1e-6, atol: float = 1e-9,

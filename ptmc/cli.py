@@ -17,6 +17,7 @@ from pathlib import Path
 from . import __version__
 from .api import Model, load
 from .cli_analysis import add_commands, plot
+from .cli_sweep import add_sweep
 from .compiler import printing
 from .core.diagnostics import Diagnostic, Span
 from .core.errors import (
@@ -165,6 +166,7 @@ def _parser() -> argparse.ArgumentParser:
                       help="output folder (python, c) or .fmu file (fmu)")
     emit.set_defaults(run=_emit)
     add_commands(sub, common)
+    add_sweep(sub, common)
     return parser
 
 
