@@ -344,8 +344,9 @@ class Model:
         every parameter (SI unit, start, description), the ``input torque`` sources as
         inputs [N*m], every results column as an output, a binary for this platform built
         with the system C compiler. Needs the fmpy package (its FMI headers)."""
+        from . import __version__
         from .runtime.fmu import build_fmu
-        return build_fmu(self, path)
+        return build_fmu(self, path, self.compiled.c_files, __version__)
 
     def sweep(self, params, t_end: float, *, backend: str = "c", dt_out: float | None = None,
               method: str = "dopri5", rtol: float = 1e-6, atol: float = 1e-9,
