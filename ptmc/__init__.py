@@ -22,6 +22,7 @@ from .core.errors import (  # noqa: E402  (light: no third-party imports)
     CompilerError,
     ConstraintError,
     IntegrationError,
+    Interrupted,
     ModalError,
     ModelError,
     OutputError,
@@ -33,7 +34,8 @@ from .core.errors import (  # noqa: E402  (light: no third-party imports)
 
 __version__ = "0.1.0"
 __all__ = ["CampbellDiagram", "CompilerError", "ConstraintError", "Excitation",
-           "FrequencyResponse", "IntegrationError", "Linearization", "ModalError", "Model",
+           "FrequencyResponse", "IntegrationError", "Interrupted", "Linearization",
+           "ModalError", "Model",
            "ModelError", "Mode", "OrderResponse", "OutputError", "PtmcError", "Results",
            "SimulationError", "StateMatrices", "UsageError", "ZenoError", "excitation_table",
            "load", "__version__"]

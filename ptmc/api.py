@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .core.diagnostics import Diagnostic, Span
@@ -504,12 +505,46 @@ class Model:
             return {**files, **engine_files()}
         raise UsageError(f"unknown target '{target}' (python or c)")
 
+    def export_fmu(self, path: str | Path) -> Path:
+        """Write an FMI 2.0 co-simulation FMU of the model to ``path`` (a ``.fmu`` zip):
+        every parameter (SI unit, start, description), the ``input torque`` sources as
+        inputs [N*m], every results column as an output, a binary for this platform built
+        with the system C compiler. Needs the fmpy package (its FMI headers)."""
+        from . import __version__
+        from .runtime.fmu import build_fmu
+        return build_fmu(self, path, self.compiled.c_files, __version__)
+
+    def sweep(self, params, t_end: float, *, backend: str = "c", dt_out: float | None = None,
+              method: str = "dopri5", rtol: float = 1e-6, atol: float = 1e-9,
+              dt: float | None = None, state: str | None = None, client=None,
+              scheduler: str | None = None, workers: int | None = None,
+              progress: bool = False):
+        """Simulate many parameter sets on Dask distributed; a :class:`ptmc.sweep.SweepResult`.
+
+        ``params``: a mapping of parameter names to value lists (SI; the full-factorial
+        product, the last name varying fastest) or a list of mappings (the listed sets).
+        ``client``: a ``distributed.Client`` to use; otherwise ``scheduler`` (an address)
+        or a new LocalCluster of ``workers`` single-threaded processes (default: every
+        core), closed at the end. Each member runs from t = 0 to ``t_end`` [s] with the
+        options of :meth:`simulate` on the output grid (no event rows); one that fails is
+        in ``failures`` with its parameters and error, the others are kept. ``progress``:
+        a bar over the members on a terminal."""
+        from .sweep import sweep
+        return sweep(self, params, t_end, backend=backend, dt_out=dt_out, method=method,
+                     rtol=rtol, atol=atol, dt=dt, state=state, client=client,
+                     scheduler=scheduler, workers=workers, progress=progress)
+
     def simulate(self, t_end: float, *, backend: str = "c",
                  params: Mapping[str, object] | None = None, dt_out: float | None = None,
                  method: str = "dopri5", rtol: float = 1e-6, atol: float = 1e-9,
-                 dt: float | None = None, state: str | None = None) -> Results:
+                 dt: float | None = None, state: str | None = None,
+                 progress: bool = False) -> Results:
         """Simulate from t = 0 to ``t_end`` [s]. ``params`` maps parameter names to SI
         numbers or to arrays (a batch: one run per element, stacked results).
+        ``progress``: a progress bar (tqdm, on standard error) when that is a terminal and
+        the run lasts longer than about a second. Ctrl-C (SIGINT) stops the run within a
+        fraction of a second in either backend with :class:`~ptmc.Interrupted`, whose
+        ``results`` holds the rows computed so far.
 
         A run that cannot go on raises :class:`~ptmc.SimulationError` (an
         :class:`~ptmc.IntegrationError` when the solution diverges or the equations stop
@@ -519,7 +554,7 @@ class Model:
         try:
             results = run(self.compiled, t_end, backend=backend, params=params,
                           dt_out=dt_out, method=method, rtol=rtol, atol=atol, dt=dt,
-                          state=state)
+                          state=state, progress=progress)
         except IntegrationError as err:
             err.reword(f"{err}; {self._likely_cause(err.reason, method, dt, state)}")
             raise

@@ -19,6 +19,7 @@ from . import __version__
 from .cli_analysis import add_commands, plot
 from .core.diagnostics import Diagnostic, Span
 from .core.errors import (
+    Interrupted,
     ModelError,
     OutputError,
     PtmcError,
@@ -61,6 +62,11 @@ def _main(argv: Sequence[str] | None) -> int:
     except UsageError as err:
         print(f"ptmc: error: {err}", file=sys.stderr)
         return 2
+    except Interrupted as err:
+        print(f"ptmc: interrupted: {err}", file=sys.stderr)
+        if getattr(err, "note", None):
+            print(f"ptmc: note: {err.note}", file=sys.stderr)
+        return 130
     except SimulationError as err:
         print(Diagnostic(_failure_span(model, err), f"simulation failed: {err}").render(),
               file=sys.stderr)
@@ -191,16 +197,24 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--events", metavar="CSV",
                      help="write the event log (time,element,from,to) to a CSV file "
                      "(default: none written)")
+    sim.add_argument("-q", "--quiet", action="store_true",
+                     help="no progress bar (it shows only on a terminal, for runs longer "
+                     "than about a second)")
     sim.set_defaults(run=_simulate)
 
     emit = sub.add_parser("emit", parents=[common], help="write generated code",
                           formatter_class=_Formatter,
                           description="Write the standalone generated code of the model.")
-    emit.add_argument("--target", choices=("python", "c"), required=True,
-                      help="python: a numpy module; c: a C source with a main() and a header")
-    emit.add_argument("-o", "--output", metavar="DIR", required=True, help="output folder")
+    emit.add_argument("--target", choices=("python", "c", "fmu"), required=True,
+                      help="python: a numpy module; c: the model's C source and header with "
+                      "ptmc's engine (a main() included); fmu: an FMI 2.0 co-simulation FMU "
+                      "written to the file -o, built with $CC (needs fmpy's FMI headers)")
+    emit.add_argument("-o", "--output", metavar="DIR|FMU", required=True,
+                      help="output folder (python, c) or .fmu file (fmu)")
     emit.set_defaults(run=_emit)
     add_commands(sub, common)
+    from .cli_sweep import add_sweep
+    add_sweep(sub, common)
     for command in sub.choices.values():  # the analysis commands' help shows defaults too
         command.formatter_class = _Formatter
     return parser
@@ -330,7 +344,7 @@ def _simulate(model: Model, args: argparse.Namespace) -> int:
     try:
         results = model.simulate(args.t_end, backend=args.backend, dt_out=args.dt_out,
                                  method=args.method, rtol=args.rtol, atol=args.atol,
-                                 dt=args.dt, state=args.state)
+                                 dt=args.dt, state=args.state, progress=not args.quiet)
     except SimulationError as err:
         if err.results is not None and len(err.results.time):
             _write_results(err.results, args)
@@ -435,6 +449,13 @@ def _writing(path: str | Path | None) -> Iterator[None]:
 
 
 def _emit(model: Model, args: argparse.Namespace) -> int:
+    if args.target == "fmu":
+        if not args.output.endswith(".fmu"):
+            raise UsageError(f"-o {args.output}: an FMU file ends in .fmu")
+        check_writable(args.output)
+        with _writing(args.output):
+            print(model.export_fmu(args.output))
+        return 0
     files = model.emit(args.target)
     folder = Path(args.output)
     with _writing(folder):

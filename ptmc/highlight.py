@@ -26,7 +26,7 @@ from pygments.token import (
 __all__ = ["PtmLexer"]
 
 STATEMENTS = ("model", "include", "param", "inertia", "state", "keep", "free", "torque",
-              "speed", "angle", "initial", "probe", "table", "map", "at")
+              "speed", "angle", "initial", "probe", "table", "map", "at", "input", "mass", "force")
 # An element kind is any other word that starts a statement and is followed by its name
 # (``shaft clutch …``), as in dsl/grammar.lark: the grammar and this lexer list no kinds,
 # so a new element kind needs neither.
