@@ -110,7 +110,8 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="ptmc", formatter_class=_Formatter, description="Powertrain torsional model "
         "compiler: check .ptm models, print their symbolic matrices per gear state, "
-        "analyse their modes, simulate them and emit standalone Python or C code.")
+        "analyse their modes and frequency responses, simulate them (single runs and "
+        "sweeps) and emit standalone Python, C or an FMU.")
     parser.add_argument("--version", action="version", version=f"ptmc {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
