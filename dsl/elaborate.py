@@ -198,13 +198,8 @@ class _Elaborator:
                 self.failed.add(name)
                 continue
             overridden = name in self.overrides
-            if overridden:
-                q = self._override(name, q.dim)
-            try:
-                value = evaluate(q.expr, self.values)
-            except (TypeError, ValueError):
-                value = float("nan")
-            if not _finite(value):
+            q, value = self._valued(name, q)
+            if value is None:
                 self.sink.error(decl.value.span, f"the value of '{name}' is not a finite number")
                 self.failed.add(name)
                 continue
@@ -214,6 +209,17 @@ class _Elaborator:
             result.append(Parameter(name, symbol, value, q.dim, q.expr, decl.doc, decl.span,
                                     overridden))
         return result
+
+    def _valued(self, name: str, q: Quantity) -> tuple[Quantity, float | None]:
+        """``q``, or its ``-p NAME=…`` override, and its finite SI value (None if it has
+        none): what a parameter and an input's start value share."""
+        if name in self.overrides:
+            q = self._override(name, q.dim)
+        try:
+            value = evaluate(q.expr, self.values)
+        except (TypeError, ValueError):
+            return q, None
+        return q, value if _finite(value) else None
 
     def _builder(self, **options) -> ExpressionBuilder:
         # the name sets, made again only when they grew (once per parameter would make a
@@ -589,13 +595,8 @@ class _Elaborator:
                             f"'{decl.value.span.text}' is {describe_dim(q.dim)}")
             return None
         overridden = name in self.overrides
-        if overridden:
-            q = self._override(name, q.dim)
-        try:
-            value = evaluate(q.expr, self.values)
-        except (TypeError, ValueError):
-            value = float("nan")
-        if not _finite(value):
+        q, value = self._valued(name, q)
+        if value is None:
             self.sink.error(decl.value.span, f"the start value of {owner} is not a finite "
                             "number")
             return None
