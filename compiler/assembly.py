@@ -97,7 +97,7 @@ def assemble(system: System) -> Assembly:
                 if contribution.linear and key != "M":
                     _scatter(acc[f"{key}_sim"], local, slots)
         if contribution.discrete is not None:
-            _check_rules(element, contribution.discrete)
+            _check_rules(element, contribution)
             discrete.append((element.name, contribution.discrete))
         states.extend((element.name, s) for s in contribution.states)
         rows.extend(contribution.constraints)
@@ -128,10 +128,10 @@ def assemble(system: System) -> Assembly:
                     tuple(outputs))
 
 
-def _check_rules(element, discrete: Discrete) -> None:
+def _check_rules(element, contribution) -> None:
     """An element kind whose rule set is incomplete is an error when a model uses it."""
-    kind = element_kind(element.kind)
-    problems = discrete.check(element.kind, kind.lockable)
+    lockable = any(row.lockable for row in contribution.constraints)
+    problems = contribution.discrete.check(element.kind, lockable)
     if problems:
         raise ModelError.at(element.span, f"element kind '{element.kind}' cannot be "
                                           f"simulated: {'; '.join(problems)}")

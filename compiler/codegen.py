@@ -31,7 +31,7 @@ from ..core.symbols import (
 from ..elements.hybrid import DISENGAGE, ENGAGE
 from .equations import Equations
 
-GENERATOR_VERSION = "3"  # bump when generated code changes for the same model
+GENERATOR_VERSION = "4"  # bump when generated code changes for the same model
 
 
 @dataclass(frozen=True)
@@ -160,6 +160,13 @@ def _rules(eqs: Equations, part: str) -> list[tuple[tuple[int, ...], sp.Expr]]:
     return [((k,), sp.Piecewise((1, c), (0, True))) for k, c in enumerate(conditions)]
 
 
+def row_lossy(eqs: Equations) -> tuple[int, ...]:
+    """Per constraint row: the hybrid index of the element whose reaction defect it has
+    (a lossy gear books its loss to that element), or -1 for a row without one."""
+    hybrid = {h.element: k for k, h in enumerate(eqs.hybrids)}
+    return tuple(hybrid[row.element] if row.defect else -1 for row in eqs.rows)
+
+
 def functions(eqs: Equations) -> tuple[Function, ...]:
     """The functions every backend emits, in order."""
     n, m, nz = eqs.n, len(eqs.rows), len(eqs.element_states)
@@ -192,6 +199,10 @@ def functions(eqs: Equations) -> tuple[Function, ...]:
                  tuple(((r, i), sp.diff(c, TIME)) for r, row in enumerate(eqs.rows)
                        if row.varies for i, c in row.coefficients if c.has(TIME)),
                  "dG/dt of the rows whose coefficients vary in time (ROW_VARIES)"),
+        Function("reaction_defect", state, (m, n),
+                 tuple(((r, i), d) for r, row in enumerate(eqs.rows) for i, d in row.defect),
+                 "extra reaction per unit constraint force of the rows with a defect "
+                 "(ROW_LOSSY): their reaction is (G + D)' lambda"),
         Function("constraint_motion", ("t", "p"), (3, m), tuple(motion),
                  "prescribed motion of each row: r (angle rows only), r', r''"),
         Function("powers", state, (2 + len(eqs.hybrids),),

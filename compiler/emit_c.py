@@ -34,6 +34,7 @@ from .codegen import (
     derived_parameters,
     functions,
     hybrid_tables,
+    row_lossy,
     temporary_index,
 )
 from .equations import Equations
@@ -47,7 +48,7 @@ ACTIONS = {"state": 0, "engage": 1, "disengage": 2}        # PTMC_SCHEDULE_*
 C_FUNCTIONS = ("mass_entries", "forces", "state_rates", "constraint_matrix",
                "constraint_rate", "constraint_motion", "powers", "potential", "outputs",
                "initial", "initial_states", "breakpoints", "event_values", "rule_when",
-               "rule_hold", "schedule_times")
+               "rule_hold", "schedule_times", "reaction_defect")
 _MAX_LITERAL = 4000  # bytes; C99 compilers need only accept 4095 (-pedantic warns beyond)
 
 
@@ -371,6 +372,7 @@ def _definition(eqs: Equations) -> str:
               "model_rule_command", "model_rule_source", "model_rule_target",
               "model_rule_needs_hold",
               "model_rule_impulsive", "model_schedule_actions", "model_schedule_targets",
+              "model_row_lossy",
               *(f"model_{name}" for name in C_FUNCTIONS), "model_derive"]
     body = ",\n    ".join(fields)
     return (f"/* ==== the model, for the engine ==== */\n"
@@ -443,6 +445,8 @@ def _metadata(eqs: Equations) -> str:
         _array("int ", "model_row_kinds", [str(ROW_KINDS[r.kind]) for r in eqs.rows]),
         _array("int ", "model_row_has_angle", [str(int(r.angle is not None)) for r in eqs.rows]),
         _array("int ", "model_row_varies", [str(int(r.varies)) for r in eqs.rows]),
+        "/* per constraint row: the hybrid element of its reaction defect, -1: none */",
+        _ints("model_row_lossy", row_lossy(eqs)),
         "/* the element of each constraint row (messages) */",
         _array("char *const ", "model_row_elements", [c_string(r.element) for r in eqs.rows]),
         "/* positions (row, column) of the entries of M, by rows */",

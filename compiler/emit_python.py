@@ -21,6 +21,7 @@ from .codegen import (
     derived_parameters,
     functions,
     hybrid_tables,
+    row_lossy,
     temporary_index,
 )
 from .equations import Equations
@@ -175,6 +176,7 @@ def _metadata(eqs: Equations) -> str:
         f"ELEMENT_STATES = {tuple((s.column, s.unit) for s in eqs.element_states)!r}",
         f"N_STATES = {len(eqs.element_states)}",
         f"ROW_VARIES = {tuple(r.varies for r in eqs.rows)!r}",
+        f"ROW_LOSSY = {row_lossy(eqs)!r}",
         f"SCHEDULE = {tuple((s.action, s.target) for s in eqs.schedules)!r}",
         f"N_HYBRID = {len(eqs.hybrids)}",
         *(f"{constant} = {getattr(hybrid, field)!r}"

@@ -41,6 +41,7 @@ class Row:
     speed: sp.Expr
     accel: sp.Expr
     angle: sp.Expr | None
+    defect: tuple[tuple[int, sp.Expr], ...] = ()  # extra reaction per unit λ (lossy gears)
 
     @property
     def varies(self) -> bool:
@@ -147,7 +148,7 @@ def build_equations(system: System, assembly: Assembly) -> Equations:
     rows = tuple(
         Row(r.element, tuple((index[n], c) for n, c in r.terms),
             "prescribed" if r.prescribed else ("lockable" if r.lockable else "rigid"),
-            r.speed, r.accel, r.angle)
+            r.speed, r.accel, r.angle, tuple((index[n], d) for n, d in r.defect))
         for r in assembly.constraints)
     states = tuple(
         (s.name, tuple(k for k, r in enumerate(assembly.constraints)

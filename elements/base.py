@@ -87,6 +87,12 @@ class ConstraintRow:
     element is ground. A prescribed motion has ``prescribed`` set and gives ṙ (``speed``),
     r̈ (``accel``) and, for a prescribed angle, r itself (``angle``; None for a prescribed
     speed, whose angle is integrated). Free-vibration analysis treats r as 0 (a fixed end).
+
+    ``defect``: a row whose reaction is not its own transpose (a lossy gear) adds, per unit
+    of its λ, the generalized forces Σ d_i·λ on the ports named there (``d`` may depend on
+    speeds and the element's mode), so the row's total reaction is (G + d)ᵀλ; the runtimes
+    solve for λ with it and book its power −λ·d·ω as the element's dissipation.
+    Free-vibration analysis takes the row without it.
     """
 
     element: str
@@ -97,6 +103,7 @@ class ConstraintRow:
     speed: sp.Expr = sp.Integer(0)
     accel: sp.Expr = sp.Integer(0)
     angle: sp.Expr | None = None
+    defect: tuple[tuple[str, sp.Expr], ...] = ()
 
 
 @dataclass(frozen=True)

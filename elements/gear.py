@@ -6,7 +6,15 @@ pitch radii ``ra``, ``rb`` [m] (n = rb/ra) of the gears on a and b may be given.
 Both coordinates are positive in their own drive direction, so a plain
 external pair has n > 0. The constraint is eliminated from the equations, never replaced
 by a stiff spring. Optional gear inertias Ja, Jb [kg·m²] add to the two nodes. Its ``.tau``
-is the constraint torque on b, −n·λ, with λ the constraint torque on a.
+is the torque on b, −n·λ, with λ the constraint torque on a.
+
+**Losses** (as Modelica's LossyGear, Pelchen, Schweiger & Otter 2002): with ``eta_ab`` (the
+efficiency while power flows from a to b; a constant or a table of |ω_a|), ``eta_ba`` (b to
+a; default ``eta_ab``) and ``bearing`` (a friction torque [N·m] on a, opposing ω_a) the gear
+is a hybrid element (:mod:`.lossy_gear`): the kinematics stay θ_a = n·θ_b, the torque on b
+becomes −n·g·λ with g = η_ab while a drives and 1/η_ba while b drives, and at standstill it
+sticks, as a friction element does, while the torques on it lie in the band the losses can
+hold.
 """
 
 from __future__ import annotations
@@ -26,6 +34,7 @@ from .base import (
     lumped,
     register,
 )
+from .lossy_gear import LOSS_ATTRIBUTES, efficiency_problems, lossy_gear
 
 ZERO = sp.Integer(0)
 RATIO_WAYS = (("ratio",), ("za", "zb"), ("ra", "rb"))  # the ways of giving the ratio
@@ -52,6 +61,7 @@ class Gear(ElementKind):
                       default=ZERO, bound=NONNEGATIVE),
         AttributeSpec("Jb", INERTIA, "inertia", "inertia of the gear on b [kg*m^2]",
                       default=ZERO, bound=NONNEGATIVE),
+        *LOSS_ATTRIBUTES,
     )
 
     def required(self, given: set[str]) -> tuple[str, ...]:
@@ -63,7 +73,7 @@ class Gear(ElementKind):
             second = next(n for n in ways[1] if n in given)
             return [(second, "give one of 'ratio', the tooth counts 'za', 'zb' or the pitch "
                              "radii 'ra', 'rb'")]
-        return []
+        return efficiency_problems(given)
 
     def derive(self, values: dict[str, sp.Expr], given: set[str]) -> dict[str, sp.Expr]:
         if "za" in given:
@@ -76,11 +86,14 @@ class Gear(ElementKind):
         if "ratio" in values and values["ratio"] == 0:
             return [("ratio", "a gear ratio must not be zero (it would hold the first node "
                               "still)")]
-        return []
+        return [(name, f"the efficiency '{name}' must lie in (0, 1]")
+                for name in ("eta_ab", "eta_ba") if name in values and values[name] > 1]
 
     def contribute(self, element: Element) -> Contribution:
         a, b = element.ports
         ja, jb = element.attr("Ja"), element.attr("Jb")
+        if "eta_ab" in element.attrs or element.attr("bearing") != 0:
+            return lossy_gear(element, lumped(ja, jb) if (ja, jb) != (0, 0) else None)
         row = ConstraintRow(element.name, ((a, sp.Integer(1)), (b, -element.attr("ratio"))),
                             grounded=False, lockable=False)
         return Contribution(element.ports, mass=lumped(ja, jb) if (ja, jb) != (0, 0) else None,

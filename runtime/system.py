@@ -15,12 +15,20 @@ A configuration is the set of active rows: rigid and prescribed rows always, loc
 while their element is in a mode that locks them (the generated MODE_LOCKS). Rows whose
 coefficients vary in time (a gear ratio n(t)) hold at the velocity level (Ġ ≠ 0): their
 angles are integrated, not constrained, and a configuration with one is reduced again at
-every evaluation. Mirrors the C runtime (``runtime/c/``).
+every evaluation.
+
+A row with a reaction defect D (a lossy gear: its reaction on the driven side is scaled by
+the efficiency) reacts with (G + D)ᵀλ. The ideal solution (q̈₀, λ₀) is corrected, per
+evaluation, by the small linear system of those rows: with u = T(TᵀMT)⁻¹TᵀDᵀ (the
+accelerations per unit λ of their defect forces) and μ = pinv(Gᵀ)(M u − Dᵀ),
+(I − μ) λ_L = λ₀_L, q̈ = q̈₀ + u λ_L, and f gains Dᵀλ_L, so λ = pinv(Gᵀ)(M q̈ − f) holds
+for every row. The defect forces' power −λ·Dω is booked as the element's dissipation.
+Mirrors the C runtime (``runtime/c/``).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import ModuleType
 
 import numpy as np
@@ -68,6 +76,8 @@ class Configuration:
     prescribed: np.ndarray  # positions (within active) of prescribed rows
     has_angle: np.ndarray   # per active row: r is a known angle
     varies: bool = False    # some active row's coefficients vary in time: reduce at each t
+    lossy: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # lossy rows
+    # (their positions within active)
 
 
 def mass_matrix(module: ModuleType, p: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
@@ -148,8 +158,9 @@ def configure(module: ModuleType, p: np.ndarray, rows: tuple[int, ...],
     _check_mass(module, Mr, elim.survivors, state)
     reduce = np.linalg.solve(Mr, np.broadcast_to(Tt, (Mr.shape[0], *Tt.shape[1:])))
     lam = np.linalg.pinv(np.swapaxes(G, 1, 2))
+    lossy = np.array([k for k, r in enumerate(active) if module.ROW_LOSSY[r] >= 0], dtype=int)
     return Configuration(active, elim.survivors, kinds, M, None, T, U, M @ U, reduce, lam,
-                         prescribed, has_angle, varies)
+                         prescribed, has_angle, varies, lossy)
 
 
 def tie_up_message(module: ModuleType, rows: list[int], nodes: list[int]) -> str:
@@ -241,15 +252,20 @@ class PythonSystem:
 
     def accelerations(self, members, t, q, w, z, p=None):
         """(q̈, f, motion of the active rows or None, configuration) at (t, q, ω, z); ``p``
-        defaults to the members' parameters (one row per row of q)."""
+        defaults to the members' parameters (one row per row of q). f includes the defect
+        forces of lossy rows."""
+        return self._accelerations(members, t, q, w, z, p)[:4]
+
+    def _accelerations(self, members, t, q, w, z, p=None):
+        """accelerations(), and the lossy rows' (λ_L, D) (None when there are none)."""
         mod = self.module
         c = self.at(members, t)
         p = self._params(members) if p is None else p
         f = mod.forces(t, q, w, z, p, self.mode_matrix(len(q)))
         if c.T is None:
             if c.inverse_mass is not None:
-                return f * take(c.inverse_mass, members), f, None, c
-            return matvec(take(c.reduce, members), f), f, None, c
+                return f * take(c.inverse_mass, members), f, None, c, None
+            return matvec(take(c.reduce, members), f), f, None, c, None
         member = None if c.varies else members  # (a fresh reduction holds just these)
         motion = mod.constraint_motion(t, p)[:, :, c.active]
         rdd = motion[:, 2]
@@ -258,7 +274,16 @@ class PythonSystem:
         g = f - matvec(take(c.MU, member), rdd)
         ar = matvec(take(c.reduce, member), g)
         qdd = matvec(take(c.T, member), ar) + matvec(take(c.U, member), rdd)
-        return qdd, f, motion, c
+        if not c.lossy.size:
+            return qdd, f, motion, c, None
+        D = mod.reaction_defect(t, q, w, z, p, self.mode_matrix(len(q)))[:, c.active[c.lossy]]
+        Dt = np.swapaxes(D, 1, 2)                       # (b, n, L)
+        M, lam = take(c.M, member), take(c.lam, member)[:, c.lossy, :]
+        u = take(c.T, member) @ (take(c.reduce, member) @ Dt)
+        mu = lam @ (M @ u - Dt)                         # (b, L, L)
+        lossy = np.linalg.solve(np.eye(len(c.lossy)) - mu,
+                                matvec(lam, matvec(M, qdd) - f)[..., None])[..., 0]
+        return qdd + matvec(u, lossy), f + matvec(Dt, lossy), motion, c, (lossy, D)
 
     def constraint_forces(self, members, q, qdd, f, c: Configuration | None = None):
         c = self.config if c is None else c
@@ -272,7 +297,7 @@ class PythonSystem:
         if members is not None and len(members) == len(self.p):
             members = None  # everyone, in order: no per-member copies
         q, w, z = self.split(y)
-        qdd, f, motion, c = self.accelerations(members, t, q, w, z)
+        qdd, f, motion, c, losses = self._accelerations(members, t, q, w, z)
         p, modes = self._params(members), self.mode_matrix(len(y))
         dy = np.empty_like(y)
         dy[:, :n] = w
@@ -281,6 +306,12 @@ class PythonSystem:
             dy[:, 2 * n:e] = self.module.state_rates(t, q, w, z, p, modes)
         # the energy states' rates: input, dissipated, then per hybrid element
         dy[:, e:] = self.module.powers(t, q, w, z, p, modes)
+        if losses is not None:  # the defect forces' power is dissipated in their element
+            lossy, D = losses
+            loss = -lossy * matvec(D, w)                # (b, L) [W]
+            dy[:, e + 1] += loss.sum(axis=1)
+            for j, r in enumerate(c.active[c.lossy]):
+                dy[:, e + 2 + self.module.ROW_LOSSY[r]] += loss[:, j]
         if motion is not None and c.prescribed.size:
             lam = self.constraint_forces(members, q, qdd, f, c)
             k = c.prescribed

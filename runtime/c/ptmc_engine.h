@@ -125,6 +125,7 @@ typedef struct ptmc_model {
     const int *rule_element, *rule_command, *rule_source, *rule_target, *rule_needs_hold;
     const int *rule_impulsive;
     const int *schedule_actions, *schedule_targets;   /* PTMC_SCHEDULE_*, state or hybrid */
+    const int *row_lossy;   /* per row: hybrid element of its reaction defect, -1: none */
     /* the model's functions */
     ptmc_of_p mass_entries;              /* nm entries of M */
     ptmc_of_state forces;                /* n generalized forces */
@@ -150,6 +151,7 @@ typedef struct ptmc_model {
                       const double *p, const double *mode, const double *lam,
                       const double *hold, double *out);
     ptmc_of_p schedule_times;            /* nsch times */
+    ptmc_of_state reaction_defect;       /* nr x n: D, reaction (G + D)' lambda */
     void (*derive)(double *p, const int *fixed);
 } ptmc_model;
 

@@ -14,8 +14,98 @@ static const ptmc_config *ptmc_current(ptmc_system *s, double t)
     return s->c;
 }
 
+/* M q'' - f, after ptmc_accelerations (or, inside it, the ideal part). */
+static void ptmc_residual(ptmc_system *s)
+{
+    int i;
+    ptmc_m_times(s, s->qdd, s->res);
+    for (i = 0; i < s->n; ++i)
+        s->res[i] -= s->f[i];
+}
+
+/* lambda_k = pinv(G')_k (M q'' - f) for active row k, after ptmc_residual. */
+static double ptmc_constraint_force(const ptmc_system *s, int k)
+{
+    int i;
+    double acc = 0.0;
+    for (i = 0; i < s->n; ++i)
+        acc += s->c->lam[k * s->n + i] * s->res[i];
+    return acc;
+}
+
+/*
+ * The lossy rows' correction (runtime/system.py, the module docstring): with D their
+ * reaction defects, u_j = T (T'MT)^-1 T' D_j and mu = pinv(G')_L (M u - D'), solve
+ * (I - mu) lambda_L = lambda0_L; then q'' += u lambda_L, f += D' lambda_L, and the loss
+ * powers -lambda_j D_j w go to s->loss (after D, u and I - mu and lambda_L).
+ */
+static void ptmc_losses(ptmc_system *s, const ptmc_config *c, double t, const double *q,
+                        const double *w, const double *z)
+{
+    const ptmc_model *d = s->d;
+    int i, j, k, n = s->n, L = c->n_lossy, nr = d->nr;
+    double *D = s->loss, *u = D + (size_t)nr * n, *A = u + (size_t)nr * n;
+    double *lam = A + (size_t)nr * nr, *power = lam + nr;
+    d->reaction_defect(t, q, w, z, s->p, s->mode, D);
+    ptmc_residual(s);
+    for (j = 0; j < L; ++j)
+        lam[j] = ptmc_constraint_force(s, c->lossy[j]);
+    for (j = 0; j < L; ++j) {
+        const double *v = D + (size_t)c->active[c->lossy[j]] * n;
+        ptmc_t_transpose_times(s, c, v, s->x);
+        ptmc_cholesky_solve(c, s->x);
+        ptmc_t_times(s, c, s->x, u + (size_t)j * n);
+        ptmc_m_times(s, u + (size_t)j * n, s->res);   /* M u_j - D_j, then mu_ij */
+        for (k = 0; k < n; ++k)
+            s->res[k] -= v[k];
+        for (i = 0; i < L; ++i) {
+            double acc = 0.0;
+            for (k = 0; k < n; ++k)
+                acc += c->lam[c->lossy[i] * n + k] * s->res[k];
+            A[i * L + j] = (i == j) - acc;
+        }
+    }
+    for (j = 0; j < L; ++j) {   /* Gaussian elimination with partial pivoting, L is small */
+        int pivot = j;
+        for (i = j + 1; i < L; ++i)
+            if (fabs(A[i * L + j]) > fabs(A[pivot * L + j]))
+                pivot = i;
+        if (pivot != j) {
+            double swap = lam[j];
+            lam[j] = lam[pivot];
+            lam[pivot] = swap;
+            for (k = 0; k < L; ++k) {
+                swap = A[j * L + k];
+                A[j * L + k] = A[pivot * L + k];
+                A[pivot * L + k] = swap;
+            }
+        }
+        for (i = j + 1; i < L; ++i) {
+            double factor = A[i * L + j] / A[j * L + j];
+            for (k = j; k < L; ++k)
+                A[i * L + k] -= factor * A[j * L + k];
+            lam[i] -= factor * lam[j];
+        }
+    }
+    for (j = L - 1; j >= 0; --j) {
+        for (k = j + 1; k < L; ++k)
+            lam[j] -= A[j * L + k] * lam[k];
+        lam[j] /= A[j * L + j];
+    }
+    for (j = 0; j < L; ++j) {
+        const double *v = D + (size_t)c->active[c->lossy[j]] * n;
+        double rate = 0.0;
+        for (k = 0; k < n; ++k) {
+            s->qdd[k] += u[(size_t)j * n + k] * lam[j];
+            s->f[k] += v[k] * lam[j];
+            rate += v[k] * w[k];
+        }
+        power[j] = -lam[j] * rate;
+    }
+}
+
 /* q'' and f at (t, q, w, z) into s->qdd and s->f; returns whether s->motion was evaluated
- * (only when some row is active). */
+ * (only when some row is active). f includes the lossy rows' defect forces. */
 static int ptmc_accelerations(ptmc_system *s, double t, const double *q, const double *w,
                               const double *z)
 {
@@ -61,26 +151,9 @@ static int ptmc_accelerations(ptmc_system *s, double t, const double *q, const d
             acc += c->U[e * m + j] * s->target[j];
         s->qdd[e] += acc;
     }
+    if (c->n_lossy > 0)
+        ptmc_losses(s, c, t, q, w, z);
     return 1;
-}
-
-/* M q'' - f, after ptmc_accelerations. */
-static void ptmc_residual(ptmc_system *s)
-{
-    int i;
-    ptmc_m_times(s, s->qdd, s->res);
-    for (i = 0; i < s->n; ++i)
-        s->res[i] -= s->f[i];
-}
-
-/* lambda_k = pinv(G')_k (M q'' - f) for active row k, after ptmc_residual. */
-static double ptmc_constraint_force(const ptmc_system *s, int k)
-{
-    int i;
-    double acc = 0.0;
-    for (i = 0; i < s->n; ++i)
-        acc += s->c->lam[k * s->n + i] * s->res[i];
-    return acc;
 }
 
 /* Every row's constraint force into s->lam_all (0 for inactive rows) at (t, q, w, z). */
@@ -110,6 +183,13 @@ void ptmc_rhs(ptmc_system *s, double t, const double *y, double *dydt)
         d->state_rates(t, q, w, z, s->p, s->mode, dydt + 2 * n);
     /* the energy states' rates: input, dissipated, then per hybrid element */
     d->powers(t, q, w, z, s->p, s->mode, dydt + e);
+    if (moving && c->n_lossy > 0) {   /* the lossy rows' power, dissipated in their element */
+        const double *power = s->loss + (size_t)d->nr * (2 * (size_t)n + (size_t)d->nr) + d->nr;
+        for (k = 0; k < c->n_lossy; ++k) {
+            dydt[e + 1] += power[k];
+            dydt[e + 2 + d->row_lossy[c->active[c->lossy[k]]]] += power[k];
+        }
+    }
     if (moving && c->n_prescribed > 0) {   /* the power of the prescribed motions */
         ptmc_residual(s);
         for (k = 0; k < c->m; ++k)

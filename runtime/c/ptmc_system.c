@@ -90,6 +90,8 @@ typedef struct {
     int *first;                        /* nr: first column of each row's profile */
     double *MU;                        /* n x m: M U */
     double *lam;                       /* m x n: pinv(G') */
+    int n_lossy;                       /* active rows with a reaction defect (lossy gears) */
+    int *lossy;                        /* their positions among the active rows */
 } ptmc_config;
 
 /* Where and when a run failed (the result's fail_* fields; -1 or NAN where unknown). */
@@ -122,6 +124,9 @@ struct ptmc_system {
     char message[PTMC_MESSAGE_SIZE];
     /* workspace of one evaluation */
     double *f, *g, *qdd, *res, *base, *x, *lam_all, *motion, *target, *rate;
+    /* workspace of the lossy rows (NULL when the model has none): D (nr x n), then per
+     * lossy active row u (n), the matrix I - mu (nr x nr), lambda_L and the loss powers */
+    double *loss;
     unsigned char *key;                /* the row key of modes being switched to */
 };
 
@@ -148,6 +153,7 @@ static void ptmc_config_free(ptmc_config *c)
     free(c->active);
     free(c->has_angle);
     free(c->prescribed);
+    free(c->lossy);
     free(c->survivors);
     free(c->eliminated);
     free(c->t_start);
@@ -180,6 +186,7 @@ void ptmc_system_free(ptmc_system *s)
     free(s->target);
     free(s->rate);
     free(s->key);
+    free(s->loss);
     free(s);
 }
 
@@ -313,7 +320,9 @@ static int ptmc_select_rows(const ptmc_system *s, ptmc_config *c, char *message,
     c->active = ptmc_ints((size_t)d->nr);
     c->has_angle = ptmc_ints((size_t)d->nr);
     c->prescribed = ptmc_ints((size_t)d->nr);
-    if (c->active == NULL || c->has_angle == NULL || c->prescribed == NULL)
+    c->lossy = ptmc_ints((size_t)d->nr);
+    c->n_lossy = 0;
+    if (c->active == NULL || c->has_angle == NULL || c->prescribed == NULL || c->lossy == NULL)
         return ptmc_fail(message, size, PTMC_ERROR_MEMORY, "out of memory");
     for (r = 0; r < d->nr; ++r)
         if (c->key[r]) {
@@ -322,6 +331,8 @@ static int ptmc_select_rows(const ptmc_system *s, ptmc_config *c, char *message,
             c->prescribed[c->m] = d->row_kinds[r] == PTMC_ROW_PRESCRIBED;
             c->n_prescribed += c->prescribed[c->m];
             c->varies |= d->row_varies[r];
+            if (d->row_lossy[r] >= 0)
+                c->lossy[c->n_lossy++] = c->m;
             c->m += 1;
         }
     return PTMC_OK;
@@ -871,11 +882,16 @@ static int ptmc_setup(ptmc_system *s, const ptmc_model *d, const double *p, int 
     s->target = ptmc_doubles((size_t)rows);
     s->rate = ptmc_doubles((size_t)rows);
     s->key = malloc((size_t)rows);
+    for (k = 0; k < d->nr && d->row_lossy[k] < 0; ++k)
+        ;
+    if (k < d->nr)   /* D, u per row, I - mu, lambda_L, powers */
+        s->loss = ptmc_doubles((size_t)rows * (2 * (size_t)n + (size_t)rows + 2));
     mode = ptmc_doubles((size_t)d->nh);
     if (s->p == NULL || s->mode == NULL || s->G_all == NULL || s->rate_all == NULL
         || s->f == NULL || s->g == NULL || s->qdd == NULL || s->res == NULL
         || s->base == NULL || s->x == NULL || s->lam_all == NULL || s->motion == NULL
-        || s->target == NULL || s->rate == NULL || s->key == NULL || mode == NULL) {
+        || s->target == NULL || s->rate == NULL || s->key == NULL || mode == NULL
+        || (k < d->nr && s->loss == NULL)) {
         free(mode);
         return ptmc_fail(message, size, PTMC_ERROR_MEMORY, "out of memory");
     }
