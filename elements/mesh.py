@@ -12,6 +12,10 @@ tooth counts ``za``, ``zb`` and the ``module`` m [m] may be given, with the pres
 Its ``.tau`` is the torque on gear b, rb·F [N·m]. With ``lash = b`` (total backlash on the
 line of action [m]) F follows the backlash law of :mod:`.lash` in simulation (``lash_law =
 deadzone``: seed 002's dead zone, eq. 30); free-vibration analysis takes the mesh in contact.
+With ``eta_ab`` (and ``eta_ba``, default ``eta_ab``) the force on b is scaled by g = η_ab
+while power flows into b (F·ω_b ≥ 0) and by 1/η_ba otherwise, so b receives η times what
+the mesh passes, and the difference rb·F·ω_b·(1 − g) ≥ 0 is dissipated. An elastic mesh
+does not stick at standstill (use a lossy ``gear`` for that); free vibration is lossless.
 """
 
 from __future__ import annotations
@@ -33,6 +37,7 @@ from .base import (
     speed,
 )
 from .lash import LASH_LAW, lash_law, lash_law_problems
+from .lossy_gear import LOSS_ATTRIBUTES, efficiency_problems
 
 ZERO = sp.Integer(0)
 PRESSURE_ANGLE = 20 * sp.pi / 180  # the standard pressure angle of involute gears [rad]
@@ -76,6 +81,7 @@ class Mesh(ElementKind):
         AttributeSpec("lash", LENGTH, "length", "total backlash on the line of action [m] "
                       "(0: none)", default=ZERO, bound=NONNEGATIVE, noun="backlash"),
         LASH_LAW,
+        *LOSS_ATTRIBUTES[:2],
     )
 
     def required(self, given: set[str]) -> tuple[str, ...]:
@@ -89,13 +95,17 @@ class Mesh(ElementKind):
         if "pressure" in given and not teeth:
             return [("pressure", "the pressure angle serves the tooth counts 'za', 'zb' and "
                                  "the 'module'")]
-        return lash_law_problems(given)
+        return lash_law_problems(given) + efficiency_problems(given)
 
     def derive(self, values: dict[str, sp.Expr], given: set[str]) -> dict[str, sp.Expr]:
         if "za" not in given:
             return {}
         base = values["module"] * sp.cos(values["pressure"]) / 2
         return {"ra": base * values["za"], "rb": base * values["zb"]}
+
+    def check(self, values: dict[str, float]) -> list[tuple[str, str]]:
+        return [(name, f"the efficiency '{name}' must lie in (0, 1]")
+                for name in ("eta_ab", "eta_ba") if name in values and values[name] > 1]
 
     def contribute(self, element: Element) -> Contribution:
         ra, rb = element.attr("ra"), element.attr("rb")
@@ -105,25 +115,28 @@ class Mesh(ElementKind):
         a, b = element.ports
         deflection = ra * angle(a) - rb * angle(b)
         rate = ra * speed(a) - rb * speed(b)
-        force = projection * (element.attr("k") * deflection + c * rate)
+        mass = lumped(ja, jb) if (ja, jb) != (0, 0) else None
+        damping = line_of_action(c * projection, ra, rb) if c != 0 else None
+        stiffness = line_of_action(element.attr("k") * projection, ra, rb)
+        law = None
         if element.attr("lash") != 0:
             law = lash_law(element.attr("lash_law"), element.name,
                            projection * element.attr("k"), projection * c, deflection, rate,
                            element.attr("lash"))
-            return Contribution(
-                element.ports,
-                mass=lumped(ja, jb) if (ja, jb) != (0, 0) else None,
-                damping=line_of_action(c * projection, ra, rb) if c != 0 else None,
-                stiffness=line_of_action(element.attr("k") * projection, ra, rb), linear=False,
-                forces=((a, -ra * law.force), (b, rb * law.force)),
-                torque=rb * law.force, potential=law.potential, dissipation=law.dissipation,
-                discrete=law.discrete)
+            force, potential, dissipation = law.force, law.potential, law.dissipation
+        else:
+            force = projection * (element.attr("k") * deflection + c * rate)
+            potential = projection * element.attr("k") * deflection**2 / 2
+            dissipation = projection * c * rate**2
+        scale = sp.Integer(1)
+        if "eta_ab" in element.attrs:  # a lossy mesh: b gets g times the force
+            eta_ab = element.attrs["eta_ab"]
+            eta_ba = element.attrs.get("eta_ba", eta_ab)
+            scale = sp.Piecewise((eta_ab, force * speed(b) >= 0), (1 / eta_ba, True))
+            dissipation = dissipation + rb * force * speed(b) * (1 - scale)
+        linear = law is None and scale == 1
         return Contribution(
-            element.ports,
-            torque=rb * force,
-            potential=projection * element.attr("k") * deflection**2 / 2,
-            dissipation=projection * c * rate**2,
-            mass=lumped(ja, jb) if (ja, jb) != (0, 0) else None,
-            damping=line_of_action(c * projection, ra, rb) if c != 0 else None,
-            stiffness=line_of_action(element.attr("k") * projection, ra, rb),
-        )
+            element.ports, mass=mass, damping=damping, stiffness=stiffness, linear=linear,
+            forces=() if linear else ((a, -ra * force), (b, rb * scale * force)),
+            torque=rb * scale * force, potential=potential, dissipation=dissipation,
+            discrete=law.discrete if law is not None else None)

@@ -157,3 +157,43 @@ def test_bad_efficiencies_are_located_errors(tmp_path, attrs, message):
         ptmc.load(str(path))
     assert message in str(err.value)
     assert "bad.ptm:4:" in str(err.value)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_an_efficiency_table_of_speed_is_followed(tmp_path, backend):
+    path = tmp_path / "table.ptm"
+    path.write_text(PAIR.format(drive="10 N*m", load="-3 N*m", extra="").replace(
+        "eta_ab = 0.9, eta_ba = 0.8", "eta_ab = eff").replace(
+        "model lossy_pair\n", "model lossy_pair\ntable eff = [0 rad/s, 0.5; 40 rad/s, 0.9]\n"))
+    r = ptmc.load(str(path)).simulate(1.0, backend=backend, **TIGHT)
+    g = np.interp(np.abs(r["a.w"]), [0.0, 40.0], [0.5, 0.9])
+    expected = acceleration_of_b(10.0, -3.0, g)
+    measured = np.gradient(r["b.w"], r.time)
+    assert np.max(np.abs(measured - expected)[5:-5]) < 1e-5
+    assert r["a.w"][-1] > 20  # the efficiency rose from 0.5 to past 0.7 on the way
+
+
+MESH = """\
+model lossy_mesh
+inertia a J = 0.1 kg*m^2
+inertia b J = 0.4 kg*m^2
+mesh m a -- b ra = 25 mm, rb = 50 mm, k = 1e8 N/m, c = 1e5 N*s/m, eta_ab = 0.9, eta_ba = 0.8
+torque drive at a = 10 N*m
+torque load at b = {load}
+"""
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_lossy_mesh_approaches_the_lossy_rigid_gear_and_books_its_loss(tmp_path, backend):
+    for load, g in (("-5 N*m", ETA_AB), ("-30 N*m", 1 / ETA_BA)):
+        path = tmp_path / "mesh.ptm"
+        path.write_text(MESH.format(load=load))
+        r = ptmc.load(str(path)).simulate(0.5, backend=backend, **TIGHT)
+        tail = r.time > 0.25  # the mesh's oscillation has died out (zeta ≈ 0.5)
+        measured = np.polyfit(r.time[tail], r["b.w"][tail], 1)[0]
+        assert measured == pytest.approx(acceleration_of_b(10.0, float(load.split()[0]), g),
+                                         rel=1e-6)
+        e = {k: np.asarray(v) for k, v in r.energies.items()}
+        balance = e["input"] - e["kinetic"] - e["potential"] - e["dissipated"]
+        assert np.max(np.abs(balance)) <= 1e-6 * np.max(np.abs(e["input"]))
+        assert e["dissipated"][-1] > 0.05 * abs(e["input"][-1])
