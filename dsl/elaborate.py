@@ -433,9 +433,13 @@ class _Elaborator:
         return True
 
     def _masses(self) -> frozenset[str]:
-        """The translational nodes (``mass NAME …``)."""
-        return frozenset(s.name.name for s in self.program.statements
-                         if isinstance(s, ast.NodeDecl) and s.kind.name == "mass")
+        """The translational nodes (``mass NAME …``), found once (every element asks)."""
+        found = self.__dict__.get("_mass_names")
+        if found is None:
+            found = self._mass_names = frozenset(
+                s.name.name for s in self.program.statements
+                if isinstance(s, ast.NodeDecl) and s.kind.name == "mass")
+        return found
 
     def _element_at(self, decl: ast.ElementDecl, kind, owner: str) -> Element | None:
         """``KIND NAME at NODE attrs``: ports (None, NODE)."""

@@ -46,6 +46,7 @@ Shapes are normalised so that the largest |component| is 1 and that component is
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,6 +55,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.sparse.csgraph import connected_components
 
 from ..core.errors import ModalError
+from .modal_banded import banded_modes
 
 RIGID_TOLERANCE = 1e-13
 """Rigid-body and negative-stiffness modes: eigenvalues κ of the Jacobi-scaled stiffness
@@ -98,7 +100,7 @@ class Mode:
     damped_frequency_hz: float | None
     damping_ratio: float | None
     natural_frequency_hz: float | None  # |λ|/2π of the damped system (= frequency_hz if undamped)
-    shape: dict[str, float]
+    shape: Mapping[str, float]
     unstable: bool = False
     growth_rate_per_s: float | None = None
     instability: str | None = None
@@ -167,8 +169,9 @@ def modal_analysis(M: np.ndarray, C: np.ndarray, K: np.ndarray,
             raw.append(_RawMode(r.kind, r.omega, r.values, full))
     raw.sort(key=_sort_key)
     modes = []
+    index = {q: i for i, q in enumerate(coordinates)}
     for i, r in enumerate(raw):
-        shape = _normalised_shape(r.shape, coordinates)
+        shape = _normalised_shape(r.shape, coordinates, index)
         modes.append(_make_mode(i + 1, r, shape))
     return modes
 
@@ -201,6 +204,9 @@ def _block_modes(M, C, K, names) -> list[_RawMode]:
     diag = np.diag(M)
     if not np.all(diag > 0):
         raise ModalError("the mass matrix is not positive definite", _worst(names, -diag))
+    banded = banded_modes(M, C, K, GROWTH_TOLERANCE)  # long chains: no dense eigenproblem
+    if banded is not None:
+        return [_RawMode("elastic", w, v, shape) for w, v, shape in banded]
     # balance by powers of two (exact): unit diagonal mass, ψ = 2^-a φ
     _, e = np.frexp(diag)
     a = -(e // 2)
@@ -586,10 +592,34 @@ def _make_mode(index: int, r: _RawMode, shape: dict[str, float]) -> Mode:
                 "negative damping" if growth is not None else None)
 
 
-def _normalised_shape(v: np.ndarray, coordinates) -> dict[str, float]:
+class Shape(Mapping):
+    """A mode shape as a read-only mapping coordinate → component, over one array (a
+    dict per mode of a 2,000-coordinate chain was 4 million entries). Compares equal to a
+    dict with the same items."""
+
+    __slots__ = ("_index", "_names", "_values")
+
+    def __init__(self, names: tuple[str, ...], index: dict[str, int], values: np.ndarray):
+        self._names, self._index, self._values = names, index, values
+
+    def __getitem__(self, coordinate: str) -> float:
+        return float(self._values[self._index[coordinate]])
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)
+
+    def __repr__(self) -> str:
+        return repr(dict(self))
+
+
+def _normalised_shape(v: np.ndarray, coordinates: tuple[str, ...],
+                      index: dict[str, int]) -> Shape:
     peak = float(np.max(np.abs(v)))
     if peak == 0.0:
-        return {q: 0.0 for q in coordinates}
+        return Shape(coordinates, index, np.zeros(len(coordinates)))
     lead = int(np.flatnonzero(np.abs(v) >= peak * (1 - 1e-9))[0])
     v = np.clip(v / v[lead], -1.0, 1.0)  # near-ties may exceed the lead by an ulp
-    return {q: float(x) + 0.0 for q, x in zip(coordinates, v, strict=True)}
+    return Shape(coordinates, index, v + 0.0)  # (+ 0.0: no negative zeros)
