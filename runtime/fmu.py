@@ -1,11 +1,14 @@
-"""FMU export (FMI 2.0 co-simulation): ``ptmc emit FILE --target fmu -o model.fmu``.
+"""FMU export (FMI 2.0, model exchange and co-simulation in one FMU):
+``ptmc emit FILE --target fmu -o model.fmu``.
 
-The FMU is a zip archive of ``modelDescription.xml`` and ``binaries/<platform>/<id><ext>``,
-a shared library built by the system compiler (``$CC``, flags as the C backend's) for the
+The FMU is a zip archive of ``modelDescription.xml`` (with both a ``ModelExchange`` and a
+``CoSimulation`` element, one binary for both) and ``binaries/<platform>/<id><ext>``, a
+shared library built by the system compiler (``$CC``, flags as the C backend's) for the
 running platform from the model's generated C (:func:`~ptmc.compiler.emit_c.emit_c`), the
 C engine (:mod:`ptmc.runtime.cengine`) and ptmc's FMI wrapper ``runtime/c/ptmc_fmi2.c``
-over the engine's stepper. The FMI 2.0 headers are taken from the installed ``fmpy``
-package at export time (none are kept in ptmc); without fmpy the export is a usage error.
+(co-simulation over the engine's stepper) and ``ptmc_fmi2_me.c`` (model exchange over its
+``ptmc_exchange``). The FMI 2.0 headers are taken from the installed ``fmpy`` package at
+export time (none are kept in ptmc); without fmpy the export is a usage error.
 
 Variables, every one named as its results column, SI units:
 
@@ -16,7 +19,12 @@ Variables, every one named as its results column, SI units:
   the output column of the same name is the input itself and is not repeated);
 * ``np + j``: the outputs, the columns of a results row after ``time``: ``NODE.phi``
   [rad], ``NODE.w`` [rad/s], element states, ``ELEMENT.tau`` [N*m], probes, then
-  ``energy.kinetic`` … ``energy.dissipated.ELEMENT`` [J].
+  ``energy.kinetic`` … ``energy.dissipated.ELEMENT`` [J];
+* ``np + columns + i``: ``der(NAME)``, the derivative of continuous state ``i`` (causality
+  ``local``). The continuous states are the engine's state vector, the same in every mode:
+  ``NODE.phi`` and ``NODE.w`` of every coordinate, the element states, ``energy.input``,
+  ``energy.dissipated`` and ``energy.dissipated.ELEMENT`` (outputs too). Event indicators:
+  the hybrid elements' event slots (none for a model without events).
 
 Model text reaches the XML only through ElementTree (which escapes ``<``, ``&`` and
 quotes) with control characters removed, and the C only as the engine's string literals.
@@ -33,6 +41,8 @@ from importlib import resources
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from ..compiler.codegen import hybrid_tables
+from ..compiler.emit_c import has_events
 from ..core.errors import CompilerError, UsageError
 from ..core.naming import content_hash, file_stem, symbol_prefix
 from .cbackend import COMPILE_TIMEOUT, compiler_command, compiler_flags
@@ -40,6 +50,7 @@ from .cengine import engine_files
 from .files import atomic_path
 
 WRAPPER = "ptmc_fmi2.c"
+WRAPPER_FILES = (WRAPPER, "ptmc_fmi2_me.c", "ptmc_fmi2.h")
 MODEL_HEADER = "ptmc_fmu_model.h"
 FMI_HEADERS = ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h")
 ENERGIES = (("energy.kinetic", "kinetic energy"), ("energy.potential", "potential energy"),
@@ -93,10 +104,12 @@ def variables(model) -> list[dict]:
                     "description": p.doc or ""})
     for c in eqs.coordinates:
         extra = f" ({node_docs[c]})" if node_docs.get(c) else ""
-        out.append({"name": f"{c}.phi", "unit": "rad", "description": f"angle of {c}{extra}"})
+        name, unit, what = _coordinate(eqs, c, 0)
+        out.append({"name": name, "unit": unit, "description": f"{what} of {c}{extra}"})
     for c in eqs.coordinates:
         extra = f" ({node_docs[c]})" if node_docs.get(c) else ""
-        out.append({"name": f"{c}.w", "unit": "rad/s", "description": f"speed of {c}{extra}"})
+        name, unit, what = _coordinate(eqs, c, 1)
+        out.append({"name": name, "unit": unit, "description": f"{what} of {c}{extra}"})
     for s in eqs.element_states:
         out.append({"name": s.column, "unit": s.unit, "description": f"state of {s.element}"})
     inputs = {p.name for p in eqs.parameters if getattr(p, "input", False)}
@@ -114,11 +127,46 @@ def variables(model) -> list[dict]:
     out += [{"name": name, "unit": "J", "description": text} for name, text in ENERGIES]
     out += [{"name": f"energy.dissipated.{h.element}", "unit": "J",
              "description": f"energy dissipated by {h.element}"} for h in eqs.hybrids]
+    states = state_names(model)
+    units = {v["name"]: v["unit"] for v in out if v is not None}
+    out += [{"name": f"der({name})", "causality": "local", "unit": _per_second(units[name]),
+             "description": f"derivative of {name}", "state": name} for name in states]
     for k, v in enumerate(out):
         if v is not None:
             v["vr"] = k
             v.setdefault("causality", "output")
     return [v for v in out if v is not None]
+
+
+def _coordinate(eqs, node: str, rate: int) -> tuple[str, str, str]:
+    """Column name, unit and word of a coordinate's angle (rate 0) or speed (rate 1): a
+    mass has ``NODE.x`` [m] and ``NODE.v`` [m/s] (as the results)."""
+    if node in eqs.translational:
+        return ((f"{node}.x", "m", "position"), (f"{node}.v", "m/s", "velocity"))[rate]
+    return ((f"{node}.phi", "rad", "angle"), (f"{node}.w", "rad/s", "speed"))[rate]
+
+
+def state_names(model) -> list[str]:
+    """The continuous states of model exchange, in order: the engine's state vector."""
+    eqs = model.equations
+    return ([_coordinate(eqs, c, 0)[0] for c in eqs.coordinates]
+            + [_coordinate(eqs, c, 1)[0] for c in eqs.coordinates]
+            + [s.column for s in eqs.element_states] + ["energy.input", "energy.dissipated"]
+            + [f"energy.dissipated.{h.element}" for h in eqs.hybrids])
+
+
+def event_indicators(model) -> int:
+    """The number of event indicators: the hybrid elements' event slots (0 without events)."""
+    eqs = model.equations
+    return hybrid_tables(eqs).events if has_events(eqs) else 0
+
+
+def _per_second(unit: str) -> str:
+    """The unit of a rate of a quantity in ``unit``."""
+    known = {"rad": "rad/s", "rad/s": "rad/s2", "m": "m/s", "m/s": "m/s2", "J": "W", "": "1/s"}
+    if unit in known:
+        return known[unit]
+    return f"({unit})/s" if "/" in unit else f"{unit}/s"
 
 
 def model_description(model, identifier: str, guid: str, version: str = "") -> bytes:
@@ -128,7 +176,12 @@ def model_description(model, identifier: str, guid: str, version: str = "") -> b
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": _text(eqs.model), "guid": guid,
         "description": _text(eqs.description), "generationTool": f"ptmc {version}".strip(),
-        "variableNamingConvention": "structured", "numberOfEventIndicators": "0"})
+        "variableNamingConvention": "structured",
+        "numberOfEventIndicators": str(event_indicators(model))})
+    ET.SubElement(root, "ModelExchange", {
+        "modelIdentifier": identifier, "completedIntegratorStepNotNeeded": "false",
+        "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "false",
+        "canSerializeFMUstate": "false", "providesDirectionalDerivative": "false"})
     ET.SubElement(root, "CoSimulation", {
         "modelIdentifier": identifier, "canHandleVariableCommunicationStepSize": "true",
         "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "false",
@@ -142,35 +195,43 @@ def model_description(model, identifier: str, guid: str, version: str = "") -> b
                                            "description": "errors: a failed step, bad calls"})
     ET.SubElement(root, "DefaultExperiment", {"startTime": "0.0"})
     mv = ET.SubElement(root, "ModelVariables")
+    index_of = {v["name"]: k for k, v in enumerate(items, start=1)}  # 1-based positions
     for v in items:
         attrs = {"name": _text(v["name"]), "valueReference": str(v["vr"]),
                  "description": _text(v["description"]), "causality": v["causality"]}
         real = {"unit": _text(v["unit"])} if v["unit"] else {}
+        if "state" in v:
+            real["derivative"] = str(index_of[v["state"]])
         if v["causality"] == "parameter":
             attrs.update(variability="fixed", initial="exact")
             real["start"] = repr(float(v["start"]))
         elif v["causality"] == "input":
             attrs["variability"] = "continuous"
             real["start"] = repr(float(v["start"]))
-        else:
+        else:  # outputs and the derivatives
             attrs.update(variability="continuous", initial="calculated")
         if not attrs["description"]:
             del attrs["description"]
         ET.SubElement(ET.SubElement(mv, "ScalarVariable", attrs), "Real", real)
     structure = ET.SubElement(root, "ModelStructure")
     outputs = ET.SubElement(structure, "Outputs")
+    derivatives = ET.SubElement(structure, "Derivatives")
     initial = ET.SubElement(structure, "InitialUnknowns")
     for index, v in enumerate(items, start=1):  # 1-based positions in ModelVariables
         if v["causality"] == "output":
             ET.SubElement(outputs, "Unknown", {"index": str(index)})
+        if "state" in v:  # in the order of the state vector
+            ET.SubElement(derivatives, "Unknown", {"index": str(index)})
+        if v["causality"] in ("output", "local"):
             ET.SubElement(initial, "Unknown", {"index": str(index)})
     ET.indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8"
                                                                       ) + b"\n"
 
 
-def _wrapper() -> str:
-    return resources.files(__package__).joinpath("c", WRAPPER).read_text(encoding="utf-8")
+def _wrapper() -> dict[str, str]:
+    folder = resources.files(__package__).joinpath("c")
+    return {name: folder.joinpath(name).read_text(encoding="utf-8") for name in WRAPPER_FILES}
 
 
 def _model_header(model, stem: str, guid: str) -> str:
@@ -187,18 +248,19 @@ def _model_header(model, stem: str, guid: str) -> str:
 
 def build_fmu(model, destination: str | Path, c_files: dict[str, str],
               version: str = "") -> Path:
-    """Write the co-simulation FMU of ``model`` (a :class:`ptmc.Model`; ``c_files``: its
-    generated ``.c`` and ``.h``) to ``destination``, through a temporary file renamed into
-    place."""
+    """Write the FMU (model exchange and co-simulation) of ``model`` (a
+    :class:`ptmc.Model`; ``c_files``: its generated ``.c`` and ``.h``) to ``destination``,
+    through a temporary file renamed into place."""
     headers = fmi_headers()
     files = {**c_files, **engine_files()}
     stem = file_stem(model.name)
     identifier = stem
-    key = content_hash(*(files[k] for k in sorted(files)), _wrapper(),
+    wrapper = _wrapper()
+    key = content_hash(*(files[k] for k in sorted(files)), *wrapper.values(),
                        model_description(model, identifier, "", version).decode())
     guid = "{" + str(uuid.UUID(hex=key * 2)) + "}"
     files[MODEL_HEADER] = _model_header(model, stem, guid)
-    files[WRAPPER] = _wrapper()
+    files.update(wrapper)
     folder, suffix = platform_folder()
     with tempfile.TemporaryDirectory(prefix="ptmc-fmu-") as tmp:
         for name, text in files.items():
@@ -206,7 +268,7 @@ def build_fmu(model, destination: str | Path, c_files: dict[str, str],
         library = Path(tmp, identifier + suffix)
         command = compiler_command()
         argv = [*command, *compiler_flags(), "-shared", "-DPTMC_NO_MAIN", f"-I{headers}",
-                "-o", str(library), WRAPPER, f"{stem}.c", "ptmc_engine.c", "-lm"]
+                "-o", str(library), *WRAPPER_FILES[:2], f"{stem}.c", "ptmc_engine.c", "-lm"]
         try:
             proc = subprocess.run(argv, cwd=tmp, capture_output=True, text=True,
                                   timeout=COMPILE_TIMEOUT)

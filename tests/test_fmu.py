@@ -73,7 +73,7 @@ def test_model_description(fmus):
     for name, unit in (("inertia3.w", "rad/s"), ("spring.tau", "N*m"),
                        ("damper_w_rel", "rad/s"), ("energy.dissipated", "J")):
         assert by_name[name].causality == "output" and by_name[name].unit == unit
-    assert md.coSimulation is not None and md.modelExchange is None
+    assert md.coSimulation is not None and md.modelExchange is not None
     with zipfile.ZipFile(fmus["modelica_first"]) as z:
         names = z.namelist()
     assert any(n.startswith("binaries/") for n in names)

@@ -232,7 +232,39 @@ int ptmc_stepper_advance(ptmc_stepper *stepper, double t_next, char *message, si
 double ptmc_stepper_time(const ptmc_stepper *stepper);
 const double *ptmc_stepper_row(const ptmc_stepper *stepper);
 void ptmc_stepper_set_parameter(ptmc_stepper *stepper, int k, double value);
+/* dy/dt at the current time and state (an FMU's state derivatives). */
+void ptmc_stepper_derivatives(ptmc_stepper *stepper, double *dydt);
 void ptmc_stepper_free(ptmc_stepper *stepper);
+
+/*
+ * Model exchange: a run whose state y (see ptmc_result: q, w, z, the energy accumulators;
+ * ptmc_exchange_size() values, the same in every mode) another solver integrates. It
+ * starts at t = 0 as ptmc_simulate does. The caller sets the time and writes the state
+ * (ptmc_exchange_state()), reads dy/dt and the event indicators (ptmc_exchange_indicator_
+ * count() values, a crossing below 0 is an event), and at an event (an indicator's
+ * crossing, or the time ptmc_exchange_next_event() gives, HUGE_VAL for none) calls
+ * ptmc_exchange_event(), which applies the scheduled actions due then and the rules and
+ * projects the state onto the constraints (*changed: whether y changed). Parameter k may
+ * change between calls only if it enters the forces alone (an FMU input). Functions that
+ * return a status say why in *message.
+ */
+typedef struct ptmc_exchange ptmc_exchange;
+ptmc_exchange *ptmc_exchange_new(const ptmc_model *m, const double *p, int state,
+                                 int *status, char *message, size_t size);
+int ptmc_exchange_size(const ptmc_exchange *exchange);
+int ptmc_exchange_indicator_count(const ptmc_exchange *exchange);
+double *ptmc_exchange_state(ptmc_exchange *exchange);
+void ptmc_exchange_set_time(ptmc_exchange *exchange, double t);
+double ptmc_exchange_time_now(const ptmc_exchange *exchange);
+void ptmc_exchange_set_parameter(ptmc_exchange *exchange, int k, double value);
+int ptmc_exchange_derivatives(ptmc_exchange *exchange, double *dydt, char *message,
+                              size_t size);
+int ptmc_exchange_indicators(ptmc_exchange *exchange, double *z, char *message, size_t size);
+const double *ptmc_exchange_row(ptmc_exchange *exchange);
+int ptmc_exchange_check(ptmc_exchange *exchange, char *message, size_t size);
+double ptmc_exchange_next_event(ptmc_exchange *exchange);
+int ptmc_exchange_event(ptmc_exchange *exchange, int *changed, char *message, size_t size);
+void ptmc_exchange_free(ptmc_exchange *exchange);
 
 /* Whether parameters p can be simulated in `state` (constraints, mass matrix, initial
  * conditions), without integrating; `member` is the parameter set that messages name. */

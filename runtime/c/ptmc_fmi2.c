@@ -1,7 +1,8 @@
 /*
- * ptmc's FMI 2.0 co-simulation wrapper (C99): the fmi2* functions over the engine's
- * stepper (ptmc_engine.h). Compiled into an FMU's binary with the model's .c, the engine
- * and ptmc_fmu_model.h, which ptmc writes for each model:
+ * ptmc's FMI 2.0 wrapper (C99): the fmi2* functions of co-simulation over the engine's
+ * stepper and of model exchange over its ptmc_exchange (ptmc_engine.h; the model-exchange
+ * functions are in ptmc_fmi2_me.c). Compiled into an FMU's binary with the model's .c, the
+ * engine and ptmc_fmu_model.h, which ptmc writes for each model:
  *
  *   PTMC_FMU_GUID         the GUID of the FMU's modelDescription.xml (a string)
  *   PTMC_FMU_DEFINITION   an expression giving the model's const ptmc_model *
@@ -9,35 +10,17 @@
  *
  * Value references: 0 .. np-1 the parameters p[k] (the inputs among them), np + j the
  * column j + 1 of a result row (angles, speeds, element states, element torques and
- * probes, energies). SI units throughout. The FMI headers come from the installed fmpy
- * package at export time; none are kept in ptmc.
+ * probes, energies), np + columns + i the derivative of state component i (ptmc_engine.h's
+ * y). SI units throughout. The FMI headers come from the installed fmpy package at export
+ * time; none are kept in ptmc.
  */
-#include "ptmc_fmu_model.h"
-
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
-#include "fmi2Functions.h"
-
-typedef enum { PTMC_INSTANTIATED, PTMC_INITIALIZATION, PTMC_STEPPING, PTMC_TERMINATED,
-               PTMC_FAILED } ptmc_phase;
-
-typedef struct {
-    const ptmc_model *d;
-    char *name;
-    fmi2CallbackFunctions callbacks;
-    int logging;
-    ptmc_phase phase;
-    double *p;
-    int *fixed;          /* parameters set by the importer: not derived from others */
-    double tolerance;    /* relative tolerance of the integrator (0: the default) */
-    double start;        /* start time [s] */
-    ptmc_stepper *stepper;
-    char message[PTMC_MESSAGE_SIZE];
-} ptmc_fmu;
+#include "ptmc_fmi2.h"
 
 static void ptmc_fmu_log(ptmc_fmu *c, fmi2Status status, const char *category,
                          const char *format, ...)
@@ -59,7 +42,7 @@ static void ptmc_fmu_log(ptmc_fmu *c, fmi2Status status, const char *category,
                         text);
 }
 
-static fmi2Status ptmc_fmu_error(ptmc_fmu *c, const char *format, ...)
+fmi2Status ptmc_fmu_error(ptmc_fmu *c, const char *format, ...)
 {
     char text[PTMC_MESSAGE_SIZE + 64];
     va_list args;
@@ -76,6 +59,12 @@ static int ptmc_fmu_columns(const ptmc_fmu *c)
     return 2 * d->n + d->nz + d->no + 4 + d->nh;   /* a row without its time */
 }
 
+static int ptmc_fmu_states(const ptmc_fmu *c)
+{
+    const ptmc_model *d = c->d;
+    return 2 * d->n + d->nz + 2 + d->nh;   /* y of ptmc_engine.h */
+}
+
 static void ptmc_fmu_defaults(ptmc_fmu *c)
 {
     int k;
@@ -85,14 +74,15 @@ static void ptmc_fmu_defaults(ptmc_fmu *c)
     }
 }
 
-/* The stepper from the current parameters (derived ones recomputed unless set). */
-static fmi2Status ptmc_fmu_start(ptmc_fmu *c)
+/* The stepper (co-simulation) or the exchange (model exchange) from the current parameters
+ * (derived ones recomputed unless set). */
+fmi2Status ptmc_fmu_start(ptmc_fmu *c)
 {
     int status, k, method = PTMC_DOPRI5;
     double rtol = c->tolerance > 0 ? c->tolerance : 1e-6;
     double atol = rtol * 1e-3;
     double *p;
-    if (c->stepper != NULL)
+    if (c->stepper != NULL || c->exchange != NULL)
         return fmi2OK;
     p = malloc(sizeof(double) * (size_t)(c->d->np > 0 ? c->d->np : 1));
     if (p == NULL)
@@ -102,14 +92,26 @@ static fmi2Status ptmc_fmu_start(ptmc_fmu *c)
     c->d->derive(p, c->fixed);
     for (k = 0; k < c->d->np; ++k)
         c->p[k] = p[k];   /* the derived parameters as the run uses them */
-    c->stepper = ptmc_stepper_new(c->d, p, 0, method, rtol, atol, 0.0, &status, c->message,
-                                  sizeof c->message);
+    if (c->type == fmi2CoSimulation)
+        c->stepper = ptmc_stepper_new(c->d, p, 0, method, rtol, atol, 0.0, &status,
+                                      c->message, sizeof c->message);
+    else
+        c->exchange = ptmc_exchange_new(c->d, p, 0, &status, c->message, sizeof c->message);
     free(p);
-    if (c->stepper == NULL) {
+    if (c->stepper == NULL && c->exchange == NULL) {
         c->phase = PTMC_FAILED;
         return ptmc_fmu_error(c, "%s", c->message);
     }
     return fmi2OK;
+}
+
+/* Drop the stepper or exchange (a parameter changed, a reset). */
+static void ptmc_fmu_stop(ptmc_fmu *c)
+{
+    ptmc_stepper_free(c->stepper);
+    ptmc_exchange_free(c->exchange);
+    c->stepper = NULL;
+    c->exchange = NULL;
 }
 
 /* ---- the FMI 2.0 functions ----------------------------------------------------------- */
@@ -146,16 +148,19 @@ fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid,
     c->name = malloc(strlen(name) + 1);
     c->p = malloc(sizeof(double) * np);
     c->fixed = malloc(sizeof(int) * np);
-    if (c->name == NULL || c->p == NULL || c->fixed == NULL) {
+    c->rates = malloc(sizeof(double) * (size_t)(2 * c->d->n + c->d->nz + 2 + c->d->nh));
+    c->type = type;
+    if (c->name == NULL || c->p == NULL || c->fixed == NULL || c->rates == NULL) {
         free(c->name);
         free(c->p);
         free(c->fixed);
+        free(c->rates);
         free(c);
         return NULL;
     }
     strcpy(c->name, name);
-    if (type != fmi2CoSimulation) {
-        ptmc_fmu_error(c, "this FMU supports co-simulation only");
+    if (type != fmi2CoSimulation && type != fmi2ModelExchange) {
+        ptmc_fmu_error(c, "unknown FMU type %d", (int)type);
         fmi2FreeInstance(c);
         return NULL;
     }
@@ -174,10 +179,11 @@ void fmi2FreeInstance(fmi2Component component)
     ptmc_fmu *c = component;
     if (c == NULL)
         return;
-    ptmc_stepper_free(c->stepper);
+    ptmc_fmu_stop(c);
     free(c->name);
     free(c->p);
     free(c->fixed);
+    free(c->rates);
     free(c);
 }
 
@@ -214,7 +220,8 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component component)
         return ptmc_fmu_error(c, "fmi2ExitInitializationMode: not in initialization mode");
     if ((status = ptmc_fmu_start(c)) != fmi2OK)
         return status;
-    c->phase = PTMC_STEPPING;
+    /* model exchange continues in event mode (the initial event update) */
+    c->phase = c->type == fmi2CoSimulation ? PTMC_STEPPING : PTMC_EVENT;
     return fmi2OK;
 }
 
@@ -227,8 +234,7 @@ fmi2Status fmi2Terminate(fmi2Component component)
 fmi2Status fmi2Reset(fmi2Component component)
 {
     ptmc_fmu *c = component;
-    ptmc_stepper_free(c->stepper);
-    c->stepper = NULL;
+    ptmc_fmu_stop(c);
     ptmc_fmu_defaults(c);
     c->tolerance = 0.0;
     c->phase = PTMC_INSTANTIATED;
@@ -249,21 +255,36 @@ fmi2Status fmi2GetReal(fmi2Component component, const fmi2ValueReference vr[], s
 {
     ptmc_fmu *c = component;
     size_t i;
-    int np = c->d->np;
+    int np = c->d->np, columns = ptmc_fmu_columns(c), ny = ptmc_fmu_states(c), rated = 0;
     for (i = 0; i < nvr; ++i) {
+        fmi2ValueReference j;
         if (vr[i] < (fmi2ValueReference)np) {
             value[i] = c->p[vr[i]];
             continue;
         }
-        if (vr[i] - (fmi2ValueReference)np >= (fmi2ValueReference)ptmc_fmu_columns(c))
+        j = vr[i] - (fmi2ValueReference)np;
+        if (j >= (fmi2ValueReference)(columns + ny))
             return ptmc_fmu_error(c, "fmi2GetReal: no variable with value reference %u",
                                   (unsigned)vr[i]);
-        if (c->stepper == NULL) {   /* initialization mode: the state at t = 0 */
+        if (c->stepper == NULL && c->exchange == NULL) {   /* initialization: t = 0 */
             fmi2Status status = ptmc_fmu_start(c);
             if (status != fmi2OK)
                 return status;
         }
-        value[i] = ptmc_stepper_row(c->stepper)[vr[i] - np + 1];
+        if (j < (fmi2ValueReference)columns) {
+            value[i] = c->stepper != NULL ? ptmc_stepper_row(c->stepper)[j + 1]
+                                          : ptmc_exchange_row(c->exchange)[j + 1];
+            continue;
+        }
+        if (!rated) {   /* the derivatives, once per call */
+            if (c->stepper != NULL)
+                ptmc_stepper_derivatives(c->stepper, c->rates);
+            else if (ptmc_exchange_derivatives(c->exchange, c->rates, c->message,
+                                               sizeof c->message) != PTMC_OK)
+                return ptmc_fmu_error(c, "%s", c->message);
+            rated = 1;
+        }
+        value[i] = c->rates[j - columns];
     }
     return fmi2OK;
 }
@@ -283,6 +304,8 @@ fmi2Status fmi2SetReal(fmi2Component component, const fmi2ValueReference vr[], s
             c->fixed[k] = 1;
             if (c->stepper != NULL)
                 ptmc_stepper_set_parameter(c->stepper, k, value[i]);
+            if (c->exchange != NULL)
+                ptmc_exchange_set_parameter(c->exchange, k, value[i]);
             continue;
         }
         if (c->phase != PTMC_INSTANTIATED && c->phase != PTMC_INITIALIZATION)
@@ -290,8 +313,7 @@ fmi2Status fmi2SetReal(fmi2Component component, const fmi2ValueReference vr[], s
                                   "initialization", c->d->info->parameters[k]);
         c->p[k] = value[i];
         c->fixed[k] = 1;
-        ptmc_stepper_free(c->stepper);   /* a state computed with the old value */
-        c->stepper = NULL;
+        ptmc_fmu_stop(c);   /* a state computed with the old value */
     }
     return fmi2OK;
 }
@@ -303,7 +325,8 @@ fmi2Status fmi2DoStep(fmi2Component component, fmi2Real t, fmi2Real h, fmi2Boole
     int status;
     (void)discard;
     if (c->phase != PTMC_STEPPING || c->stepper == NULL)
-        return ptmc_fmu_error(c, "fmi2DoStep: not initialized, or a step failed before");
+        return ptmc_fmu_error(c, "fmi2DoStep: not a co-simulation instance, not initialized, "
+                              "or a step failed before");
     now = ptmc_stepper_time(c->stepper);
     if (fabs(t - now) > 1e-9 * (fabs(now) > 1.0 ? fabs(now) : 1.0))
         return ptmc_fmu_error(c, "fmi2DoStep: the communication point %.17g s is not the "
@@ -471,7 +494,7 @@ fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *va
 fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value)
 {
     ptmc_fmu *fmu = c;
-    if (s == fmi2LastSuccessfulTime && fmu->stepper != NULL) {
+    if (s == fmi2LastSuccessfulTime && fmu->stepper != NULL) {   /* co-simulation */
         *value = ptmc_stepper_time(fmu->stepper);
         return fmi2OK;
     }

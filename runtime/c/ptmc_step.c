@@ -177,3 +177,8 @@ void ptmc_stepper_set_parameter(ptmc_stepper *st, int k, double value)
     if (k >= 0 && k < st->s->d->np)
         st->s->p[k] = value;
 }
+
+void ptmc_stepper_derivatives(ptmc_stepper *st, double *dydt)
+{
+    ptmc_rhs(st->s, st->t, st->w->y, dydt);
+}
