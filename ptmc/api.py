@@ -506,10 +506,12 @@ class Model:
         raise UsageError(f"unknown target '{target}' (python or c)")
 
     def export_fmu(self, path: str | Path) -> Path:
-        """Write an FMI 2.0 co-simulation FMU of the model to ``path`` (a ``.fmu`` zip):
-        every parameter (SI unit, start, description), the ``input torque`` sources as
-        inputs [N*m], every results column as an output, a binary for this platform built
-        with the system C compiler. Needs the fmpy package (its FMI headers)."""
+        """Write an FMI 2.0 FMU of the model, for model exchange and co-simulation, to
+        ``path`` (a ``.fmu`` zip): every parameter (SI unit, start, description), the
+        ``input torque`` sources as inputs [N*m], every results column as an output, the
+        engine's state vector as continuous states and the hybrid elements' event functions
+        as event indicators (model exchange), a binary for this platform built with the
+        system C compiler. Needs the fmpy package (its FMI headers)."""
         from . import __version__
         from .runtime.fmu import build_fmu
         return build_fmu(self, path, self.compiled.c_files, __version__)

@@ -208,8 +208,9 @@ def _parser() -> argparse.ArgumentParser:
                           description="Write the standalone generated code of the model.")
     emit.add_argument("--target", choices=("python", "c", "fmu"), required=True,
                       help="python: a numpy module; c: the model's C source and header with "
-                      "ptmc's engine (a main() included); fmu: an FMI 2.0 co-simulation FMU "
-                      "written to the file -o, built with $CC (needs fmpy's FMI headers)")
+                      "ptmc's engine (a main() included); fmu: an FMI 2.0 FMU for model exchange "
+                      "and co-simulation written to the file -o, built with $CC (needs "
+                      "fmpy's FMI headers)")
     emit.add_argument("-o", "--output", metavar="DIR|FMU", required=True,
                       help="output folder (python, c) or .fmu file (fmu)")
     emit.set_defaults(run=_emit)

@@ -1,4 +1,4 @@
-"""FMU export (FMI 2.0 co-simulation) checked with the real fmpy: validation, and agreement
+"""FMU export (FMI 2.0), its co-simulation interface, checked with the real fmpy: validation, and agreement
 with ``ptmc simulate`` within 1e-6 of each column's range.
 
 The FMU restarts its integrator at every communication point, ``ptmc simulate`` integrates
