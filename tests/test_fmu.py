@@ -1,5 +1,6 @@
-"""FMU export (FMI 2.0), its co-simulation interface, checked with the real fmpy: validation, and agreement
-with ``ptmc simulate`` within 1e-6 of each column's range.
+"""FMU export (FMI 2.0), its co-simulation interface, checked with the real fmpy:
+validation, and agreement with ``ptmc simulate`` within 1e-6 of each column's range (model
+exchange: tests/test_fmu_me.py).
 
 The FMU restarts its integrator at every communication point, ``ptmc simulate`` integrates
 once with dense output, so the two agree to their tolerances: both run at rtol = 1e-9

@@ -202,3 +202,23 @@ def test_derivatives_in_both_interfaces(fmus):
         # J3 w3' = spring torque on inertia3 (its b end)
         assert got["der(inertia3.w)"] == pytest.approx(got["spring.tau"] / 2.0, rel=1e-9,
                                                        abs=1e-12), kind
+
+
+def test_schedule_and_synchroniser_events(tmp_path):
+    """manual_gearbox_synchro: the gear state scheduled at 1.05 s (a time event: S1 opens,
+    S2 arms), the synchroniser's lock, the launch clutch's stick-slip and the ramps' edges,
+    all where ptmc simulate has them, and the run within 1e-4 of each column's range."""
+    path = tmp_path / "mgs.fmu"
+    assert main(["emit", "stdlib:manual_gearbox_synchro", "--target", "fmu",
+                 "-o", str(path)]) == 0
+    ref = ptmc.load("stdlib:manual_gearbox_synchro").simulate(3.0, dt_out=3.0 / 500,
+                                                               rtol=1e-10, atol=1e-13)
+    got = _me(path, 3.0)
+    t = got["time"]
+    events = t[1:][np.diff(t) == 0]
+    changes = sorted({e[0] for e in ref.events})
+    assert 1.05 in changes and len(changes) == 6
+    for time in [*changes, 0.9, 1.0, 1.5, 1.7]:  # mode changes, then the ramps' edges
+        assert np.min(np.abs(events - time)) <= 1e-6, time
+    worst = _worst(got, ref, 3.0, [c for c in got.dtype.names[1:]])
+    assert max(worst.values()) <= 1e-4, worst
