@@ -222,3 +222,20 @@ def test_schedule_and_synchroniser_events(tmp_path):
         assert np.min(np.abs(events - time)) <= 1e-6, time
     worst = _worst(got, ref, 3.0, [c for c in got.dtype.names[1:]])
     assert max(worst.values()) <= 1e-4, worst
+
+
+def test_a_mass_is_named_as_in_the_results(write_model, tmp_path):
+    """A mass's state is NAME.x [m] and NAME.v [m/s] (the results' columns), its
+    derivatives m/s and m/s2; F = m a from rest: v = F t / m."""
+    path = write_model("mass a m = 2 kg\nforce push at a = 12 N\n")
+    fmu = tmp_path / "mass.fmu"
+    assert main(["emit", str(path), "--target", "fmu", "-o", str(fmu)]) == 0
+    assert validate_fmu(str(fmu)) == []
+    md = fmpy.read_model_description(str(fmu))
+    by_name = {v.name: v for v in md.modelVariables}
+    assert [by_name[n].unit for n in ("a.x", "a.v", "der(a.x)", "der(a.v)")] == [
+        "m", "m/s", "m/s", "m/s2"]
+    got = fmpy.simulate_fmu(str(fmu), fmi_type="ModelExchange", stop_time=1.0,
+                            output_interval=0.5)
+    assert got["a.v"][-1] == pytest.approx(6.0, rel=1e-9)
+    assert got["a.x"][-1] == pytest.approx(3.0, rel=1e-6)

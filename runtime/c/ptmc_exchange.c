@@ -75,7 +75,7 @@ static void ptmc_exchange_margins(ptmc_exchange *x)
     int j;
     if (x->ng == 0)
         return;
-    ptmc_event_values(x->s, x->hy, x->t, x->y, x->g);
+    ptmc_event_values(x->s, x->hy, ptmc_exchange_time(x), x->y, x->g);
     for (j = 0; j < x->ng; ++j) {
         double g = x->g[j], a = fabs(g) > 1.0 ? fabs(g) : 1.0;
         x->margin[j] = g > 0 ? 0.0 : PTMC_EXCHANGE_MARGIN * a - g;
