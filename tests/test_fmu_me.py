@@ -239,3 +239,22 @@ def test_a_mass_is_named_as_in_the_results(write_model, tmp_path):
                             output_interval=0.5)
     assert got["a.v"][-1] == pytest.approx(6.0, rel=1e-9)
     assert got["a.x"][-1] == pytest.approx(3.0, rel=1e-6)
+
+
+CHATTER = """model chatter "A brake whose friction rises steeply from a low static value"
+table mu_w = [0 rad/s, 0.1; 1e-9 rad/s, 1]
+inertia a J = 0.1 kg*m^2
+brake br a -- ground  mu = mu_w, cgeo = 0.1 m, fn = 100 N
+torque drive at a = 5 N*m
+"""
+
+
+def test_chattering_is_an_error_with_ptmc_message(write_model, tmp_path, capfd):
+    """Neither stuck nor sliding can hold: the event update fails with the Zeno error of
+    ptmc simulate, through the logger."""
+    from fmpy.fmi1 import FMICallException
+    fmu = tmp_path / "chatter.fmu"
+    assert main(["emit", str(write_model(CHATTER)), "--target", "fmu", "-o", str(fmu)]) == 0
+    with pytest.raises(FMICallException, match="fmi2NewDiscreteStates"):
+        fmpy.simulate_fmu(str(fmu), fmi_type="ModelExchange", stop_time=1.0)
+    assert "element 'br' chatters" in capfd.readouterr().out
