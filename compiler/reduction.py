@@ -188,8 +188,12 @@ def _project(matrix: SparseMatrix, coords: tuple[str, ...], T: dict[str, Combina
 
 def _numeric(matrix: sp.MatrixBase, values: dict[sp.Symbol, float]) -> np.ndarray:
     out = np.zeros(matrix.shape)
+    known: dict[sp.Expr, float] = {}  # a chain repeats a few entries (k, -k, 2k) n times
     for (i, j), v in matrix.todok().items():
-        out[i, j] = evaluate(v, values)
+        value = known.get(v)
+        if value is None:
+            value = known[v] = evaluate(v, values)
+        out[i, j] = value
     return out
 
 

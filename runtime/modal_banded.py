@@ -26,7 +26,6 @@ import cmath
 
 import numpy as np
 import scipy.linalg
-import scipy.sparse
 
 BANDED_FROM = 200      # coordinates from which a banded block avoids dense eigenproblems
 MAX_BANDWIDTH = 8      # half-bandwidth of K and C up to which it does
@@ -112,10 +111,27 @@ def banded_modes(M: np.ndarray, C: np.ndarray, K: np.ndarray, growth_tolerance: 
                                                                           strict=True))]
 
 
+class _Band:
+    """A banded matrix in LAPACK's general band storage, and its product with a vector."""
+
+    def __init__(self, A: np.ndarray, b: int):
+        self.b, self.data = b, _full_band(A, b)
+
+    def __matmul__(self, x: np.ndarray) -> np.ndarray:
+        b, n = self.b, len(x)
+        y = self.data[b] * x
+        for k in range(1, b + 1):   # A[i, i + k] = data[b - k, i + k], A[i + k, i] likewise
+            y[:n - k] += self.data[b - k, k:] * x[k:]
+            y[k:] += self.data[b + k, :n - k] * x[:n - k]
+        return y
+
+
 def _damped(M, C, K, shapes, b, growth_tolerance) -> list[tuple] | None:
     """(ω_n, ω_d, ζ, growth) per mode by Rayleigh-functional inverse iteration, or None."""
-    Mb, Cb, Kb = (_full_band(A, b) for A in (M, C, K))
-    Ms, Cs, Ks = (scipy.sparse.csr_matrix(A) for A in (M, C, K))
+    Ms, Cs, Ks = (_Band(A, b) for A in (M, C, K))
+    Mb, Cb, Kb = Ms.data, Cs.data, Ks.data
+    gbsv = scipy.linalg.get_lapack_funcs("gbsv", dtype=complex)
+    work = np.zeros((3 * b + 1, len(M)), dtype=complex)  # gbsv's storage: b rows on top
     scale = (float(np.max(np.abs(M))), float(np.max(np.sum(np.abs(C), axis=1))),
              float(np.max(np.sum(np.abs(K), axis=1))))
     found = []
@@ -126,13 +142,10 @@ def _damped(M, C, K, shapes, b, growth_tolerance) -> list[tuple] | None:
             return None
         x = phi.astype(complex)
         for _ in range(_ITERATIONS):
-            try:
-                y = scipy.linalg.solve_banded((b, b), lam * lam * Mb + lam * Cb + Kb,
-                                              2 * lam * (Ms @ x) + Cs @ x,
-                                              check_finite=False)
-            except (np.linalg.LinAlgError, ValueError):
-                break   # singular at λ: converged
-            if not np.all(np.isfinite(y)):
+            work[b:] = lam * lam * Mb + lam * Cb + Kb
+            _, _, y, info = gbsv(b, b, work, 2 * lam * (Ms @ x) + Cs @ x,
+                                 overwrite_ab=True, overwrite_b=True)
+            if info != 0 or not np.all(np.isfinite(y)):   # singular at λ: converged
                 break
             x = y / y[int(np.argmax(np.abs(y)))]
             new = _nearest(x @ (Ms @ x), x @ (Cs @ x), x @ (Ks @ x), lam)
