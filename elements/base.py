@@ -269,6 +269,12 @@ def speed(port: str | None) -> sp.Expr:
     return speed_of(port) if port is not None else sp.Integer(0)
 
 
+def square(x: sp.Expr) -> sp.Expr:
+    """x² for an energy or a power: a sum (θ_a − θ_b) is squared without SymPy's attempt to
+    evaluate the power of a sum, which cost a millisecond per element of a long chain."""
+    return sp.Pow(x, 2, evaluate=False) if isinstance(x, sp.Add) else x**2
+
+
 def lock_row(element: Element) -> ConstraintRow:
     """The lockable row θ_a − θ_b = 0 (θ_a = 0 to ground) of a clutch, dog or coupling."""
     terms = port_terms(element.ports, (sp.Integer(1), sp.Integer(-1)))

@@ -7,7 +7,16 @@ from __future__ import annotations
 
 from ..core.ir import Element
 from ..core.units import TORSIONAL_DAMPING
-from .base import NONNEGATIVE, AttributeSpec, Contribution, ElementKind, register, speed, two_port
+from .base import (
+    NONNEGATIVE,
+    AttributeSpec,
+    Contribution,
+    ElementKind,
+    register,
+    speed,
+    square,
+    two_port,
+)
 
 
 @register
@@ -23,4 +32,4 @@ class Damper(ElementKind):
         a, b = element.ports
         c, rate = element.attr("c"), speed(a) - speed(b)
         return Contribution(element.ports, damping=two_port(c), torque=c * rate,
-                            dissipation=c * rate**2)
+                            dissipation=c * square(rate))

@@ -35,6 +35,7 @@ from .base import (
     lumped,
     register,
     speed,
+    square,
 )
 from .lash import LASH_LAW, lash_law, lash_law_problems
 from .lossy_gear import LOSS_ATTRIBUTES, efficiency_problems
@@ -126,8 +127,8 @@ class Mesh(ElementKind):
             force, potential, dissipation = law.force, law.potential, law.dissipation
         else:
             force = projection * (element.attr("k") * deflection + c * rate)
-            potential = projection * element.attr("k") * deflection**2 / 2
-            dissipation = projection * c * rate**2
+            potential = projection * element.attr("k") * square(deflection) / 2
+            dissipation = projection * c * square(rate)
         scale = sp.Integer(1)
         if "eta_ab" in element.attrs:  # a lossy mesh: b gets g times the force
             eta_ab = element.attrs["eta_ab"]

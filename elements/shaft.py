@@ -38,6 +38,7 @@ from .base import (
     lumped,
     register,
     speed,
+    square,
     two_port,
 )
 from .lash import LASH_LAW, lash_law, lash_law_problems
@@ -146,8 +147,8 @@ class Shaft(ElementKind):
         return Contribution(
             element.ports,
             torque=k * twist + c * rate,
-            potential=k * twist**2 / 2,
-            dissipation=c * rate**2,
+            potential=k * square(twist) / 2,
+            dissipation=c * square(rate),
             mass=mass,
             damping=two_port(element.attr("c")) if element.attr("c") != 0 else None,
             stiffness=two_port(element.attr("k")),

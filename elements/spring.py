@@ -8,7 +8,16 @@ from __future__ import annotations
 
 from ..core.ir import Element
 from ..core.units import TORSIONAL_STIFFNESS
-from .base import NONNEGATIVE, AttributeSpec, Contribution, ElementKind, angle, register, two_port
+from .base import (
+    NONNEGATIVE,
+    AttributeSpec,
+    Contribution,
+    ElementKind,
+    angle,
+    register,
+    square,
+    two_port,
+)
 
 
 @register
@@ -24,4 +33,4 @@ class Spring(ElementKind):
         a, b = element.ports
         k, twist = element.attr("k"), angle(a) - angle(b)
         return Contribution(element.ports, stiffness=two_port(k), torque=k * twist,
-                            potential=k * twist**2 / 2)
+                            potential=k * square(twist) / 2)
