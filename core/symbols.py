@@ -73,6 +73,10 @@ def switched_of(element: str) -> sp.Symbol:
 # least 1 rad/s), which the runtime computes from the state. No model name holds an '@'.
 STILL = sp.Symbol("@still")
 
+# The mesh phase φ [rad] in an attribute that varies over one mesh cycle (a mesh's ``k``
+# and ``te0``): ``phase`` in the model text; the element replaces it by its own phase.
+MESH_PHASE = sp.Symbol("@phase")
+
 
 def constraint_force(element: str, row: int = 0) -> sp.Symbol:
     """λ of the ``row``-th constraint row of ``element`` [N·m for rotational rows]."""
@@ -165,7 +169,14 @@ def frozen(expr: sp.Expr, t: float, tables: tuple[Table, ...]) -> sp.Expr:
     runtimes). What a time-varying gear ratio or capacity is when frozen (``--at T``)."""
     if not isinstance(expr, sp.Basic) or not expr.has(TIME):
         return expr
-    expr = expr.xreplace({TIME: sp.Float(t)})
+    return looked_up(expr.xreplace({TIME: sp.Float(t)}), tables)
+
+
+def looked_up(expr: sp.Expr, tables: tuple[Table, ...]) -> sp.Expr:
+    """``expr`` with every table look-up whose arguments are numbers replaced by its value
+    (linear, clamped like the runtimes)."""
+    if not isinstance(expr, sp.Basic):
+        return expr
 
     def value(call: sp.Function) -> sp.Expr:
         table = tables[int(call.args[0])]

@@ -28,7 +28,8 @@ from ..core.ir import (
     System,
     evaluate,
 )
-from ..core.symbols import Interp1, Table
+from ..core.phase import cycle_mean
+from ..core.symbols import MESH_PHASE, Interp1, Modulo, Table
 from ..core.units import ANGLE, ANGULAR_SPEED, LENGTH, TIME, TORQUE, Dim, format_si, parse_unit
 from ..elements import (
     MASS_ATTRIBUTES,
@@ -283,8 +284,13 @@ class _Elaborator:
                 if q is None:
                     continue
             else:
-                scope = (Scope(f"'{name}' of {owner}", time=True, tables=self.tables)
-                         if spec.time else PARAMETERS_ONLY)
+                if spec.phase:  # the mesh phase and tables (of it)
+                    scope = Scope(f"'{name}' of {owner}", tables=self.tables,
+                                  variables={"phase": Quantity(MESH_PHASE, ANGLE)})
+                elif spec.time:
+                    scope = Scope(f"'{name}' of {owner}", time=True, tables=self.tables)
+                else:
+                    scope = PARAMETERS_ONLY
                 q = self._build(attr.value, scope)
                 if q is None:
                     continue
@@ -340,13 +346,22 @@ class _Elaborator:
             self.sink.error(attr.value.span, f"'{attr.name.name}' of {owner} takes a 1-D table "
                             f"of {describe_dim(spec.dim)}")
             return None
+        if spec.phase and not table.x_dim.compatible(ANGLE):
+            self.sink.error(attr.value.span, f"'{attr.name.name}' of {owner} takes a table of "
+                            f"the mesh phase (x an angle, one mesh cycle 0 to 360 deg), but "
+                            f"the x values of '{table.name}' are {describe_dim(table.x_dim)}")
+            return None
         wrong = next((v for v in table.y if spec.out_of_bounds(v)), None)
         if wrong is not None:
             self.sink.error(attr.value.span, f"{owner}: {spec.described} "
                             f"{spec.out_of_bounds(wrong)}, but table '{table.name}' holds "
                             f"{format_si(wrong, spec.dim)}")
             return None
-        return Quantity(Interp1(sp.Integer(index), spec.table_argument(ports)), spec.dim)
+        x = spec.table_argument(ports)
+        if table.periodic:  # wrapped into [x0, x0 + period), as a call of the table is
+            x0 = sp.Float(table.x[0]) if table.x[0] != 0 else sp.Integer(0)
+            x = x0 + Modulo(x - x0, sp.Float(table.period))
+        return Quantity(Interp1(sp.Integer(index), x), spec.dim)
 
     def _node(self, decl: ast.NodeDecl) -> Node | None:
         mass = decl.kind.name == "mass"  # a translational node: m [kg], c [N*s/m]
@@ -457,9 +472,12 @@ class _Elaborator:
         those derived from them, such as a ratio from tooth counts)."""
         if not self._motions_fit(kind, ports, idents, owner):
             return None
-        problems = [(a, m) for a, m in kind.check_given(set(spans))]
+        problems = [*kind.check_given(set(spans)), *kind.check_values(values, set(spans))]
         if not problems:
             values = {**values, **kind.derive(values, set(spans))}
+            tables = tuple(t for _, t in self.tables.values())
+            values.update({f"{k}_mean": cycle_mean(v, tables) for k, v in list(values.items())
+                           if isinstance(v, sp.Basic) and v.has(MESH_PHASE)})
         constant = {k: v for k, v in values.items()
                     if not (v.free_symbols - set(self.values)) and not v.has(Interp1)}
         numeric = {k: tuple(_finite_value(x, self.values) for x in v)

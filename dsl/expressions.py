@@ -117,6 +117,8 @@ class Scope:
     tables: Mapping[str, tuple[int, Table]] = field(default_factory=dict)
     # two-port elements (a, b ports; None: ground): NAME.phi_rel = θ_b − θ_a, NAME.w_rel
     relative: Mapping[str, tuple[str | None, str | None]] = field(default_factory=dict)
+    # named quantities of the place (a mesh stiffness's ``phase``); they hide parameters
+    variables: Mapping[str, Quantity] = field(default_factory=dict)
 
 
 PARAMETERS_ONLY = Scope()
@@ -173,6 +175,8 @@ class ExpressionBuilder:
         return Quantity(value, unit.dim)
 
     def _name(self, node: ast.Name) -> Quantity:
+        if node.name in self.scope.variables:
+            return self.scope.variables[node.name]
         if node.name in self.names:
             return self.names[node.name]
         if node.name in self.failed:

@@ -42,6 +42,10 @@ class AttributeSpec:
     value is known (constants and expressions of parameters, at the parameter values; a
     table's entries) and by the runtime where it varies in time; ``noun`` names the
     attribute in those messages ("the base radius 'ra'"; default: its quantity).
+    ``phase``: the value may vary over one mesh cycle: an expression of ``phase``, the
+    mesh phase φ [rad] (:data:`~ptmc.core.symbols.MESH_PHASE`, which the element replaces by
+    its own), with tables called at it; elaboration adds its cycle mean as the attribute
+    ``NAME_mean`` (:func:`ptmc.core.phase.cycle_mean`).
     ``choices``: the value is one of these words, not an expression (``mass = consistent``);
     it is stored as the word's index (an Integer), and ``default`` is the index of the
     default word.
@@ -59,6 +63,7 @@ class AttributeSpec:
     noun: str | None = None
     choices: tuple[str, ...] = ()
     many: bool = False
+    phase: bool = False
 
     @property
     def required(self) -> bool:
@@ -192,6 +197,13 @@ class ElementKind(ABC):
 
     def check_given(self, given: set[str]) -> list[tuple[str | None, str]]:
         """Problems with which optional attributes were given (None: the declaration)."""
+        return []
+
+    def check_values(self, values: dict[str, sp.Expr], given: set[str]
+                     ) -> list[tuple[str | None, str]]:
+        """Problems with the attribute expressions themselves (which form a value takes:
+        a mesh stiffness that varies with angle needs the tooth count), as (attribute,
+        message) pairs. None by default."""
         return []
 
     def derive(self, values: dict[str, sp.Expr], given: set[str]) -> dict[str, sp.Expr]:

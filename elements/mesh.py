@@ -12,6 +12,29 @@ tooth counts ``za``, ``zb`` and the ``module`` m [m] may be given, with the pres
 Its ``.tau`` is the torque on gear b, rb·F [N·m]. With ``lash = b`` (total backlash on the
 line of action [m]) F follows the backlash law of :mod:`.lash` in simulation (``lash_law =
 deadzone``: seed 002's dead zone, eq. 30); free-vibration analysis takes the mesh in contact.
+
+**Stiffness over the mesh cycle; transmission error.** ``k`` may vary with the angle of
+gear a over one mesh cycle: a table name (the table at the mesh phase φ) or an expression
+of ``phase`` (φ [rad]; tables may be called at it), with the mesh phase
+
+    φ = mod(teeth_a·θ_a, 2π)  ∈ [0, 2π),     one mesh cycle = 2π/teeth_a of gear a,
+
+``teeth_a`` the tooth count of gear a (default: ``za`` when the tooth counts are given).
+``te0`` (e(φ) [m], default 0) is the unloaded transmission error (profile error and
+modification on the line of action), given the same ways; the mesh force is then
+
+    F = k_eff(φ)·(δ − e(φ)) + c_eff·δ̇      (k_eff = k·cos²β, c_eff = c·cos²β).
+
+Such a mesh is not linear: simulation uses F, and ``matrices`` / ``modes`` take the
+cycle-mean stiffness k̄ = (1/2π)∫k dφ (:func:`ptmc.core.phase.cycle_mean`: exact for
+tables, numerical for expressions), at every operating point; ``--at T`` picks no phase.
+The outputs ``NAME.te`` = δ [m] (the loaded
+transmission error on the line of action: e plus the elastic deflection) and
+``NAME.te_angle`` = θ_a − (r_b/r_a)·θ_b = δ/r_a [rad] (seed 001 eq. 2.1, TE = θ_G −
+(z_P/z_G)·θ_P, with gear a as its gear G and b as its pinion P) are columns of every mesh.
+The stored energy is ½k_eff(φ)(δ − e)²; a stiffness or error that varies with the angle
+exchanges energy with the rotation (parametric excitation), which the energy columns do not
+count.
 """
 
 from __future__ import annotations
@@ -19,6 +42,7 @@ from __future__ import annotations
 import sympy as sp
 
 from ..core.ir import Element
+from ..core.symbols import MESH_PHASE, Modulo
 from ..core.units import ANGLE, DIMENSIONLESS, INERTIA, LENGTH, LINEAR_DAMPING, LINEAR_STIFFNESS
 from .base import (
     NONNEGATIVE,
@@ -37,6 +61,12 @@ from .lash import LASH_LAW, lash_law, lash_law_problems
 ZERO = sp.Integer(0)
 PRESSURE_ANGLE = 20 * sp.pi / 180  # the standard pressure angle of involute gears [rad]
 TEETH = ("za", "zb", "module")
+PHASED = ("k", "te0")  # the attributes that may vary over the mesh cycle
+
+
+def _mesh_phase(ports: tuple[str | None, ...]) -> sp.Expr:
+    """What a table given as ``k`` or ``te0`` is looked up at: the mesh phase."""
+    return MESH_PHASE
 
 
 def line_of_action(value: sp.Expr, ra: sp.Expr, rb: sp.Expr) -> LocalMatrix:
@@ -64,8 +94,16 @@ class Mesh(ElementKind):
                       optional=True, bound=POSITIVE, noun="module"),
         AttributeSpec("pressure", ANGLE, "angle", "pressure angle [rad] (20 deg)",
                       default=PRESSURE_ANGLE, noun="pressure angle"),
-        AttributeSpec("k", LINEAR_STIFFNESS, "mesh stiffness", "mesh stiffness [N/m]",
-                      bound=NONNEGATIVE),
+        AttributeSpec("k", LINEAR_STIFFNESS, "mesh stiffness", "mesh stiffness [N/m]; or a "
+                      "table or expression of the mesh 'phase' [rad] over one mesh cycle",
+                      bound=NONNEGATIVE, table_argument=_mesh_phase, phase=True),
+        AttributeSpec("teeth_a", DIMENSIONLESS, "tooth count", "tooth count of gear a: the "
+                      "mesh phase is teeth_a*theta_a (default: za)", optional=True,
+                      bound=POSITIVE),
+        AttributeSpec("te0", LENGTH, "length", "unloaded transmission error [m]: a constant, "
+                      "a table or an expression of the mesh 'phase'", default=ZERO,
+                      table_argument=_mesh_phase, phase=True,
+                      noun="unloaded transmission error"),
         AttributeSpec("c", LINEAR_DAMPING, "mesh damping", "mesh damping [N*s/m]",
                       default=ZERO, bound=NONNEGATIVE),
         AttributeSpec("helix", ANGLE, "angle", "base helix angle β [rad]", default=ZERO),
@@ -89,13 +127,24 @@ class Mesh(ElementKind):
         if "pressure" in given and not teeth:
             return [("pressure", "the pressure angle serves the tooth counts 'za', 'zb' and "
                                  "the 'module'")]
+        if "teeth_a" in given and "za" in given:
+            return [("teeth_a", "'teeth_a' is the tooth count 'za' of gear a: give one")]
         return lash_law_problems(given)
+
+    def check_values(self, values: dict[str, sp.Expr], given: set[str]
+                     ) -> list[tuple[str | None, str]]:
+        phased = [a for a in PHASED if a in given and values[a].has(MESH_PHASE)]
+        if phased and not {"teeth_a", "za"} & given:
+            return [(phased[0], f"'{phased[0]}' varies over the mesh cycle: give the tooth "
+                                "count 'teeth_a' of gear a (the mesh phase is "
+                                "teeth_a*theta_a)")]
+        return []
 
     def derive(self, values: dict[str, sp.Expr], given: set[str]) -> dict[str, sp.Expr]:
         if "za" not in given:
             return {}
         base = values["module"] * sp.cos(values["pressure"]) / 2
-        return {"ra": base * values["za"], "rb": base * values["zb"]}
+        return {"ra": base * values["za"], "rb": base * values["zb"], "teeth_a": values["za"]}
 
     def contribute(self, element: Element) -> Contribution:
         ra, rb = element.attr("ra"), element.attr("rb")
@@ -105,25 +154,32 @@ class Mesh(ElementKind):
         a, b = element.ports
         deflection = ra * angle(a) - rb * angle(b)
         rate = ra * speed(a) - rb * speed(b)
-        force = projection * (element.attr("k") * deflection + c * rate)
+        k, error = element.attr("k"), element.attr("te0")
+        modal_k = element.attrs.get("k_mean", k)  # the cycle mean where k varies
+        if "teeth_a" in element.attrs:
+            phase = {MESH_PHASE: Modulo(element.attr("teeth_a") * angle(a), 2 * sp.pi)}
+            k, error = k.xreplace(phase), error.xreplace(phase)
+        elastic = deflection - error
+        shared = dict(
+            mass=lumped(ja, jb) if (ja, jb) != (0, 0) else None,
+            damping=line_of_action(c * projection, ra, rb) if c != 0 else None,
+            stiffness=line_of_action(modal_k * projection, ra, rb),
+            outputs=(("te", deflection, "m"), ("te_angle", deflection / ra, "rad")))
         if element.attr("lash") != 0:
-            law = lash_law(element.attr("lash_law"), element.name,
-                           projection * element.attr("k"), projection * c, deflection, rate,
-                           element.attr("lash"))
+            law = lash_law(element.attr("lash_law"), element.name, projection * k,
+                           projection * c, elastic, rate, element.attr("lash"))
             return Contribution(
-                element.ports,
-                mass=lumped(ja, jb) if (ja, jb) != (0, 0) else None,
-                damping=line_of_action(c * projection, ra, rb) if c != 0 else None,
-                stiffness=line_of_action(element.attr("k") * projection, ra, rb), linear=False,
-                forces=((a, -ra * law.force), (b, rb * law.force)),
+                element.ports, linear=False, forces=((a, -ra * law.force), (b, rb * law.force)),
                 torque=rb * law.force, potential=law.potential, dissipation=law.dissipation,
-                discrete=law.discrete)
+                discrete=law.discrete, **shared)
+        force = projection * (k * elastic + c * rate)
+        varies = modal_k != k or error != 0  # over the mesh cycle, or preloaded by te0
         return Contribution(
             element.ports,
             torque=rb * force,
-            potential=projection * element.attr("k") * deflection**2 / 2,
+            potential=projection * k * elastic**2 / 2,
             dissipation=projection * c * rate**2,
-            mass=lumped(ja, jb) if (ja, jb) != (0, 0) else None,
-            damping=line_of_action(c * projection, ra, rb) if c != 0 else None,
-            stiffness=line_of_action(element.attr("k") * projection, ra, rb),
+            linear=not varies,
+            forces=((a, -ra * force), (b, rb * force)) if varies else (),
+            **shared,
         )

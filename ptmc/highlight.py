@@ -34,7 +34,7 @@ ELEMENT_KIND = r"(?m)^([ \t]*)([A-Za-z_][A-Za-z0-9_]*)(?=[ \t]+[A-Za-z_])"
 CLAUSES = ("lock", "open", "engage", "disengage")
 FUNCTIONS = ("sqrt", "exp", "sin", "cos", "tan", "atan2", "abs", "min", "max", "sign", "mod",
              "step", "ramp", "pulse", "sine", "csv")
-CONSTANTS = ("ground", "pi", "t")
+CONSTANTS = ("ground", "pi", "t", "phase")
 MEMBERS = ("phi_rel", "w_rel", "phi", "w", "tau", "engaged")
 
 NUMBER = r"(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?"
