@@ -24,6 +24,7 @@ from .symbols import MESH_PHASE, Interp1, Modulo, Table, looked_up
 
 CYCLE_POINTS = 1024  # midpoint-rule intervals over one mesh cycle (before table points)
 TWO_PI = 2 * math.pi
+MEAN_ROUNDING = 1e-12  # relative size of the quadrature's rounding in a symbolic mean
 
 
 def _table_points(expr: sp.Expr, tables: tuple[Table, ...]) -> set[float]:
@@ -59,4 +60,22 @@ def cycle_mean(expr: sp.Expr, tables: tuple[Table, ...]) -> sp.Expr:
         return sp.Float(float(values[0]))  # a constant table: exactly its value
     terms = [(b - a) * v for a, b, v in zip(phases, phases[1:], values, strict=False)]
     mean = sp.Add(*terms) / TWO_PI
-    return sp.Float(float(mean)) if mean.is_number else sp.expand(mean)
+    return sp.Float(float(mean)) if mean.is_number else _tidy(sp.expand(mean))
+
+
+def _tidy(mean: sp.Expr) -> sp.Expr:
+    """The expanded mean with the rounding of the quadrature cleaned off its coefficients:
+    terms below MEAN_ROUNDING of the largest dropped, and coefficients within MEAN_ROUNDING
+    of a simple fraction (denominator at most 1000) made that fraction (the mean of
+    k0·(1 + ε·cos φ) is k0, not 0.999999999999999·k0 − 1.3e-16·ε·k0)."""
+    terms = sp.Add.make_args(mean)
+    coefficients = [t.as_coeff_Mul() for t in terms]
+    largest = max(abs(float(c)) for c, _ in coefficients)
+    kept = []
+    for c, rest in coefficients:
+        value = float(c)
+        if abs(value) < MEAN_ROUNDING * largest:
+            continue
+        simple = sp.Rational(value).limit_denominator(1000)
+        kept.append((simple if abs(simple - value) <= MEAN_ROUNDING * abs(value) else c) * rest)
+    return sp.Add(*kept)

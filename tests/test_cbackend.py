@@ -482,6 +482,8 @@ EVENT_RUNS = {
     "modelica_backlash": (1.0, {"dt_out": 0.01, "method": "rk4", "dt": 1e-3}),
     # kHz mesh modes and mesh backlash: RK4 below the stability limit
     "seed001_ptu": (0.02, {"dt_out": 5e-4, "method": "rk4", "dt": 5e-5}),
+    # the same PTU with its mesh stiffness varying over the mesh cycle: contact at 17 ms
+    "seed001_ptu_te": (0.03, {"dt_out": 5e-4, "method": "rk4", "dt": 5e-5}),
     # the 1-2 shift at 1.05 s, the clutch closing again from 1.5 s
     "manual_gearbox_synchro": (2.0, {"dt_out": 0.01, **TIGHT}),
     # the launch clutch slipping from 0.3 s and locking at about 1.18 s
