@@ -4,6 +4,7 @@ hand-written references, in both backends."""
 
 from __future__ import annotations
 
+import re
 import shutil
 
 import numpy as np
@@ -13,7 +14,7 @@ import ptmc
 from ptmc.core.errors import ModelError
 from ptmc.runtime.cbackend import compiler_command
 
-from support import run_ptmc
+from support import REPO, run_ptmc
 
 BACKENDS = ["python", pytest.param("c", marks=pytest.mark.skipif(
     shutil.which(compiler_command()[0]) is None, reason="no C compiler (set CC)"))]
@@ -208,3 +209,16 @@ def test_teeth_a_and_za_are_one_attribute(write_model):
     result = run_ptmc("check", str(path))
     assert result.returncode == 1
     assert "model.ptm:3:61: error: mesh 'm': 'teeth_a' is the tooth count 'za'" in result.stderr
+
+
+def test_the_reference_example_passes_check(tmp_path):
+    text = (REPO / "docs" / "language.md").read_text()
+    (block,) = [b for b in re.findall(r"```ptm\n(.*?)```", text, re.S) if "k_cycle" in b]
+    path = tmp_path / "example.ptm"
+    path.write_text(block)
+    result = run_ptmc("check", path, "--warnings-as-errors")
+    assert result.returncode == 0, result.stderr
+    (k,) = ptmc.load(str(path)).numeric_matrices()[2].ravel()
+    # the table's mean by hand: 3.2e8 over 150°, 4.4e8 over 190°, two 10° ramps between
+    mean = (150 * 3.2e8 + 190 * 4.4e8 + 20 * 3.8e8) / 360
+    assert k == pytest.approx(mean * 0.04**2, rel=1e-13)
