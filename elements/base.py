@@ -145,6 +145,10 @@ class Contribution:
     discrete: Discrete | None = None
     states: tuple[ElementState, ...] = ()
     linear: bool = True  # False: M, C, K serve free vibration only; simulation uses forces
+    # with linear False: at an operating point (``modes --t``, ``frf``, ``linearize``) the
+    # Jacobian of the forces replaces the local K and C (a mesh whose stiffness varies over
+    # the mesh cycle: its stiffness at the point's phase instead of the cycle mean)
+    operating_forces: bool = False
     # why M, C, K over the node angles cannot represent the element (free vibration and the
     # printed matrices then refuse the model); None when they can
     no_free_vibration: str | None = None

@@ -27,7 +27,9 @@ modification on the line of action), given the same ways; the mesh force is then
 
 Such a mesh is not linear: simulation uses F, and ``matrices`` / ``modes`` take the
 cycle-mean stiffness k̄ = (1/2π)∫k dφ (:func:`ptmc.core.phase.cycle_mean`: exact for
-tables, numerical for expressions), at every operating point; ``--at T`` picks no phase.
+tables, numerical for expressions); the analyses at an operating point (``modes --t T``,
+``frf``, ``linearize``) take the Jacobian of F there (``operating_forces``): k at the
+point's phase, with its slope. ``--at T`` picks no phase.
 The outputs ``NAME.te`` = δ [m] (the loaded
 transmission error on the line of action: e plus the elastic deflection) and
 ``NAME.te_angle`` = θ_a − (r_b/r_a)·θ_b = δ/r_a [rad] (seed 001 eq. 2.1, TE = θ_G −
@@ -179,7 +181,7 @@ class Mesh(ElementKind):
             torque=rb * force,
             potential=projection * k * elastic**2 / 2,
             dissipation=projection * c * rate**2,
-            linear=not varies,
+            linear=not varies, operating_forces=varies,
             forces=((a, -ra * force), (b, rb * force)) if varies else (),
             **shared,
         )

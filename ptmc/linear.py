@@ -2,9 +2,12 @@
 analyses (``frf``, ``linearize``, ``order-response``, the ``modes`` of an operating point).
 
 M, C, K are those of free vibration (couplings locked as the state says, backlash taken in
-contact), plus the **Jacobians of the explicit torques** — torque sources that depend on
-angles or speeds (and tables and maps of them), and the sliding torque of an open friction
-element whose μ depends on the slip speed — at the operating point:
+contact; a mesh whose stiffness varies over the mesh cycle, without backlash, by the
+Jacobian of its force at the point — k at the point's mesh phase, with the slope of k(φ) —
+instead of the cycle mean of free vibration), plus the **Jacobians of the explicit
+torques** — torque sources that depend on angles or speeds (and tables and maps of them),
+and the sliding torque of an open friction element whose μ depends on the slip speed — at
+the operating point:
 
     K += −∂f/∂q,   C += −∂f/∂q̇     (f: the generalized forces of those torques)
 
@@ -88,14 +91,21 @@ def linear_system(model, state: str | None = None, point: dict | None = None) ->
         where[constraint_force(r.element, counts.get(r.element, 0))] = 0.0
         counts[r.element] = counts.get(r.element, 0) + 1
     contributions = {e.name: element_kind(e.kind).contribute(e) for e in system.elements}
-    # explicit torques not already in K and C: their Jacobians
+    # explicit torques not already in K and C: their Jacobians; and those of elements whose
+    # forces replace their local K and C at an operating point (less those K and C)
     for c in contributions.values():
-        if not c.linear:
+        if not (c.linear or c.operating_forces):
             continue
         for node, force in c.forces:
             dq, dw = _gradient(force.xreplace(modes), full, where, system.tables)
             dK[index[node]] -= dq
             dC[index[node]] -= dw
+        if c.operating_forces:
+            for local, target in ((c.stiffness, dK), (c.damping, dC)):
+                for p, row in zip(c.ports, local or (), strict=False):
+                    for q, entry in zip(c.ports, row, strict=True):
+                        if p is not None and q is not None:
+                            target[index[p], index[q]] -= evaluate(entry, values)
     rows = [r for r in assembly.constraints if not r.lockable or r.element in gear.locked]
     G = np.zeros((len(rows), n))
     lambdas = []
@@ -132,7 +142,7 @@ def linear_system(model, state: str | None = None, point: dict | None = None) ->
     for e in system.elements:
         c = contributions[e.name]
         expr = c.torque.xreplace(modes)
-        if c.linear:
+        if c.linear or c.operating_forces:
             dq, dw = _gradient(expr, full, where, system.tables)
         else:   # backlash in contact: the torque on b of its linear(ised) local matrices
             dq, dw = _local_row(c, index, values)

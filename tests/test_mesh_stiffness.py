@@ -74,6 +74,25 @@ def test_matrices_and_modes_take_the_cycle_mean(write_model):
     assert sine.numeric_matrices()[2][0, 0] == pytest.approx(1e6 * RB**2, rel=1e-12)
 
 
+def test_modes_at_an_operating_point_take_the_stiffness_at_its_phase(write_model):
+    """`modes --t T`: the mesh at the phase a simulation reaches at T. Gear a is prescribed,
+    so only k(φ)·rb² acts on gear b (the slope term acts on θ_a, which is eliminated)."""
+    text = pair("square", ", teeth_a = 20").replace(
+        "initial g2 phi", "initial g1 phi = 0.1 rad\ninitial g2 phi")
+    model = load(write_model, text)
+
+    def k(theta_a: float) -> float:  # the square table at the mesh phase, by hand
+        deg = np.degrees(np.mod(Z * theta_a, 2 * np.pi))
+        return np.interp(deg, [0, 179.9, 180.1, 359.9, 360], [1e6, 1e6, 2e6, 2e6, 1.5e6])
+
+    for t in (0.0, 0.02):
+        (mode,) = model.modes(t=t)
+        theta_a = 0.1 + W * t
+        assert mode.frequency_hz == pytest.approx(np.sqrt(k(theta_a) * RB**2 / J2)
+                                                  / (2 * np.pi), rel=1e-9), t
+    assert k(0.1) != k(0.1 + 0.02 * W)  # the two points are in different halves
+
+
 @pytest.fixture(scope="module")
 def square_runs(tmp_path_factory):
     """The square-wave and the constant mesh, 3 s at 30 Hz mesh frequency, both backends.
