@@ -486,6 +486,11 @@ EVENT_RUNS = {
     "manual_gearbox_synchro": (2.0, {"dt_out": 0.01, **TIGHT}),
     # the launch clutch slipping from 0.3 s and locking at about 1.18 s
     "vehicle_launch": (1.5, {"dt_out": 0.01, **TIGHT}),
+    # the 2-3 upshift moved from 0.5 s to 0.1 s
+    "seed000_at_shift": (0.5, {"dt_out": 0.005, "params": {"t_shift": 0.1}, **TIGHT}),
+    # the clutch change moved from 5.5 s to 0.1 s; RK4 as the seed (film modes near 500 Hz)
+    "seed003_htcvt": (0.35, {"dt_out": 0.005, "params": {"t_change": 0.1}, "method": "rk4",
+                             "dt": 4e-4}),
 }
 
 
