@@ -489,6 +489,9 @@ EVENT_RUNS = {
     # the 2-3 upshift moved from 0.5 s to 0.1 s
     "seed000_at_shift": (0.5, {"dt_out": 0.005, "params": {"t_shift": 0.1}, **TIGHT}),
     # the clutch change moved from 5.5 s to 0.1 s; RK4 as the seed (film modes near 500 Hz)
+    # the regime change moved from 2 s to 0.05 s (the HVC still waits for synchronism)
+    "seed000_cvt": (0.15, {"dt_out": 0.005, "params": {"t_rc": 0.05}, "method": "rk4",
+                           "dt": 4e-4}),
     "seed003_htcvt": (0.35, {"dt_out": 0.005, "params": {"t_change": 0.1}, "method": "rk4",
                              "dt": 4e-4}),
 }
