@@ -16,10 +16,12 @@ import pytest
 
 import ptmc
 from ptmc.runtime.cbackend import compiler_command
+from ptmc.runtime.results import read_csv
 
 from support import run_ptmc
 
 HAS_CC = shutil.which(compiler_command()[0]) is not None
+needs_cc = pytest.mark.skipif(not HAS_CC, reason="no C compiler")
 ZSS, ZSL, ZR, FINAL = 30, 36, 72, 3.9
 I1 = ZR / ZSS                                      # carrier held
 I2 = ZR * (ZSL + ZSS) / (ZSS * (ZSL + ZR))         # large sun held
@@ -124,3 +126,19 @@ def test_backends_agree(runs):
     for a, b in zip(py.events, c.events, strict=True):
         assert abs(a[0] - b[0]) <= 1e-7
     np.testing.assert_allclose(py["T_out"], c["T_out"], rtol=0, atol=1e-5 * 2000)
+
+
+@needs_cc
+def test_runs_from_the_cli_in_both_backends(tmp_path):
+    columns = {}
+    for backend in ("python", "c"):
+        out = tmp_path / f"{backend}.csv"
+        result = run_ptmc("simulate", "stdlib:seed000_at_shift", "--t-end", "0.6",
+                          "--method", "rk4", "--dt", "4e-4", "--dt-out", "0.01",
+                          "--backend", backend, "-q", "-o", out)
+        assert result.returncode == 0, result.stderr
+        columns[backend] = read_csv(out)
+    for name in ("engine.w", "T_out"):
+        scale = np.max(np.abs(columns["c"][name]))
+        np.testing.assert_allclose(columns["python"][name], columns["c"][name], rtol=0,
+                                   atol=1e-9 * scale)

@@ -16,6 +16,7 @@ import pytest
 
 import ptmc
 from ptmc.runtime.cbackend import compiler_command
+from ptmc.runtime.results import read_csv
 
 from support import run_ptmc
 
@@ -121,3 +122,19 @@ def test_backends_agree(model):
     for name in ("engine.w", "roller.w", "toroid_out.w", "propeller.tau"):
         scale = np.max(np.abs(c[name]))
         np.testing.assert_allclose(py[name], c[name], rtol=0, atol=1e-9 * scale)
+
+
+@needs_cc
+def test_runs_from_the_cli_in_both_backends(tmp_path):
+    columns = {}
+    for backend in ("python", "c"):
+        out = tmp_path / f"{backend}.csv"
+        result = run_ptmc("simulate", "stdlib:seed000_cvt", "--t-end", "0.05", "--method", "rk4",
+                          "--dt", "4e-4", "--dt-out", "0.01", "--backend", backend, "-q",
+                          "-o", out)
+        assert result.returncode == 0, result.stderr
+        columns[backend] = read_csv(out)
+    for name in ("engine.w", "roller.w"):
+        scale = np.max(np.abs(columns["c"][name]))
+        np.testing.assert_allclose(columns["python"][name], columns["c"][name], rtol=0,
+                                   atol=1e-9 * scale)

@@ -22,8 +22,9 @@ import pytest
 
 import ptmc
 from ptmc.runtime.cbackend import compiler_command
+from ptmc.runtime.results import read_csv
 
-from support import STDLIB
+from support import STDLIB, run_ptmc
 
 HAS_CC = shutil.which(compiler_command()[0]) is not None
 needs_cc = pytest.mark.skipif(not HAS_CC, reason="no C compiler")
@@ -167,3 +168,26 @@ def test_backends_agree(model):
     for name in ("engine.w", "roller.w", "toroid_out.w", "T_cvt", "speed_kmh"):
         scale = np.max(np.abs(c[name]))
         np.testing.assert_allclose(py[name], c[name], rtol=0, atol=1e-9 * scale)
+
+
+@needs_cc
+def test_runs_from_the_cli_in_both_backends(tmp_path):
+    columns = {}
+    for backend in ("python", "c"):
+        out = tmp_path / f"{backend}.csv"
+        result = run_ptmc("simulate", "stdlib:seed003_htcvt", "--t-end", "0.05", "--method", "rk4",
+                          "--dt", "4e-4", "--dt-out", "0.01", "--backend", backend, "-q",
+                          "-o", out)
+        assert result.returncode == 0, result.stderr
+        columns[backend] = read_csv(out)
+    for name in ("engine.w", "toroid_out.w"):
+        scale = np.max(np.abs(columns["c"][name]))
+        np.testing.assert_allclose(columns["python"][name], columns["c"][name], rtol=0,
+                                   atol=1e-9 * scale)
+
+
+def test_docs_show_the_seed_models_with_their_plots():
+    text = (STDLIB.parent / "docs" / "seeds.md").read_text()
+    for name in ("seed000_at_shift", "seed000_cvt", "seed003_htcvt"):
+        assert f"({name}.png)" in text and f"`{name}`" in text
+        assert (STDLIB.parent / "docs" / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
