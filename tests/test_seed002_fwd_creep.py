@@ -31,7 +31,10 @@ def runs():
 
 
 def window(r, column: str) -> np.ndarray:
-    return r[column][r.time >= T_FROM]
+    """The column on the output grid from T_FROM on, without the event rows (the two rows
+    of each event, thousands of them bunched at the impacts, would bias a mean)."""
+    _, where, count = np.unique(r.time, return_inverse=True, return_counts=True)
+    return r[column][(count[where] == 1) & (r.time >= T_FROM)]
 
 
 def first_order_hz(r) -> float:
@@ -107,22 +110,24 @@ def test_hub_spectrum_8th_and_12th_orders_and_their_drop_with_three_stages(runs)
     assert max(p.amplitude for p in three) < max(p.amplitude for p in two) / 2
 
 
-def flanks(force: np.ndarray) -> tuple[float, float]:
-    """The fractions of the window in contact on the drive (F > 1 N) and the back flank."""
-    return float(np.mean(force > 1.0)), float(np.mean(force < -1.0))
+def impacts(force: np.ndarray, threshold: float = 5.0) -> tuple[int, int]:
+    """How many times the force rises above +threshold [N] (an impact on the drive flank)
+    and falls below -threshold (on the back flank)."""
+    drive = np.sum((force[1:] > threshold) & (force[:-1] <= threshold))
+    back = np.sum((force[1:] < -threshold) & (force[:-1] >= -threshold))
+    return int(drive), int(back)
 
 
 def test_rattle_forces_two_sided_then_weaker_and_one_sided(runs):
-    for pair in PAIRS:
-        force, force3 = window(runs["two"], pair), window(runs["three"], pair)
-        assert force.max() > 10 and force.min() < -10  # two-sided impacts (seed §4.2)
-        assert 100 < np.max(np.abs(force)) < 5000      # seed: about 500 to 2000 N
+    for pair in PAIRS:  # every row, the events' too: the maxima of short impacts
+        force, force3 = (r[pair][r.time >= T_FROM] for r in (runs["two"], runs["three"]))
+        assert 100 < np.max(np.abs(force)) < 5000  # seed: about 500 to 2000 N
         assert np.max(np.abs(force3)) < 0.5 * np.max(np.abs(force))  # seed §5.2
-    for pair in PAIRS[1:]:  # the loose driving gears of the 3rd to 5th pairs
-        on_drive, on_back = flanks(window(runs["three"], pair))
-        assert max(on_drive, on_back) > 0.8 * (on_drive + on_back)  # one-sided dominant
-        on_drive, on_back = flanks(window(runs["two"], pair))
-        assert max(on_drive, on_back) < 0.8 * (on_drive + on_back)
+        drive, back = impacts(force)
+        assert min(drive, back) > 0.3 * max(drive, back) > 50  # two-sided (seed §4.2)
+        if pair != "Fm2":  # the loose driving gears of the 3rd to 5th pairs
+            drive, back = impacts(force3)
+            assert min(drive, back) < 0.1 * max(drive, back)  # one-sided dominant (§5.2)
 
 
 def test_backends_agree_over_the_first_rattle_impacts():
