@@ -486,6 +486,11 @@ EVENT_RUNS = {
     "manual_gearbox_synchro": (2.0, {"dt_out": 0.01, **TIGHT}),
     # the launch clutch slipping from 0.3 s and locking at about 1.18 s
     "vehicle_launch": (1.5, {"dt_out": 0.01, **TIGHT}),
+    # kHz meshes; the damper sticks at 2.4 ms (the rattle impacts from 3.6 ms on: their
+    # force at a contact exit, c times a small rate, amplifies rounding beyond 1e-8; the
+    # model's own test compares them)
+    "seed002_fwd_creep": (0.0035, {"dt_out": 2e-4, "method": "rk4", "dt": 5e-6}),
+    "seed002_fwd_creep_3stage": (0.004, {"dt_out": 2e-4, "method": "rk4", "dt": 5e-6}),
 }
 
 
