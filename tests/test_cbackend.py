@@ -496,6 +496,11 @@ EVENT_RUNS = {
                            "dt": 4e-4}),
     "seed003_htcvt": (0.35, {"dt_out": 0.005, "params": {"t_change": 0.1}, "method": "rk4",
                              "dt": 4e-4}),
+    # kHz meshes; the damper sticks at 2.4 ms (the rattle impacts from 3.6 ms on: their
+    # force at a contact exit, c times a small rate, amplifies rounding beyond 1e-8; the
+    # model's own test compares them)
+    "seed002_fwd_creep": (0.0035, {"dt_out": 2e-4, "method": "rk4", "dt": 5e-6}),
+    "seed002_fwd_creep_3stage": (0.004, {"dt_out": 2e-4, "method": "rk4", "dt": 5e-6}),
 }
 
 
