@@ -4,7 +4,8 @@ Every function takes arrays whose first axis is the batch: angles ``q`` and spee
 shape (batch, n), parameters ``p`` of shape (batch, n_p), constraint forces ``lam`` of shape
 (batch, m), time ``t`` a float or an array of shape (batch,). Expressions are printed by
 SymPy's NumPy printer (subclassed only to map symbols onto array columns and to print table
-look-ups); model text never reaches the module except as ``repr`` string literals.
+look-ups); model text never reaches the module except as ``repr`` string literals. Each
+function also has a scalar twin ``NAME_one`` for one member (:mod:`emit_scalar`).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from .codegen import (
     hybrid_tables,
     temporary_index,
 )
+from .emit_scalar import SCALAR_HELPERS, ScalarPrinter, scalar_function
 from .equations import Equations
 
 
@@ -97,9 +99,12 @@ class ModulePrinter(NumPyPrinter):
 def emit_python(eqs: Equations) -> str:
     """The source text of the generated module. Same equations → same bytes."""
     printer = ModulePrinter(argument_symbols(eqs))
-    out = [_header(eqs), _metadata(eqs), _RUNTIME_HELPERS]
+    scalar = ScalarPrinter(argument_symbols(eqs))
+    out = [_header(eqs), _metadata(eqs), _RUNTIME_HELPERS, SCALAR_HELPERS]
     for fn in functions(eqs):
-        out.append(_function(fn, printer))
+        replacements, reduced = common_subexpressions([e for _, e in fn.results])
+        out.append(_function(fn, printer, replacements, reduced))
+        out.append(scalar_function(fn, replacements, reduced, scalar))
     out.append(_derive(eqs, printer))
     if not eqs.hybrids and not eqs.schedules:
         out.append(_SOLVE_IVP)
@@ -127,7 +132,8 @@ def _header(eqs: Equations) -> str:
            "Full coordinates (columns of q and w, angles in rad, speeds in rad/s):\n"
            f"{coords}\n\nParameters (columns of p, SI units, defaults):\n{params}\n\n"
            f"Outputs (columns of outputs()):\n{outputs or '    (none)'}\n\n"
-           "Every function takes arrays whose first axis is the batch and returns one.\n")
+           "Every function takes arrays whose first axis is the batch and returns one;\n"
+           "NAME_one is NAME for one member on floats (sequences in, a flat list out).\n")
     return repr_docstring(doc) + "\n\nimport numpy\n"
 
 
@@ -291,12 +297,12 @@ def _interp2(k, x, y):
 '''
 
 
-def _function(fn: Function, printer: ModulePrinter) -> str:
-    """One function. Inside, arrays are transposed to (column, batch) so that every column
-    is contiguous (elementwise numpy is several times faster on contiguous rows); the result
+def _function(fn: Function, printer: ModulePrinter, replacements, reduced) -> str:
+    """One function (``replacements``, ``reduced``: the common subexpressions of its
+    results). Inside, arrays are transposed to (column, batch) so that every column is
+    contiguous (elementwise numpy is several times faster on contiguous rows); the result
     is returned with the batch axis first, as the docstring says."""
     targets = [t for t, _ in fn.results]
-    replacements, reduced = common_subexpressions([e for _, e in fn.results])
     shape = ", ".join(map(str, fn.shape))
     lines = [f"def {fn.name}({', '.join(fn.args)}):",
              f'    """{fn.doc}; shape (batch, {shape})."""',

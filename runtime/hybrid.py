@@ -38,6 +38,7 @@ from ..core.constants import (
     ZENO_WINDOW,
 )
 from ..core.errors import ConstraintError, ZenoError
+from .single import FLOAT_FAILURES, Member
 from .system import PythonSystem, locks, mode_name
 
 AUTOMATIC, ENGAGE, DISENGAGE = 0, 1, 2  # rule commands (codegen.COMMAND_CODES)
@@ -65,6 +66,16 @@ class HybridEvents:
         self.impulsive = np.array(mod.RULE_IMPULSIVE, dtype=bool)
         self.slipped = np.zeros((1, count))
         self.switched = np.zeros((1, count))
+        self.member = Member(system)
+        self._when: tuple | None = None  # (arguments, rule conditions) of this round
+
+    def rhs(self, members, t, y):
+        """The integrator's right-hand side for the only member (the fast path)."""
+        return self.member.rhs(float(t[0]), y[0])[None]
+
+    def rhs_one(self, t: float, y: np.ndarray) -> np.ndarray:
+        """The right-hand side on a float t and a 1-D state (the single-member loop)."""
+        return self.member.rhs(t, y)
 
     @property
     def modes(self) -> np.ndarray:
@@ -85,6 +96,12 @@ class HybridEvents:
 
     def values(self, t: float, y: np.ndarray) -> np.ndarray:
         """The event functions of every element in its current mode (≥ 0 while valid)."""
+        args = self.member.arguments(t, y)
+        if args is not None:
+            try:
+                return np.array(self.module.event_values_one(*args), dtype=float)
+            except FLOAT_FAILURES:
+                pass
         return self.module.event_values(*self._arguments(t, y))[0]
 
     def _still(self, y: np.ndarray) -> np.ndarray:
@@ -104,8 +121,9 @@ class HybridEvents:
                       if rule[1] == command and rule[2] >> mode & 1]
         if not candidates:
             return None
-        args = self._arguments(t, y)
-        when = self.module.rule_when(*args, self._still(y), self.slipped, self.switched)[0]
+        if self._when is None:  # the conditions hold for the round: t, y, modes, flags
+            self._when = self._conditions(t, y)
+        args, when = self._when
         hold = None
         for index, _, _, target, needs_hold in candidates:
             if not when[index]:
@@ -113,10 +131,37 @@ class HybridEvents:
             if needs_hold:
                 if hold is None:
                     hold = self._holding(k, t, y)
-                if not self.module.rule_hold(*args, hold)[0][index]:
+                if not self._hold(args, hold)[index]:
                     continue
             return index, target
         return None
+
+    def _conditions(self, t: float, y: np.ndarray) -> tuple:
+        """(the generated functions' arguments, every rule's ``when``) at (t, y) in the
+        current modes, on floats where they can be."""
+        still = self._still(y)
+        args = self.member.arguments(t, y)
+        if args is not None:
+            try:
+                when = self.module.rule_when_one(*args, float(still[0]),
+                                                 self.slipped[0].tolist(),
+                                                 self.switched[0].tolist())
+                return args, when
+            except FLOAT_FAILURES:
+                pass
+        args = self._arguments(t, y)
+        return args, self.module.rule_when(*args, still, self.slipped, self.switched)[0]
+
+    def _hold(self, args: tuple, hold: np.ndarray):
+        """Every rule's condition in the holding torques ``hold`` (1, n_hybrid)."""
+        if not isinstance(args[0], np.ndarray):
+            try:
+                return self.module.rule_hold_one(*args, hold[0].tolist())
+            except FLOAT_FAILURES:
+                t, q, w, z, p, modes, lam = args
+                args = (np.array([t]), np.array([q]), np.array([w]), np.array([z]),
+                        np.array([p]), np.array([modes]), np.array([lam]))
+        return self.module.rule_hold(*args, hold)[0]
 
     def _holding(self, k: int, t: float, y: np.ndarray) -> np.ndarray:
         """Holding torques (one per element; element k's filled): the torque it would pass
@@ -162,10 +207,12 @@ class HybridEvents:
             orders = [(target, ENGAGE if action == "engage" else DISENGAGE)]
         new = self.modes.copy()
         rules: dict[int, int] = {}
+        self._when = None
         for k, command in orders:
             found = self._next_rule(k, t, y, command)
             if found is not None:
                 rules[k], new[k] = found
+        self._when = None
         try:
             return self._apply(t, y, new, rules)
         except ConstraintError as err:  # a tie-up: located at the schedule line
@@ -183,6 +230,7 @@ class HybridEvents:
         self.switched[:] = 0.0
         for _ in range(MAX_ITERATIONS):
             changed = False
+            self._when = None
             for k in range(len(self.names)):
                 found = self._next_rule(k, t, y, AUTOMATIC)
                 if found is None or found[1] == int(self.modes[k]):

@@ -13,7 +13,8 @@ discontinuities of the sources, the end); at a stop other than the end, ``on_sto
 replace the state before integration continues. The stages of a step that ends at a stop
 are evaluated at times below it (clamped to the stop's left neighbour), so a source that
 jumps at the stop does not leak into the step before it. ``runtime/c/ptmc_integrate.c``
-implements the same algorithm for one member.
+implements the same algorithm for one member, as does :mod:`ptmc.runtime.integrate_one`,
+which runs a single member with events.
 """
 
 from __future__ import annotations
@@ -143,6 +144,10 @@ def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
     state = _Progress(grid, y0.shape, events)
     try:
         try:
+            if events is not None and y0.shape[0] == 1 and options.method in ("dopri5", "rk4"):
+                from .integrate_one import integrate_one  # the single-member loop
+                return integrate_one(_one_member(rhs, events), y0, grid, stops, options,
+                                     events, watch, state)
             return _integrate(rhs, y0, grid, stops, options, on_stop, events, watch, state)
         except KeyboardInterrupt:  # Ctrl-C: stop here, keep the rows computed so far
             reached = state.time
@@ -153,6 +158,15 @@ def integrate(rhs: Rhs, y0: np.ndarray, grid: np.ndarray, stops: np.ndarray,
         err.trajectory = state.trajectory()
         err.filled = state.g.copy()
         raise
+
+
+def _one_member(rhs: Rhs, events: Events) -> Callable[[float, np.ndarray], np.ndarray]:
+    """(t, y) → y' for a single member: the events' own ``rhs_one`` when they have one."""
+    own = getattr(events, "rhs_one", None)
+    if own is not None:
+        return own
+    members = np.zeros(1, dtype=int)
+    return lambda t, y: rhs(members, np.array([t]), y[None])[0]
 
 
 class _Progress:

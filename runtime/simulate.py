@@ -120,7 +120,7 @@ def _hybrid_member(module: ModuleType, p: np.ndarray, state: str, grid: np.ndarr
     stops = stop_times(np.concatenate([module.breakpoints(p), module.schedule_times(p)],
                                       axis=1), t_end)
     try:
-        trajectory = integrate(system.rhs, y0[None], grid, stops, options, events=events,
+        trajectory = integrate(events.rhs, y0[None], grid, stops, options, events=events,
                                watch=watch(module))
     except SimulationError as err:
         if not grid_only and hasattr(err, "trajectory"):  # keep the rows reached
