@@ -48,6 +48,11 @@ def _fifth_root_inverse(x: np.ndarray) -> np.ndarray:
     return x ** -0.2
 
 
+# the tableau as the dot products of the batch loop's stage sums take it, times as floats
+_A_ROWS = [None] + [A[s].reshape(1, s) for s in range(1, 7)]
+_E_ROW, _D_ROW = E.reshape(1, 7), D.reshape(1, 7)
+_C = [float(c) for c in C]
+
 RhsOne = Callable[[float, np.ndarray], np.ndarray]  # (t, y) → y' for the only member
 
 
@@ -91,15 +96,18 @@ def _run(rhs, y0, grid, stops, options, events, watch, state, counters):
         counters[0] = g
 
     def fill_dense(t0, h, t1, dense):
-        r1, r2, r3, r4, r5 = dense
+        """The rows of grid times strictly before t1 - tolerance, from the continuous
+        extension (all of a step's rows in one evaluation)."""
         g = counters[0]
         limit = t1 - TIME_TOLERANCE * max(1.0, abs(t1))
-        while g < rows and grid[g] < limit:
-            theta = (grid[g] - t0) / h
-            out[0, g] = r1 + theta * (r2 + (1 - theta) * (r3 + theta * (r4 + (1 - theta)
-                                                                          * r5)))
-            g += 1
-        counters[0] = g
+        if g >= rows or not grid[g] < limit:
+            return
+        end = int(np.searchsorted(grid, limit, side="left"))
+        r1, r2, r3, r4, r5 = dense
+        theta = ((grid[g:end] - t0) / h)[:, None]
+        out[0, g:end] = r1 + theta * (r2 + (1 - theta) * (r3 + theta * (r4 + (1 - theta)
+                                                                         * r5)))
+        counters[0] = end
 
     def rhs2(_members, ts, ys):  # the batch signature, for the shared helpers
         return rhs(float(ts[0]), ys[0])[None]
@@ -125,6 +133,12 @@ def _run(rhs, y0, grid, stops, options, events, watch, state, counters):
     g_prev = _restart_values(events, t, y)
     atol, rtol = options.atol, options.rtol
     k = np.empty((7, size))
+    ratio = None  # |error| / scale of the last attempt: its largest names the limiting one
+
+    def limiting():
+        if ratio is not None:
+            check.limiting[0] = int(np.argmax(np.where(np.isfinite(ratio), ratio, np.inf)))
+
     monitor = current()
     while True:
         state.time = t
@@ -133,6 +147,7 @@ def _run(rhs, y0, grid, stops, options, events, watch, state, counters):
             if monitor.stopping:
                 raise KeyboardInterrupt
         if counters[1] + counters[2] > options.max_steps:
+            limiting()
             check.too_many(0, np.array([t]), np.array([h]), options.max_steps, t_end)
         t_stop = stop_row[stop_k]
         h_i = min(h, t_stop - t)
@@ -140,6 +155,7 @@ def _run(rhs, y0, grid, stops, options, events, watch, state, counters):
         if hits:
             h_i = t_stop - t
         if not h_i > STEP_UNDERFLOW * scale_t:
+            limiting()
             check.underflow(0, np.array([t]), h_i)
         t_limit = float(np.nextafter(t_stop, -np.inf)) if hits else math.inf
         if rk4:
@@ -151,16 +167,17 @@ def _run(rhs, y0, grid, stops, options, events, watch, state, counters):
         else:
             k[0] = f
             for s in range(1, 7):
-                ys = y + h_i * np.dot(A[s].reshape(1, s), k[:s]).reshape(size)
-                k[s] = rhs(min(t + C[s] * h_i, t_limit), ys)
-            y_new = y + h_i * np.dot(A[6].reshape(1, 6), k[:6]).reshape(size)
-            err_vec = h_i * np.dot(E.reshape(1, 7), k).reshape(size)
+                ys = y + h_i * np.dot(_A_ROWS[s], k[:s]).reshape(size)
+                k[s] = rhs(min(t + _C[s] * h_i, t_limit), ys)
+            y_new = y + h_i * np.dot(_A_ROWS[6], k[:6]).reshape(size)
+            err_vec = h_i * np.dot(_E_ROW, k).reshape(size)
             scale = atol + rtol * np.maximum(np.abs(y), np.abs(y_new))
-            ratio = np.abs(err_vec / scale)
-            err = float(np.sqrt(np.mean((err_vec / scale) ** 2)))
+            scaled = err_vec / scale
+            ratio = np.abs(scaled)
+            # the batch loop's sqrt(mean(x**2)): the same pairwise sum, divided by the count
+            err = math.sqrt(float(np.add.reduce(scaled * scaled)) / size)
             counters[3] += 6
             finite = math.isfinite(err)
-            check.limiting[0] = int(np.argmax(np.where(np.isfinite(ratio), ratio, np.inf)))
             check.nonfinite_step[0] = not finite
             accept = finite and err <= 1.0
             if finite:
@@ -189,8 +206,9 @@ def _run(rhs, y0, grid, stops, options, events, watch, state, counters):
         check_rates(t_new, f_new)
         t_end_step = min(t_new, t_limit)
         g1 = events.values(t_end_step, y_new)
-        crossed = _crossed(g_prev, g1)
-        if crossed.any():
+        if any((a >= 0 and b < 0) or (a > 0 and b <= 0)  # _crossed, on floats
+               for a, b in zip(g_prev.tolist(), g1.tolist(), strict=True)):
+            crossed = _crossed(g_prev, g1)
             interp = _interpolant(t, h_i, y, f, y_new, f_new,
                                   None if dense is None else [d[None] for d in dense])
             t_ev = min(_locate(events, interp, j, t, t_end_step, g_prev[j])

@@ -144,24 +144,22 @@ def _merged_rows(system: PythonSystem, grid: np.ndarray, y: np.ndarray, modes: n
                  event_rows: list) -> dict:
     """One member's rows: the grid's and two at every event (before, after), in order of
     time; a grid row at an event time gives way to the event's two rows."""
-    event_times = [row[0] for row in event_rows]
-    keep = [k for k, t in enumerate(grid)
-            if not any(abs(t - te) <= TIME_TOLERANCE * max(1.0, abs(te)) for te in event_times)]
-    times = [grid[k] for k in keep]
-    states = [y[k] for k in keep]
-    mode_rows = [modes[k] for k in keep]
-    order = [2] * len(keep)
-    for t, y_before, m_before, y_after, m_after in event_rows:
-        times += [t, t]
-        states += [y_before, y_after]
-        mode_rows += [m_before, m_after]
-        order += [0, 1]
-    if not times:
+    keep = np.ones(len(grid), dtype=bool)
+    for row in event_rows:
+        te = row[0]
+        keep &= ~(np.abs(grid - te) <= TIME_TOLERANCE * max(1.0, abs(te)))
+    count = int(keep.sum()) + 2 * len(event_rows)
+    if not count:
         empty = np.zeros((0, system.size))
         return _member_rows(system, 0, np.zeros(0), empty, np.zeros((0, len(system.modes))))
-    rank = np.lexsort((np.array(order), np.array(times)))
-    return _member_rows(system, 0, np.array(times)[rank], np.array(states)[rank],
-                        np.array(mode_rows)[rank])
+    times = np.concatenate([grid[keep], [t for row in event_rows for t in (row[0], row[0])]])
+    extra = [v for row in event_rows for v in (row[1], row[3])]
+    states = np.concatenate([y[keep], np.reshape(extra, (-1, y.shape[1]))])
+    extra = [m for row in event_rows for m in (row[2], row[4])]
+    mode_rows = np.concatenate([modes[keep], np.reshape(extra, (-1, modes.shape[1]))])
+    order = np.concatenate([np.full(int(keep.sum()), 2), np.tile([0, 1], len(event_rows))])
+    rank = np.lexsort((order, times))
+    return _member_rows(system, 0, times[rank], states[rank], mode_rows[rank])
 
 
 def state_labels(module: ModuleType) -> tuple[str, ...]:
@@ -193,12 +191,15 @@ def _member_rows(system: PythonSystem, b: int, times: np.ndarray, y: np.ndarray,
     outputs = np.empty((R, len(mod.OUTPUTS)))
     kinetic = np.empty(R)
     potential = np.empty(R)
-    if modes is None:
-        groups = [(system.modes, np.arange(R))]
+    if modes is None or not R or not np.shape(modes)[1]:
+        groups = [(system.modes if modes is None or not R else np.asarray(modes)[0],
+                   np.arange(R))]
     else:
-        keys = [tuple(m) for m in modes]
-        groups = [(np.array(key), np.array([i for i, k in enumerate(keys) if k == key]))
-                  for key in dict.fromkeys(keys)]
+        # the rows of each set of modes, the sets in order of first appearance
+        keys, first, inverse = np.unique(np.asarray(modes).reshape(R, -1), axis=0,
+                                          return_index=True, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        groups = [(keys[u], np.flatnonzero(inverse == u)) for u in np.argsort(first)]
     saved = system.modes.copy()
     member = np.array([b])  # broadcasts over the rows
     for group_modes, idx in groups if R else ():

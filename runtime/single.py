@@ -42,6 +42,7 @@ class _Matrices:
     lam: np.ndarray | None
     active: list[int]
     prescribed: np.ndarray
+    inverse_list: list[float] | None  # inverse_mass as floats
 
 
 def _matrices(c: Configuration) -> _Matrices:
@@ -50,7 +51,8 @@ def _matrices(c: Configuration) -> _Matrices:
 
     return _Matrices(first(c.inverse_mass), first(c.reduce), first(c.T), first(c.U),
                      first(c.MU), first(c.M), first(c.lam), [int(k) for k in c.active],
-                     c.prescribed)
+                     c.prescribed,
+                     None if c.inverse_mass is None else c.inverse_mass[0].tolist())
 
 
 class Member:
@@ -70,27 +72,38 @@ class Member:
         self._forces, self._powers = mod.forces_one, mod.powers_one
         self._rates = mod.state_rates_one
         self._motion = mod.constraint_motion_one
+        self._last: tuple[Configuration | None, _Matrices | None] = (None, None)
+        self._modes: tuple[np.ndarray | None, list[float]] = (None, [])
 
     def _config(self) -> tuple[Configuration, _Matrices | None]:
         c = self.system.config
+        if c is self._last[0]:
+            return self._last
         if c.varies:
             return c, None
         entry = self._matrices.get(id(c))
         if entry is None or entry[0] is not c:
             entry = self._matrices[id(c)] = (c, _matrices(c))
-        return c, entry[1]
+        self._last = entry
+        return entry
 
     def modes(self) -> list[float]:
-        return self.system.modes.tolist()
+        """The current modes as floats (the system replaces its array when they change)."""
+        current = self.system.modes
+        if current is not self._modes[0]:
+            self._modes = (current, current.tolist())
+        return self._modes[1]
 
     # --- the equations -------------------------------------------------------------
 
     def _accelerations(self, t: float, q, w, z, modes, c: _Matrices):
         """(q̈, f, motion list or None, r̈ of the active rows or None) for floats q, w, z."""
-        f = np.array(self._forces(t, q, w, z, self.p, modes), dtype=float)
+        forces = self._forces(t, q, w, z, self.p, modes)
+        if c.T is None and c.inverse_mass is not None:  # one product per coordinate
+            f = [float(v) for v in forces]
+            return [a * b for a, b in zip(f, c.inverse_list, strict=True)], f, None, None
+        f = np.array(forces, dtype=float)
         if c.T is None:
-            if c.inverse_mass is not None:
-                return f * c.inverse_mass, f, None, None
             return c.reduce @ f, f, None, None
         m = self.m
         motion = self._motion(t, self.p)
@@ -117,12 +130,10 @@ class Member:
         q, w, z = values[:n], values[n:2 * n], values[2 * n:e]
         modes = self.modes()
         qdd, f, motion, _ = self._accelerations(t, q, w, z, modes, c)
-        dy = np.empty(self.size)
-        dy[:n] = w
-        dy[n:2 * n] = qdd
+        rows = w + (qdd if isinstance(qdd, list) else qdd.tolist())
         if nz:
-            dy[2 * n:e] = self._rates(t, q, w, z, self.p, modes)
-        dy[e:] = self._powers(t, q, w, z, self.p, modes)
+            rows += self._rates(t, q, w, z, self.p, modes)
+        dy = np.array(rows + self._powers(t, q, w, z, self.p, modes), dtype=float)
         if motion is not None and c.prescribed.size:
             lam = c.lam @ (c.M @ qdd - f)
             m = self.m
@@ -141,7 +152,7 @@ class Member:
         q, w, z = values[:n], values[n:2 * n], values[2 * n:e]
         modes = self.modes()
         lam = [0.0] * self.m
-        if mats.active:
+        if mats.active:  # (a configuration with active rows has T)
             qdd, f, _, _ = self._accelerations(t, q, w, z, modes, mats)
             forces = mats.lam @ (mats.M @ qdd - f)
             for k, row in enumerate(mats.active):
