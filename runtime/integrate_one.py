@@ -80,8 +80,12 @@ def _run(rhs, y0, grid, stops, options, events, watch, state, counters):
     t = float(grid[0])
     y = y0[0].astype(float).copy()
 
+    # |y| times this is above 1 (or NaN) for every component out of bounds or not finite
+    # (a little more than 1/bound, 0 where unbounded: inf·0 is NaN); then the batch test
+    inverse_bound = np.where(np.isfinite(bound), (1 + 1e-9) / bound, 0.0)
+
     def check_state(t, y):
-        if not (np.isfinite(y).all() and (np.abs(y) <= bound).all()):
+        if not float(np.max(np.abs(y) * inverse_bound)) <= 1.0:
             check.state(members, np.array([t]), y[None])
 
     def check_rates(t, f):
@@ -133,11 +137,13 @@ def _run(rhs, y0, grid, stops, options, events, watch, state, counters):
     g_prev = _restart_values(events, t, y)
     atol, rtol = options.atol, options.rtol
     k = np.empty((7, size))
-    ratio = None  # |error| / scale of the last attempt: its largest names the limiting one
+    stages = [k[:s] for s in range(7)]
+    ratio = None  # error / scale of the last attempt: its largest names the limiting one
 
     def limiting():
         if ratio is not None:
-            check.limiting[0] = int(np.argmax(np.where(np.isfinite(ratio), ratio, np.inf)))
+            size = np.abs(ratio)
+            check.limiting[0] = int(np.argmax(np.where(np.isfinite(size), size, np.inf)))
 
     monitor = current()
     while True:
@@ -167,13 +173,12 @@ def _run(rhs, y0, grid, stops, options, events, watch, state, counters):
         else:
             k[0] = f
             for s in range(1, 7):
-                ys = y + h_i * np.dot(_A_ROWS[s], k[:s]).reshape(size)
+                ys = y + h_i * np.dot(_A_ROWS[s], stages[s]).reshape(size)
                 k[s] = rhs(min(t + _C[s] * h_i, t_limit), ys)
-            y_new = y + h_i * np.dot(_A_ROWS[6], k[:6]).reshape(size)
+            y_new = ys  # the last stage is at the step's end (FSAL)
             err_vec = h_i * np.dot(_E_ROW, k).reshape(size)
             scale = atol + rtol * np.maximum(np.abs(y), np.abs(y_new))
-            scaled = err_vec / scale
-            ratio = np.abs(scaled)
+            scaled = ratio = err_vec / scale
             # the batch loop's sqrt(mean(x**2)): the same pairwise sum, divided by the count
             err = math.sqrt(float(np.add.reduce(scaled * scaled)) / size)
             counters[3] += 6

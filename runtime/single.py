@@ -74,6 +74,10 @@ class Member:
         self._motion = mod.constraint_motion_one
         self._last: tuple[Configuration | None, _Matrices | None] = (None, None)
         self._modes: tuple[np.ndarray | None, list[float]] = (None, [])
+        # the last right-hand side's (t, y, modes, matrices, q̈, f) in a configuration
+        # with active rows: the integrator asks for the event functions at the state of
+        # its last stage (FSAL), whose constraint forces need the same accelerations
+        self._last_rates: tuple | None = None
 
     def _config(self) -> tuple[Configuration, _Matrices | None]:
         c = self.system.config
@@ -130,6 +134,8 @@ class Member:
         q, w, z = values[:n], values[n:2 * n], values[2 * n:e]
         modes = self.modes()
         qdd, f, motion, _ = self._accelerations(t, q, w, z, modes, c)
+        if c.active:
+            self._last_rates = (t, y, self._modes[0], c, qdd, f)
         rows = w + (qdd if isinstance(qdd, list) else qdd.tolist())
         if nz:
             rows += self._rates(t, q, w, z, self.p, modes)
@@ -153,7 +159,12 @@ class Member:
         modes = self.modes()
         lam = [0.0] * self.m
         if mats.active:  # (a configuration with active rows has T)
-            qdd, f, _, _ = self._accelerations(t, q, w, z, modes, mats)
+            last = self._last_rates
+            if (last is not None and last[1] is y and last[0] == t
+                    and last[2] is self._modes[0] and last[3] is mats):
+                qdd, f = last[4], last[5]
+            else:
+                qdd, f, _, _ = self._accelerations(t, q, w, z, modes, mats)
             forces = mats.lam @ (mats.M @ qdd - f)
             for k, row in enumerate(mats.active):
                 lam[row] = float(forces[k])
