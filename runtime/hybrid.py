@@ -67,15 +67,14 @@ class HybridEvents:
         self.slipped = np.zeros((1, count))
         self.switched = np.zeros((1, count))
         self.member = Member(system)
+        # the right-hand side on a float t and a 1-D state, for the single-member loop
+        self.rhs_one = self.member.rhs
         self._when: tuple | None = None  # (arguments, rule conditions) of this round
 
     def rhs(self, members, t, y):
         """The integrator's right-hand side for the only member (the fast path)."""
         return self.member.rhs(float(t[0]), y[0])[None]
 
-    def rhs_one(self, t: float, y: np.ndarray) -> np.ndarray:
-        """The right-hand side on a float t and a 1-D state (the single-member loop)."""
-        return self.member.rhs(t, y)
 
     @property
     def modes(self) -> np.ndarray:

@@ -104,8 +104,8 @@ class Member:
         """(q̈, f, motion list or None, r̈ of the active rows or None) for floats q, w, z."""
         forces = self._forces(t, q, w, z, self.p, modes)
         if c.T is None and c.inverse_mass is not None:  # one product per coordinate
-            f = [float(v) for v in forces]
-            return [a * b for a, b in zip(f, c.inverse_list, strict=True)], f, None, None
+            return ([a * b for a, b in zip(forces, c.inverse_list, strict=True)], forces,
+                    None, None)
         f = np.array(forces, dtype=float)
         if c.T is None:
             return c.reduce @ f, f, None, None

@@ -211,7 +211,7 @@ class PythonSystem:
         modes = np.asarray(modes, dtype=float).copy()
         rows = active_rows(self.module, modes)
         if rows not in self._configs:
-            self._configs[rows] = configure(self.module, self.p, rows, self.state)
+            self._configs[rows] = _configured(self.module, self.p, rows, self.state)
         self.modes = modes
         self._mode_rows: dict[int, np.ndarray] = {}
         self.config = self._configs[rows]
@@ -314,6 +314,28 @@ class PythonSystem:
         base = values - matvec(U, target)
         reduced = matvec(take(c.reduce, members), matvec(take(c.M, members), base))
         return matvec(take(c.T, members), reduced) + matvec(U, target)
+
+
+# Reductions of single members kept between runs, per generated module: repeated runs of
+# a model with events (one member at a time) reduce each configuration once.
+CONFIGURATION_CACHE = 256  # entries per module; the cache starts afresh beyond
+
+
+def _configured(module: ModuleType, p: np.ndarray, rows: tuple[int, ...],
+                state: str) -> Configuration:
+    """:func:`configure` at t = 0; for a single member cached on the module by parameters,
+    rows and state (the arrays of a Configuration are never written to). A tie-up is
+    raised each time."""
+    if p.shape[0] != 1:
+        return configure(module, p, rows, state)
+    cache = module.__dict__.setdefault("_ptmc_configurations", {})
+    key = (p.shape, p.tobytes(), rows, state)
+    config = cache.get(key)
+    if config is None:
+        if len(cache) >= CONFIGURATION_CACHE:
+            cache.clear()
+        config = cache[key] = configure(module, p, rows, state)
+    return config
 
 
 def initial_state(system: PythonSystem) -> np.ndarray:
