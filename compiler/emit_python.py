@@ -182,6 +182,7 @@ def _metadata(eqs: Equations) -> str:
         f"N_STATES = {len(eqs.element_states)}",
         f"ROW_VARIES = {tuple(r.varies for r in eqs.rows)!r}",
         f"SCHEDULE = {tuple((s.action, s.target) for s in eqs.schedules)!r}",
+        f"MOTIONLESS = {_motionless(eqs)!r}",
         f"N_HYBRID = {len(eqs.hybrids)}",
         *(f"{constant} = {getattr(hybrid, field)!r}"
           for field, constant in TABLE_CONSTANTS.items()),
@@ -189,6 +190,14 @@ def _metadata(eqs: Equations) -> str:
         f"_TABLES = ({tables}{',' if len(eqs.tables) == 1 else ''})",
     ]
     return "\n".join(lines) + "\n"
+
+
+def _motionless(eqs: Equations) -> bool:
+    """No row prescribes a motion and every row's r, ṙ and r̈ are 0 (constraint_motion is
+    zero): the runtime may leave it out."""
+    zero = sp.S.Zero
+    return all(r.kind != "prescribed" and r.speed == zero and r.accel == zero
+               and (r.angle is None or r.angle == zero) for r in eqs.rows)
 
 
 # For models without hybrid elements or schedules: the whole motion as one first-order

@@ -43,16 +43,19 @@ class _Matrices:
     active: list[int]
     prescribed: np.ndarray
     inverse_list: list[float] | None  # inverse_mass as floats
+    accel_index: list[int]  # where the active rows' r̈ are in constraint_motion_one
 
 
-def _matrices(c: Configuration) -> _Matrices:
+def _matrices(c: Configuration, m: int) -> _Matrices:
+    """``c``'s arrays for its only member (``m``: the model's constraint rows)."""
     def first(a):
         return None if a is None else np.ascontiguousarray(a[0])
 
     return _Matrices(first(c.inverse_mass), first(c.reduce), first(c.T), first(c.U),
                      first(c.MU), first(c.M), first(c.lam), [int(k) for k in c.active],
                      c.prescribed,
-                     None if c.inverse_mass is None else c.inverse_mass[0].tolist())
+                     None if c.inverse_mass is None else c.inverse_mass[0].tolist(),
+                     [2 * m + int(k) for k in c.active])
 
 
 class Member:
@@ -72,6 +75,7 @@ class Member:
         self._forces, self._powers = mod.forces_one, mod.powers_one
         self._rates = mod.state_rates_one
         self._motion = mod.constraint_motion_one
+        self._motionless = bool(getattr(mod, "MOTIONLESS", False))  # motion always 0
         self._last: tuple[Configuration | None, _Matrices | None] = (None, None)
         self._modes: tuple[np.ndarray | None, list[float]] = (None, [])
         # the last right-hand side's (t, y, modes, matrices, q̈, f) in a configuration
@@ -87,7 +91,7 @@ class Member:
             return c, None
         entry = self._matrices.get(id(c))
         if entry is None or entry[0] is not c:
-            entry = self._matrices[id(c)] = (c, _matrices(c))
+            entry = self._matrices[id(c)] = (c, _matrices(c, self.m))
         self._last = entry
         return entry
 
@@ -109,9 +113,10 @@ class Member:
         f = np.array(forces, dtype=float)
         if c.T is None:
             return c.reduce @ f, f, None, None
-        m = self.m
+        if self._motionless:
+            return c.T @ (c.reduce @ f), f, None, None
         motion = self._motion(t, self.p)
-        rdd = [motion[2 * m + k] for k in c.active]
+        rdd = [motion[i] for i in c.accel_index]
         if any(rdd):
             r = np.array(rdd, dtype=float)
             ar = c.reduce @ (f - c.MU @ r)
