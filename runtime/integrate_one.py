@@ -62,13 +62,45 @@ def integrate_one(rhs: RhsOne, y0: np.ndarray, grid: np.ndarray, stops: np.ndarr
     ``stops`` (1, S)) with ``events``; ``rhs(t, y)`` on floats and 1-D arrays. The counters
     and rows reached are kept in ``state`` also when an error stops the run."""
     counters = [0, 0, 0, 0]  # next grid row, steps, rejected, evaluations
+    rows = _DenseRows(state.out, grid)
     try:
-        return _run(rhs, y0, grid, stops, options, events, watch, state, counters)
+        return _run(rhs, y0, grid, stops, options, events, watch, state, counters, rows)
     finally:
+        rows.flush()
         state.g[0], state.steps[0], state.rejected[0], state.evaluations[0] = counters
 
 
-def _run(rhs, y0, grid, stops, options, events, watch, state, counters):
+class _DenseRows:
+    """Output rows from the steps' continuous extensions, evaluated for many steps at once
+    (the same elementwise arithmetic as one step at a time)."""
+
+    BATCH = 256  # steps kept before their rows are evaluated
+
+    def __init__(self, out: np.ndarray, grid: np.ndarray):
+        self.out, self.grid = out, grid
+        self.pending: list[tuple] = []  # (first row, end row, t0, h, dense)
+
+    def add(self, first: int, end: int, t0: float, h: float, dense) -> None:
+        self.pending.append((first, end, t0, h, dense))
+        if len(self.pending) >= self.BATCH:
+            self.flush()
+
+    def flush(self) -> None:
+        pending, self.pending = self.pending, []
+        if not pending:
+            return
+        counts = np.array([end - first for first, end, *_ in pending])
+        step = np.repeat(np.arange(len(pending)), counts)
+        index = np.concatenate([np.arange(first, end) for first, end, *_ in pending])
+        t0 = np.array([p[2] for p in pending])[step]
+        h = np.array([p[3] for p in pending])[step]
+        r1, r2, r3, r4, r5 = (np.stack([p[4][i] for p in pending])[step] for i in range(5))
+        theta = ((self.grid[index] - t0) / h)[:, None]
+        self.out[0, index] = r1 + theta * (r2 + (1 - theta) * (r3 + theta * (
+            r4 + (1 - theta) * r5)))
+
+
+def _run(rhs, y0, grid, stops, options, events, watch, state, counters, dense_rows):
     out, row_modes, event_rows = state.out, state.row_modes, state.event_rows
     size = y0.shape[1]
     rows = len(grid)
@@ -101,16 +133,13 @@ def _run(rhs, y0, grid, stops, options, events, watch, state, counters):
 
     def fill_dense(t0, h, t1, dense):
         """The rows of grid times strictly before t1 - tolerance, from the continuous
-        extension (all of a step's rows in one evaluation)."""
+        extension (evaluated later, many steps at once)."""
         g = counters[0]
         limit = t1 - TIME_TOLERANCE * max(1.0, abs(t1))
         if g >= rows or not grid[g] < limit:
             return
         end = int(np.searchsorted(grid, limit, side="left"))
-        r1, r2, r3, r4, r5 = dense
-        theta = ((grid[g:end] - t0) / h)[:, None]
-        out[0, g:end] = r1 + theta * (r2 + (1 - theta) * (r3 + theta * (r4 + (1 - theta)
-                                                                         * r5)))
+        dense_rows.add(g, end, t0, h, dense)
         counters[0] = end
 
     def rhs2(_members, ts, ys):  # the batch signature, for the shared helpers

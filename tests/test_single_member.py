@@ -135,3 +135,6 @@ clutch c a -- b  capacity = 1 N*m
     with pytest.raises(SimulationError, match="not finite") as caught:
         _run(ptmc.load(str(path)), 1.0)
     assert 0.29 < caught.value.time <= 0.31
+    kept = caught.value.results  # the rows reached, every one computed
+    assert 0.28 <= kept.time[-1] <= 0.31 and len(kept.time) >= 29
+    assert np.all(np.isfinite(kept.columns["a.w"]))
