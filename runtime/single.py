@@ -11,9 +11,10 @@ the accelerations and constraint forces, the event functions and the rule condit
 The arithmetic is the batch path's, operation for operation (the same reduction
 q̈ = T (TᵀMT)⁻¹Tᵀ (f − M U r̈) + U r̈, the same constraint forces λ = pinv(Gᵀ)(M q̈ − f));
 terms of a prescribed motion that is zero at this instant are left out, which changes
-nothing. A configuration whose rows vary in time, and any evaluation where floats would
+nothing. A configuration whose rows vary in time or that has rows with a reaction defect
+(a lossy gear's correction of the accelerations), and any evaluation where floats would
 raise where numpy gives inf or NaN (see :mod:`ptmc.compiler.emit_scalar`), go through the
-batch path, so its checks and messages stay the same.
+batch path, so its results, checks and messages stay the same.
 """
 
 from __future__ import annotations
@@ -87,7 +88,7 @@ class Member:
         c = self.system.config
         if c is self._last[0]:
             return self._last
-        if c.varies:
+        if c.varies or len(getattr(c, "lossy", ())):  # reduced per t, or defect rows
             return c, None
         entry = self._matrices.get(id(c))
         if entry is None or entry[0] is not c:
