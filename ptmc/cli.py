@@ -171,11 +171,14 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--backend", choices=("c", "python"), default="c",
                      help="c: the generated C, in-process; python: the generated numpy "
                      "module")
-    sim.add_argument("--method", choices=("dopri5", "rk4"), default="dopri5",
-                     help="dopri5: adaptive Dormand-Prince 5(4); rk4: fixed-step RK4 "
+    sim.add_argument("--method", choices=("dopri5", "dop853", "rk4"), default="dopri5",
+                     help="dopri5: adaptive Dormand-Prince 5(4); dop853: adaptive "
+                     "Dormand-Prince 8(5,3), for tight tolerances; rk4: fixed-step RK4 "
                      "(give --dt)")
-    sim.add_argument("--rtol", type=float, default=1e-6, help="relative tolerance (dopri5)")
-    sim.add_argument("--atol", type=float, default=1e-9, help="absolute tolerance (dopri5)")
+    sim.add_argument("--rtol", type=float, default=1e-6,
+                     help="relative tolerance (dopri5, dop853)")
+    sim.add_argument("--atol", type=float, default=1e-9,
+                     help="absolute tolerance (dopri5, dop853)")
     sim.add_argument("--dt", type=float, help="fixed step [s] of rk4 (default: none; rk4 "
                      "needs it)")
     sim.add_argument("--state", help="gear state at t = 0 (default: the first declared)")

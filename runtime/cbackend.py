@@ -19,6 +19,7 @@ import ctypes
 import functools
 import hashlib
 import os
+import platform
 import shlex
 import subprocess
 import tempfile
@@ -47,8 +48,13 @@ from .results import Results
 from .simulate import _assemble, check_output, is_hybrid, output_grid
 from .system import mode_name
 
-# -ffp-contract=off: no fused multiply-adds, so the C arithmetic rounds as numpy's does.
-CFLAGS = ("-O2", "-std=c99", "-ffp-contract=off", "-fPIC")
+# -ffp-contract=off: no fused multiply-adds, so the C arithmetic rounds as numpy's does
+# (-O3 does not reassociate floating-point sums either, so the results are the same bytes).
+CFLAGS = ("-O3", "-std=c99", "-ffp-contract=off", "-fPIC")
+# Built for the CPU it runs on, where the compiler can: the cache keys then include the CPU
+# (cpu_identity), so a cache folder shared by several machines never hands a library built
+# for one CPU to another. PTMC_CFLAGS="-march=x86-64" (or PTMC_NATIVE=0) builds portably.
+NATIVE_FLAGS = ("-march=native",)
 LIBRARY_FLAGS = ("-shared", "-DPTMC_NO_MAIN")  # a model's library (with the engine object)
 OBJECT_FLAGS = ("-c",)                        # the engine, compiled once
 LIBS = ("-lm",)
@@ -62,7 +68,7 @@ DIGEST_SUFFIX = ".sha256"  # beside each cached library: the SHA-256 of its byte
  DIVERGED, NOT_FINITE, EQUATIONS, TIE_UP, INTERRUPTED) = range(14)
 _REASONS = {DIVERGED: "diverged", NOT_FINITE: "not finite", EQUATIONS: "equations not finite",
             STEP_UNDERFLOW: "step underflow", TOO_MANY: "too many steps"}
-METHODS = {"dopri5": 0, "rk4": 1}
+METHODS = {"dopri5": 0, "rk4": 1, "dop853": 2}
 MESSAGE_SIZE = 512
 
 
@@ -99,12 +105,54 @@ class _Info(ctypes.Structure):
                 ("element_state_units", _Names)]
 
 
-def compiler_flags() -> tuple[str, ...]:
-    """CFLAGS, then ``$PTMC_CFLAGS`` (split like a shell would), e.g. ``-O3 -march=native``:
-    the flags are part of the cache keys of the engine and of every model library. (Not
-    the default: a library built for one CPU may not run on another that shares the
-    cache.)"""
-    return CFLAGS + tuple(shlex.split(os.environ.get("PTMC_CFLAGS", "")))
+def compiler_flags(native: bool = True) -> tuple[str, ...]:
+    """CFLAGS, then NATIVE_FLAGS (``-march=native``, when ``native``, the compiler accepts
+    it and ``$PTMC_NATIVE`` is not 0), then ``$PTMC_CFLAGS`` (split like a shell would; a
+    later ``-march`` wins): the flags are part of the cache keys of the engine and of every
+    model library, and with native flags so is the CPU (:func:`cpu_identity`). An FMU,
+    which runs elsewhere, is built with ``native=False``."""
+    extra = tuple(shlex.split(os.environ.get("PTMC_CFLAGS", "")))
+    if native and os.environ.get("PTMC_NATIVE", "1").strip() != "0" and \
+            native_supported(tuple(compiler_command())):
+        return CFLAGS + NATIVE_FLAGS + extra
+    return CFLAGS + extra
+
+
+@functools.lru_cache(maxsize=8)
+def native_supported(command: tuple[str, ...]) -> bool:
+    """Whether the compiler accepts NATIVE_FLAGS (a compiler that cannot be run: no)."""
+    try:
+        proc = subprocess.run([*command, *NATIVE_FLAGS, "-x", "c", "-E", "-o", os.devnull,
+                               os.devnull], capture_output=True, timeout=60)
+    except (OSError, subprocess.SubprocessError):
+        return False
+    return proc.returncode == 0
+
+
+@functools.lru_cache(maxsize=1)
+def cpu_identity() -> str:
+    """What a library built with ``-march=native`` depends on: the machine type, the CPU
+    model and its feature flags (``/proc/cpuinfo`` on Linux; ``platform.processor()``
+    elsewhere), as one short hash that is part of every cache key."""
+    described = [platform.machine(), platform.processor()]
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as fh:
+            for line in fh:
+                key = line.split(":", 1)[0].strip().lower()
+                if key in ("model name", "flags", "features", "cpu part", "cpu implementer",
+                           "isa", "cpu model", "vendor_id", "cpu family", "model"):
+                    described.append(line.strip())
+                elif not line.strip() and len(described) > 2:
+                    break  # the first processor describes them all
+    except OSError:
+        pass
+    return hashlib.sha256("\n".join(described).encode()).hexdigest()[:16]
+
+
+def _machine_key(flags: tuple[str, ...]) -> str:
+    """The part of a cache key that names the CPU: the identity where some flag builds
+    for the machine (``-march=native``, ``-mcpu=native``, ``-mtune=native``), else ''."""
+    return cpu_identity() if any(f.endswith("=native") for f in flags) else ""
 
 
 def compiler_command() -> list[str]:
@@ -205,7 +253,8 @@ def engine_object(command: list[str], version: str) -> Path:
     object file in the cache, verified like every cache entry."""
     files = engine_files()
     key = content_hash(*(files[name] for name in sorted(files)), "\0".join(command),
-                       " ".join(compiler_flags() + OBJECT_FLAGS), version)
+                       " ".join(compiler_flags() + OBJECT_FLAGS), version,
+                       _machine_key(compiler_flags()))
     target = cache_dir() / f"ptmc_engine_{key}{OBJECT_SUFFIX}"
     if verified(target):
         return target
@@ -269,7 +318,7 @@ class CLibrary:
         engine = engine_object(command, version)
         key = content_hash(*(files[name] for name in sorted(files)), "\0".join(command),
                            " ".join(compiler_flags() + LIBRARY_FLAGS + LIBS), version,
-                           generator, engine.stem)
+                           generator, engine.stem, _machine_key(compiler_flags()))
         stem = Path(next(name for name in files if name.endswith(".c"))).stem
         target = cache_dir() / f"{stem}_{key}{LIBRARY_SUFFIX}"
         if verified(target):
@@ -318,7 +367,7 @@ class CLibrary:
         if options.method == "rk4" and not options.dt:
             raise SimulationError(f"the rk4 method needs a step: {option('dt')}")
         if options.method not in METHODS:
-            raise ValueError(f"unknown method '{options.method}' (dopri5 or rk4)")
+            raise ValueError(f"unknown method '{options.method}' (dopri5, dop853 or rk4)")
         if options.method == "rk4" and not options.dt > 0:
             raise ValueError("rk4 needs a positive step dt")
         monitor = current()

@@ -13,6 +13,7 @@ from __future__ import annotations
 from importlib import resources
 
 from ..core.constants import c_defines
+from ..core.tableaus import c_tableaus
 
 HEADER = "ptmc_engine.h"
 SOURCE = "ptmc_engine.c"
@@ -37,4 +38,5 @@ def engine_files() -> dict[str, str]:
     """``{"ptmc_engine.h": text, "ptmc_engine.c": text}``: the same bytes for one version."""
     header = _part(HEADER).replace("/* @CONSTANTS@ */", c_defines().rstrip())
     source = "\n".join([_PREAMBLE, *(_part(name).rstrip() + "\n" for name in PARTS)])
+    source = source.replace("/* @TABLEAUS@ */", c_tableaus().rstrip())
     return {HEADER: header, SOURCE: source}

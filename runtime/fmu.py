@@ -205,8 +205,8 @@ def build_fmu(model, destination: str | Path, c_files: dict[str, str],
             Path(tmp, name).write_text(text, encoding="utf-8")
         library = Path(tmp, identifier + suffix)
         command = compiler_command()
-        argv = [*command, *compiler_flags(), "-shared", "-DPTMC_NO_MAIN", f"-I{headers}",
-                "-o", str(library), WRAPPER, f"{stem}.c", "ptmc_engine.c", "-lm"]
+        argv = [*command, *compiler_flags(native=False), "-shared", "-DPTMC_NO_MAIN",
+                f"-I{headers}", "-o", str(library), WRAPPER, f"{stem}.c", "ptmc_engine.c", "-lm"]
         try:
             proc = subprocess.run(argv, cwd=tmp, capture_output=True, text=True,
                                   timeout=COMPILE_TIMEOUT)

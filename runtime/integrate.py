@@ -2,7 +2,10 @@
 
 ``dopri5``: Dormand–Prince 5(4), FSAL, with Hairer's error norm, step-size control
 (h ← h·min(10, max(0.2, 0.9·err^(−1/5))), no growth right after a rejection), starting step
-and 4th-order continuous extension for output between steps. ``rk4``: the classical
+and 4th-order continuous extension for output between steps. ``dop853``: Dormand–Prince
+8(5,3) on the same loop (exponent −1/8, Hairer's DOP853 error norm from its 5th- and
+3rd-order estimates), its 7th-order continuous extension made (3 more stages) only for the
+members whose step holds an output row or an event. ``rk4``: the classical
 Runge–Kutta method with steps of exactly ``dt`` (shortened only to end at a stop or an
 event); output between step ends from the step's cubic Hermite interpolant.
 
@@ -40,30 +43,22 @@ from ..core.constants import (
     TIME_TOLERANCE,
 )
 from ..core.errors import IntegrationError, Interrupted, SimulationError
+from ..core.tableaus import DOP853, DOPRI5
 from .monitor import current
 
-# Dormand–Prince 5(4) tableau (Hairer, Nørsett & Wanner, Solving ODE I, table 5.2).
-C = np.array([0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0])
-A = [np.array(row) for row in (
-    [],
-    [1 / 5],
-    [3 / 40, 9 / 40],
-    [44 / 45, -56 / 15, 32 / 9],
-    [19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729],
-    [9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656],
-    [35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84],
-)]
-E = np.array([71 / 57600, 0.0, -71 / 16695, 71 / 1920, -17253 / 339200, 22 / 525, -1 / 40])
-D = np.array([-12715105075 / 11282082432, 0.0, 87487479700 / 32700410799,
-              -10690763975 / 1880347072, 701980252875 / 199316789632,
-              -1453857185 / 822651844, 69997945 / 29380423])
+# The pairs (core/tableaus.py: the same data the C engine is generated from).
+C, A, E, _, _D = DOPRI5.arrays()
+D = _D[0]
+C8, A8, E8, E83, D8 = DOP853.arrays()
+S8 = DOP853.stages  # k[0..12]; k[12] = f(t + h, y_new); 3 more stages for dense output
+METHODS = ("dopri5", "dop853", "rk4")
 
 Rhs = Callable[[np.ndarray, np.ndarray, np.ndarray], np.ndarray]  # (members, t, y) → y'
 
 
 @dataclass(frozen=True)
 class Options:
-    method: str = "dopri5"   # "dopri5" or "rk4"
+    method: str = "dopri5"   # "dopri5", "dop853" or "rk4"
     rtol: float = RTOL
     atol: float = ATOL
     dt: float | None = None  # rk4 step [s]
@@ -180,8 +175,8 @@ class _Progress:
 def _integrate(rhs, y0, grid, stops, options, on_stop, events, watch, state):
     if events is not None and y0.shape[0] != 1:
         raise ValueError("events are handled one member at a time")
-    if options.method not in ("dopri5", "rk4"):
-        raise ValueError(f"unknown method '{options.method}' (dopri5 or rk4)")
+    if options.method not in METHODS:
+        raise ValueError(f"unknown method '{options.method}' (dopri5, dop853 or rk4)")
     batch, size = y0.shape
     t_end = np.max(stops[np.isfinite(stops)], initial=grid[0])
     out, g = state.out, state.g
@@ -198,12 +193,15 @@ def _integrate(rhs, y0, grid, stops, options, on_stop, events, watch, state):
     stop_k = np.zeros(batch, dtype=int)
     done = np.zeros(batch, dtype=bool)
     rk4 = options.method == "rk4"
+    dop853 = options.method == "dop853"
+    exponent = DOP853.exponent if dop853 else DOPRI5.exponent
     if rk4:
         if not options.dt or options.dt <= 0:
             raise ValueError("rk4 needs a positive step dt")
         h = np.full(batch, float(options.dt))
     else:
-        h = _initial_step(rhs, members, t, y, f, stops[:, 0] - t, options)
+        h = _initial_step(rhs, members, t, y, f, stops[:, 0] - t, options,
+                          -1 / exponent)
         evaluations += 1
     just_rejected = np.zeros(batch, dtype=bool)
     scale_t = max(abs(t_end), 1.0)
@@ -243,15 +241,16 @@ def _integrate(rhs, y0, grid, stops, options, on_stop, events, watch, state):
             accept = np.ones(len(idx), dtype=bool)
             dense = None
         else:
-            y_new, f_new, err, dense, worst = _dopri_step(rhs, idx, t_i, y_i, f_i, h_i,
-                                                          options, t_limit)
-            evaluations[idx] += 6
+            step = _dop853_step if dop853 else _dopri_step
+            y_new, f_new, err, dense, worst = step(rhs, idx, t_i, y_i, f_i, h_i, options,
+                                                   t_limit)
+            evaluations[idx] += S8 - 1 if dop853 else 6
             finite = np.isfinite(err)
             check.limiting[idx] = worst
             check.nonfinite_step[idx] = ~finite
             # a step whose stages are not finite is rejected and shortened the most
             accept = finite & (err <= 1.0)
-            fac = np.clip(STEP_SAFETY * np.where(err > 0, err, 1e-10) ** -0.2,
+            fac = np.clip(STEP_SAFETY * np.where(err > 0, err, 1e-10) ** exponent,
                           STEP_FACTOR_MIN, STEP_FACTOR_MAX)
             fac = np.where(finite, fac, STEP_FACTOR_MIN)
             fac = np.where(accept & just_rejected[idx], np.minimum(fac, 1.0), fac)
@@ -271,6 +270,9 @@ def _integrate(rhs, y0, grid, stops, options, on_stop, events, watch, state):
             g1 = events.values(t_end_step, y_new[0])
             crossed = _crossed(g_prev, g1)
             if crossed.any():
+                if dop853:
+                    dense = _dop853_dense(rhs, dense, accept)
+                    evaluations[acc] += 3
                 interp = _interpolant(float(t_i[0]), float(h_i[0]), y_i[0], f_i[0],
                                       y_new[0], f_new[0], dense)
                 t_ev = min(_locate(events, interp, j, float(t_i[0]), t_end_step, g_prev[j])
@@ -297,6 +299,11 @@ def _integrate(rhs, y0, grid, stops, options, on_stop, events, watch, state):
                 continue
             g_prev = g1
         first = g[0] if events is not None else 0
+        if dop853:  # the continuous extension, for the members with a row in the step
+            need = np.zeros(len(idx), dtype=bool)
+            need[accept] = _row_inside(grid, g, acc, t_new)
+            dense = _dop853_dense(rhs, dense, need) if need.any() else None
+            evaluations[idx[need]] += 3
         if dense is not None:
             _fill_dense(out, grid, g, acc, t_i[accept], h_i[accept], t_new,
                         [d[accept] for d in dense])
@@ -408,11 +415,10 @@ def _interpolant(t0, h, y0, f0, y1, f1, dense):
     """y(t) on [t0, t0 + h]: the step's continuous extension (DOPRI5) or, for RK4, the
     cubic Hermite polynomial through the step's ends."""
     if dense is not None:
-        r1, r2, r3, r4, r5 = (d[0] for d in dense)
+        rows = [d[:1] for d in dense]
 
         def at(t):
-            th = (t - t0) / h
-            return r1 + th * (r2 + (1 - th) * (r3 + th * (r4 + (1 - th) * r5)))
+            return _dense_at(rows, np.array([(t - t0) / h]))[0]
         return at
 
     def hermite(t):
@@ -501,26 +507,45 @@ def _fill_at(out, grid, g, members, t, y):
 
 def _fill_dense(out, grid, g, members, t0, h, t1, dense):
     """Rows for grid times strictly inside (t0, t1), from the continuous extension."""
-    r1, r2, r3, r4, r5 = dense
     for _ in range(len(grid)):
         pending = g[members] < len(grid)
         k = np.minimum(g[members], len(grid) - 1)
         inside = pending & (grid[k] < t1 - TIME_TOLERANCE * np.maximum(1.0, np.abs(t1)))
         if not inside.any():
             return
-        theta = ((grid[k] - t0) / h)[inside][:, None]
-        row = r1[inside] + theta * (r2[inside] + (1 - theta) * (
-            r3[inside] + theta * (r4[inside] + (1 - theta) * r5[inside])))
+        row = _dense_at([d[inside] for d in dense], ((grid[k] - t0) / h)[inside])
         sel = members[inside]
         out[sel, g[sel]] = row
         g[sel] += 1
+
+
+def _row_inside(grid, g, members, t1) -> np.ndarray:
+    """Per member: whether its next grid row lies strictly before t1 (to rounding)."""
+    k = np.minimum(g[members], len(grid) - 1)
+    return (g[members] < len(grid)) & (
+        grid[k] < t1 - TIME_TOLERANCE * np.maximum(1.0, np.abs(t1)))
+
+
+def _dense_at(dense, theta: np.ndarray) -> np.ndarray:
+    """The continuous extension at θ = (t − t0)/h per member: dopri5's 5 coefficient rows
+    (r1 + θ(r2 + (1−θ)(r3 + θ(r4 + (1−θ) r5)))) or dop853's y0 and F0…F6
+    (y0 + θ(F0 + (1−θ)(F1 + θ(F2 + …)))), in the C engine's order of operations."""
+    th = theta[:, None]
+    if len(dense) == 5:
+        r1, r2, r3, r4, r5 = dense
+        return r1 + th * (r2 + (1 - th) * (r3 + th * (r4 + (1 - th) * r5)))
+    y0, *F = dense
+    acc = F[6]
+    for j in range(5, -1, -1):
+        acc = F[j] + (th if j % 2 else 1 - th) * acc
+    return y0 + th * acc
 
 
 def _norm(x: np.ndarray, scale: np.ndarray) -> np.ndarray:
     return np.sqrt(np.mean((x / scale) ** 2, axis=1))
 
 
-def _initial_step(rhs, members, t, y, f, span, options):
+def _initial_step(rhs, members, t, y, f, span, options, order=5):
     """Hairer's starting step size (Solving ODE I, II.4)."""
     scale = options.atol + options.rtol * np.abs(y)
     d0, d1 = _norm(y, scale), _norm(f, scale)
@@ -530,7 +555,7 @@ def _initial_step(rhs, members, t, y, f, span, options):
     d2 = _norm(f1 - f, scale) / h0
     top = np.maximum(d1, d2)
     h1 = np.where(top <= 1e-15, np.maximum(1e-6, h0 * 1e-3),
-                  (0.01 / np.where(top > 0, top, 1.0)) ** 0.2)
+                  (0.01 / np.where(top > 0, top, 1.0)) ** (1 / order))
     return np.minimum(np.minimum(100 * h0, h1), span)
 
 
@@ -561,6 +586,51 @@ def _dopri_step(rhs, idx, t, y, f, h, options, t_limit):
     bspl = hh * k[0] - ydiff
     dense = (y, ydiff, bspl, ydiff - hh * k[6] - bspl, hh * _combine(D, k))
     return y_new, k[6], err, dense, worst
+
+
+def _dop853_step(rhs, idx, t, y, f, h, options, t_limit):
+    """One Dormand–Prince 8(5,3) step: y_new, f(y_new), Hairer's DOP853 error norm
+    |h|·E5/√(n(E5 + 0.01·E3)), the limiting component and what the continuous extension
+    needs (made only where a row or an event asks, :func:`_dop853_dense`)."""
+    hh = h[:, None]
+    k = np.empty((len(C8), *y.shape))
+    k[0] = f
+    for s in range(1, S8):
+        ys = y + hh * _combine(A8[s], k)
+        k[s] = rhs(idx, np.minimum(t + C8[s] * h, t_limit), ys)
+    y_new = ys
+    scale = options.atol + options.rtol * np.maximum(np.abs(y), np.abs(y_new))
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        err5 = _combine(E8, k) / scale
+        err3 = _combine(E83, k) / scale
+        e5, e3 = np.sum(err5 * err5, axis=1), np.sum(err3 * err3, axis=1)
+        both = e5 + 0.01 * e3
+        err = np.where((e5 == 0) & (e3 == 0), 0.0,
+                       np.abs(h) * e5 / np.sqrt(both * y.shape[1]))
+        ratio = np.abs(err5)
+    worst = np.argmax(np.where(np.isfinite(ratio), ratio, np.inf), axis=1)
+    return y_new, k[S8 - 1], err, (idx, t, h, y, y_new, k, t_limit), worst
+
+
+def _dop853_dense(rhs, lazy, need: np.ndarray) -> tuple:
+    """dop853's continuous extension (y0, F0…F6; rows of the attempted members, zero where
+    ``need`` is false) from 3 more stages of the members that need it."""
+    idx, t, h, y, y_new, k, t_limit = lazy
+    m = need
+    hh = h[m][:, None]
+    km = k[:, m]
+    for s in range(S8, len(C8)):
+        km[s] = rhs(idx[m], np.minimum(t[m] + C8[s] * h[m], t_limit[m]),
+                    y[m] + hh * _combine(A8[s], km))
+    dy = y_new[m] - y[m]
+    parts = [y[m], dy, hh * km[0] - dy, 2 * dy - hh * (km[S8 - 1] + km[0]),
+             *(hh * _combine(row, km) for row in D8)]
+    out = []
+    for part in parts:
+        full = np.zeros_like(y)
+        full[m] = part
+        out.append(full)
+    return tuple(out)
 
 
 def _rk4_step(rhs, idx, t, y, f, h, t_limit):

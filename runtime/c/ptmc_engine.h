@@ -53,6 +53,7 @@ extern "C" {
 /* Integration methods. */
 #define PTMC_DOPRI5 0                 /* adaptive Dormand-Prince 5(4), dense output */
 #define PTMC_RK4 1                    /* classical Runge-Kutta with fixed step dt */
+#define PTMC_DOP853 2                 /* adaptive Dormand-Prince 8(5,3), dense output */
 
 #define PTMC_MESSAGE_SIZE 512
 
@@ -190,8 +191,8 @@ typedef struct ptmc_system ptmc_system;
 /*
  * Simulate model m from t = 0 to t_end [s] with parameters p in gear state `state`. Output
  * every dt_out [s] (0: t_end/500) and at t_end, and at every event a row before and a row
- * after it (replacing a grid row at that time). method: PTMC_DOPRI5 (tolerances rtol,
- * atol) or PTMC_RK4 (steps of exactly dt [s], shortened only to end at a stop or an
+ * after it (replacing a grid row at that time). method: PTMC_DOPRI5 or PTMC_DOP853
+ * (tolerances rtol, atol) or PTMC_RK4 (steps of exactly dt [s], shortened only to end at a stop or an
  * event). max_steps <= 0 means PTMC_MAX_STEPS. *result receives a new result (NULL only
  * when even that cannot be allocated); the return value is its status.
  */

@@ -9,24 +9,14 @@
  * step is cut there, the rules give the new state and two rows (before, after) are kept.
  */
 
-/* Dormand-Prince 5(4) tableau (Hairer, Norsett & Wanner, Solving ODE I, table 5.2). */
-static const double ptmc_dp_c[7] = {0.0, 1.0 / 5.0, 3.0 / 10.0, 4.0 / 5.0, 8.0 / 9.0, 1.0, 1.0};
-static const double ptmc_dp_a[7][6] = {
-    {0.0},
-    {1.0 / 5.0},
-    {3.0 / 40.0, 9.0 / 40.0},
-    {44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0},
-    {19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0},
-    {9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0},
-    {35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0},
-};
-static const double ptmc_dp_e[7] = {71.0 / 57600.0, 0.0, -71.0 / 16695.0, 71.0 / 1920.0,
-                                    -17253.0 / 339200.0, 22.0 / 525.0, -1.0 / 40.0};
-static const double ptmc_dp_d[7] = {-12715105075.0 / 11282082432.0, 0.0,
-                                    87487479700.0 / 32700410799.0,
-                                    -10690763975.0 / 1880347072.0,
-                                    701980252875.0 / 199316789632.0,
-                                    -1453857185.0 / 822651844.0, 69997945.0 / 29380423.0};
+/* The Runge-Kutta pairs (ptmc_dopri5_*, ptmc_dop853_*: nodes c, rows of a flattened with
+ * row i at i(i-1)/2, error weights e (and e3), dense-output weights d), generated from
+ * ptmc's core/tableaus.py, the data the Python integrator uses too. */
+/* @TABLEAUS@ */
+#define PTMC_DOP853_STAGES 13   /* k[0..12]: k[12] = f(t + h, y_new) */
+#define PTMC_DOP853_EXTENDED 16 /* 3 more stages for the continuous extension */
+#define PTMC_MAX_K 16
+#define PTMC_MAX_DENSE 8
 
 typedef struct {
     int method;
@@ -40,8 +30,10 @@ typedef struct {
 typedef struct {
     int ny, ng, nc;                                  /* state, event functions, row */
     double *y, *f, *y_new, *stage, *scale;
-    double *k[7];
-    double *dense[5];
+    double *k[PTMC_MAX_K];
+    double *dense[PTMC_MAX_DENSE];  /* dopri5: 5 coefficients; dop853: y0 and F0..F6 */
+    double dense_t0, dense_h;       /* dop853: the step whose dense output was made */
+    int dense_ready;                /* dop853: dense[] holds the last accepted step's */
     double *row_state;
     double *g_prev, *g_new, *g_trial;                /* event functions */
     double *row_before, *row_after;                  /* an event's rows */
@@ -59,9 +51,9 @@ static void ptmc_work_free(ptmc_work *w)
     free(w->y_new);
     free(w->stage);
     free(w->scale);
-    for (j = 0; j < 7; ++j)
+    for (j = 0; j < PTMC_MAX_K; ++j)
         free(w->k[j]);
-    for (j = 0; j < 5; ++j)
+    for (j = 0; j < PTMC_MAX_DENSE; ++j)
         free(w->dense[j]);
     free(w->row_state);
     free(w->g_prev);
@@ -96,9 +88,9 @@ static ptmc_work *ptmc_work_new(const ptmc_system *s)
     w->row_after = ptmc_doubles(nc);
     ok = w->y && w->f && w->y_new && w->stage && w->scale && w->row_state && w->g_prev
          && w->g_new && w->g_trial && w->row_before && w->row_after;
-    for (j = 0; j < 7; ++j)
+    for (j = 0; j < PTMC_MAX_K; ++j)
         ok = (w->k[j] = ptmc_doubles(ny)) != NULL && ok;
-    for (j = 0; j < 5; ++j)
+    for (j = 0; j < PTMC_MAX_DENSE; ++j)
         ok = (w->dense[j] = ptmc_doubles(ny)) != NULL && ok;
     if (!ok) {
         ptmc_work_free(w);
@@ -221,7 +213,8 @@ static double ptmc_initial_step(ptmc_system *s, ptmc_work *w, double t, double s
         w->stage[i] = f1[i] - w->f[i];
     d2 = ptmc_norm(w->ny, w->stage, w->scale, squares) / h0;
     top = ptmc_maximum(d1, d2);
-    h1 = top <= 1e-15 ? ptmc_maximum(1e-6, h0 * 1e-3) : pow(0.01 / (top > 0 ? top : 1.0), 0.2);
+    h1 = top <= 1e-15 ? ptmc_maximum(1e-6, h0 * 1e-3)
+                      : pow(0.01 / (top > 0 ? top : 1.0), o->method == PTMC_DOP853 ? 0.125 : 0.2);
     return ptmc_minimum(ptmc_minimum(100 * h0, h1), span);
 }
 
@@ -236,12 +229,13 @@ static double ptmc_dopri_step(ptmc_system *s, ptmc_work *w, double t, double h,
     double *err = w->stage;
     memcpy(w->k[0], w->f, sizeof(double) * (size_t)w->ny);
     for (stage = 1; stage < 7; ++stage) {
-        ptmc_combine(w->ny, w->y, h, ptmc_dp_a[stage], stage, w->k, w->stage);
-        ptmc_rhs(s, ptmc_minimum(t + ptmc_dp_c[stage] * h, t_limit), w->stage,
+        ptmc_combine(w->ny, w->y, h, ptmc_dopri5_a + stage * (stage - 1) / 2, stage, w->k,
+                     w->stage);
+        ptmc_rhs(s, ptmc_minimum(t + ptmc_dopri5_c[stage] * h, t_limit), w->stage,
                        w->k[stage]);
     }
-    ptmc_combine(w->ny, w->y, h, ptmc_dp_a[6], 6, w->k, w->y_new);
-    ptmc_weighted_sum(w->ny, ptmc_dp_e, 7, w->k, err);
+    ptmc_combine(w->ny, w->y, h, ptmc_dopri5_a + 15, 6, w->k, w->y_new);
+    ptmc_weighted_sum(w->ny, ptmc_dopri5_e, 7, w->k, err);
     for (i = 0; i < w->ny; ++i) {
         err[i] = h * err[i];
         w->scale[i] = o->atol + o->rtol * ptmc_maximum(fabs(w->y[i]), fabs(w->y_new[i]));
@@ -259,7 +253,7 @@ static double ptmc_dopri_step(ptmc_system *s, ptmc_work *w, double t, double h,
             }
         }
     }
-    ptmc_weighted_sum(w->ny, ptmc_dp_d, 7, w->k, w->dense[4]);
+    ptmc_weighted_sum(w->ny, ptmc_dopri5_d, 7, w->k, w->dense[4]);
     for (i = 0; i < w->ny; ++i) {
         double ydiff = w->y_new[i] - w->y[i], bspl = h * w->k[0][i] - ydiff;
         w->dense[0][i] = w->y[i];
@@ -269,6 +263,76 @@ static double ptmc_dopri_step(ptmc_system *s, ptmc_work *w, double t, double h,
         w->dense[4][i] = h * w->dense[4][i];
     }
     return ptmc_norm(w->ny, err, w->scale, w->row_state);
+}
+
+/* One Dormand-Prince 8(5,3) step from (t, y, f = k[0]): y_new and k[12] = f(y_new);
+ * returns Hairer's error norm of DOP853, |h| E5 / sqrt(n (E5 + 0.01 E3)) with E5, E3 the
+ * sums of squares of the two scaled error estimates. The continuous extension is made
+ * later, only for a step that needs it (ptmc_dop853_dense). */
+static double ptmc_dop853_step(ptmc_system *s, ptmc_work *w, double t, double h,
+                               double t_limit, const ptmc_settings *o)
+{
+    int i, stage, last = PTMC_DOP853_STAGES - 1;
+    double *err5 = w->stage, *err3 = w->dense[7], e5, e3, top = -1.0;
+    memcpy(w->k[0], w->f, sizeof(double) * (size_t)w->ny);
+    for (stage = 1; stage <= last; ++stage) {
+        ptmc_combine(w->ny, w->y, h, ptmc_dop853_a + stage * (stage - 1) / 2, stage, w->k,
+                     stage == last ? w->y_new : w->stage);
+        ptmc_rhs(s, ptmc_minimum(t + ptmc_dop853_c[stage] * h, t_limit),
+                 stage == last ? w->y_new : w->stage, w->k[stage]);
+    }
+    w->dense_ready = 0;
+    ptmc_weighted_sum(w->ny, ptmc_dop853_e, PTMC_DOP853_STAGES, w->k, err5);
+    ptmc_weighted_sum(w->ny, ptmc_dop853_e3, PTMC_DOP853_STAGES, w->k, err3);
+    w->limiting = 0;
+    for (i = 0; i < w->ny; ++i) {
+        double ratio;
+        w->scale[i] = o->atol + o->rtol * ptmc_maximum(fabs(w->y[i]), fabs(w->y_new[i]));
+        err5[i] /= w->scale[i];
+        err3[i] /= w->scale[i];
+        ratio = fabs(err5[i]);
+        if (!(ratio <= HUGE_VAL))
+            ratio = HUGE_VAL;
+        if (ratio > top) {
+            top = ratio;
+            w->limiting = i;
+        }
+        err5[i] = err5[i] * err5[i];
+        err3[i] = err3[i] * err3[i];
+    }
+    e5 = ptmc_pairwise_sum(err5, w->ny);
+    e3 = ptmc_pairwise_sum(err3, w->ny);
+    if (e5 == 0.0 && e3 == 0.0)
+        return 0.0;
+    return fabs(h) * e5 / sqrt((e5 + 0.01 * e3) * w->ny);
+}
+
+/* The continuous extension of the DOP853 step [t0, t0 + h] just accepted (w->y at t0,
+ * w->y_new, k[0..12]): 3 more stages, then y0 and F0..F6 in w->dense. */
+static void ptmc_dop853_dense(ptmc_system *s, ptmc_work *w, double t0, double h,
+                              double t_limit)
+{
+    int i, j, stage, n = PTMC_DOP853_EXTENDED;
+    for (stage = PTMC_DOP853_STAGES; stage < n; ++stage) {
+        ptmc_combine(w->ny, w->y, h, ptmc_dop853_a + stage * (stage - 1) / 2, stage, w->k,
+                     w->stage);
+        ptmc_rhs(s, ptmc_minimum(t0 + ptmc_dop853_c[stage] * h, t_limit), w->stage,
+                 w->k[stage]);
+    }
+    for (j = 0; j < 4; ++j)
+        ptmc_weighted_sum(w->ny, ptmc_dop853_d + j * n, n, w->k, w->dense[4 + j]);
+    for (i = 0; i < w->ny; ++i) {
+        double dy = w->y_new[i] - w->y[i];
+        w->dense[0][i] = w->y[i];
+        w->dense[1][i] = dy;
+        w->dense[2][i] = h * w->k[0][i] - dy;
+        w->dense[3][i] = 2 * dy - h * (w->k[PTMC_DOP853_STAGES - 1][i] + w->k[0][i]);
+        for (j = 4; j < 8; ++j)
+            w->dense[j][i] = h * w->dense[j][i];
+    }
+    w->dense_t0 = t0;
+    w->dense_h = h;
+    w->dense_ready = 1;
 }
 
 /* One classical RK4 step: y_new and k[6] = f(t + h, y_new). */
@@ -303,14 +367,23 @@ static void ptmc_fill_at(ptmc_system *s, ptmc_output *out, double t, const doubl
     }
 }
 
-/* y(t) on the step [t0, t0 + h] just taken: its continuous extension (dopri5) or the cubic
- * Hermite polynomial through its ends (rk4; w->y, w->f at t0 and w->y_new, w->k[6]). */
-static void ptmc_interpolate(const ptmc_work *w, int rk4, double t0, double h, double t,
+/* y(t) on the step [t0, t0 + h] just taken: its continuous extension (dopri5; dop853 after
+ * ptmc_dop853_dense) or the cubic Hermite polynomial through its ends (rk4; w->y, w->f at
+ * t0 and w->y_new, w->k[6]). */
+static void ptmc_interpolate(const ptmc_work *w, int method, double t0, double h, double t,
                              double *out)
 {
     double th = (t - t0) / h, h00, h10, h01, h11;
     int i;
-    if (!rk4) {
+    if (method == PTMC_DOP853) {   /* y0 + x(F0 + (1-x)(F1 + x(F2 + (1-x)(F3 + ...)))) */
+        double *const *F = w->dense + 1;
+        for (i = 0; i < w->ny; ++i)
+            out[i] = w->dense[0][i] + th * (F[0][i] + (1 - th) * (F[1][i] + th * (
+                F[2][i] + (1 - th) * (F[3][i] + th * (F[4][i] + (1 - th) * (
+                F[5][i] + th * F[6][i]))))));
+        return;
+    }
+    if (method == PTMC_DOPRI5) {
         for (i = 0; i < w->ny; ++i)
             out[i] = w->dense[0][i] + th * (w->dense[1][i] + (1 - th) * (
                 w->dense[2][i] + th * (w->dense[3][i] + (1 - th) * w->dense[4][i])));
@@ -324,13 +397,21 @@ static void ptmc_interpolate(const ptmc_work *w, int rk4, double t0, double h, d
         out[i] = h00 * w->y[i] + h10 * h * w->f[i] + h01 * w->y_new[i] + h11 * h * w->k[6][i];
 }
 
+/* Whether a grid row lies strictly before t1 (to rounding) and is not yet written: the
+ * step ending at t1 must interpolate. */
+static int ptmc_row_inside(const ptmc_output *out, double t1)
+{
+    double tol = PTMC_TIME_TOLERANCE * (fabs(t1) > 1.0 ? fabs(t1) : 1.0);
+    return out->next < out->n_grid && out->grid[out->next] < t1 - tol;
+}
+
 /* Rows for grid times strictly before t1 within the step [t0, t0 + h], interpolated. */
-static void ptmc_fill_between(ptmc_system *s, ptmc_work *w, ptmc_output *out, int rk4,
+static void ptmc_fill_between(ptmc_system *s, ptmc_work *w, ptmc_output *out, int method,
                               double t0, double h, double t1)
 {
     double tol = PTMC_TIME_TOLERANCE * (fabs(t1) > 1.0 ? fabs(t1) : 1.0);
     while (out->next < out->n_grid && out->grid[out->next] < t1 - tol) {
-        ptmc_interpolate(w, rk4, t0, h, out->grid[out->next], w->row_state);
+        ptmc_interpolate(w, method, t0, h, out->grid[out->next], w->row_state);
         ptmc_outputs(s, out->grid[out->next], w->row_state,
                            out->data + out->next * out->nc);
         out->next += 1;
@@ -378,10 +459,10 @@ static int ptmc_crossed(double g0, double g1)
 }
 
 /* Event function j at time t of the step [t0, t0 + h], on its interpolant. */
-static double ptmc_event_at(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w, int rk4,
+static double ptmc_event_at(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w, int method,
                             double t0, double h, double t, int j)
 {
-    ptmc_interpolate(w, rk4, t0, h, t, w->row_state);
+    ptmc_interpolate(w, method, t0, h, t, w->row_state);
     ptmc_event_values(s, hy, t, w->row_state, w->g_trial);
     return w->g_trial[j];
 }
@@ -389,10 +470,10 @@ static double ptmc_event_at(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w, int r
 /* The time at which event function j crosses within [ta, tb], g_j(ta) = ga on the valid
  * side, by the Illinois method; returns the crossed side's end, where g_j < 0 if it is
  * anywhere (a value of exactly 0 is still valid: the rules switch below it). */
-static double ptmc_locate(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w, int rk4,
+static double ptmc_locate(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w, int method,
                           double t0, double h, int j, double ta, double tb, double ga)
 {
-    double gb = ptmc_event_at(s, hy, w, rk4, t0, h, tb, j);
+    double gb = ptmc_event_at(s, hy, w, method, t0, h, tb, j);
     int side = 0, iteration;
     for (iteration = 0; iteration < PTMC_LOCATE_ITERATIONS; ++iteration) {
         double tol = PTMC_LOCATE_ROUNDING * fabs(tb), tm, gm;
@@ -401,7 +482,7 @@ static double ptmc_locate(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w, int rk4
         tm = gb != ga ? tb - gb * (tb - ta) / (gb - ga) : 0.5 * (ta + tb);
         if (!(ta < tm && tm < tb))
             tm = 0.5 * (ta + tb);
-        gm = ptmc_event_at(s, hy, w, rk4, t0, h, tm, j);
+        gm = ptmc_event_at(s, hy, w, method, t0, h, tm, j);
         if (gm < 0) {   /* (ga >= 0 throughout) */
             tb = tm;
             gb = gm;
@@ -423,20 +504,20 @@ static double ptmc_locate(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w, int rk4
  * function crossed: cut it at the earliest crossing, apply the rules there, keep the rows
  * before and after and restart from the new state. */
 static int ptmc_step_event(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w,
-                           ptmc_output *out, int rk4, double *t, double h, double t_end,
+                           ptmc_output *out, int method, double *t, double h, double t_end,
                            char *message, size_t size)
 {
     double t0 = *t, t_event = t_end;
     int j, found = 0, status;
     for (j = 0; j < w->ng; ++j)
         if (ptmc_crossed(w->g_prev[j], w->g_new[j])) {
-            double tj = ptmc_locate(s, hy, w, rk4, t0, h, j, t0, t_end, w->g_prev[j]);
+            double tj = ptmc_locate(s, hy, w, method, t0, h, j, t0, t_end, w->g_prev[j]);
             if (!found || tj < t_event)
                 t_event = tj;
             found = 1;
         }
-    ptmc_interpolate(w, rk4, t0, h, t_event, w->stage);
-    ptmc_fill_between(s, w, out, rk4, t0, h, t_event);
+    ptmc_interpolate(w, method, t0, h, t_event, w->stage);
+    ptmc_fill_between(s, w, out, method, t0, h, t_event);
     ptmc_outputs(s, t_event, w->stage, w->row_before);
     memcpy(w->y, w->stage, sizeof(double) * (size_t)w->ny);
     if ((status = ptmc_settle(s, hy, t_event, w->y, 1, message, size)) != PTMC_OK)
@@ -558,6 +639,7 @@ static int ptmc_integrate(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w,
     double t = out->grid[0], h, t_end = stops[n_stops - 1];
     double scale_t = fabs(t_end) > 1.0 ? fabs(t_end) : 1.0;
     int stop_k = 0, done = 0, just_rejected = 0, rk4 = o->method == PTMC_RK4, status;
+    int last = o->method == PTMC_DOP853 ? PTMC_DOP853_STAGES - 1 : 6;   /* k[last]: f(y_new) */
 
     if ((status = ptmc_check_state(s, t, w->y, message, size)) != PTMC_OK)
         return status;
@@ -611,13 +693,15 @@ static int ptmc_integrate(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w,
             ptmc_rk4_step(s, w, t, h_i, t_limit);
             out->evaluations += 4;
         } else {
-            double err = ptmc_dopri_step(s, w, t, h_i, t_limit, o), fac;
+            int dop853 = o->method == PTMC_DOP853;
+            double err = dop853 ? ptmc_dop853_step(s, w, t, h_i, t_limit, o)
+                                : ptmc_dopri_step(s, w, t, h_i, t_limit, o), fac;
             int finite = err - err == 0.0;
-            out->evaluations += 6;
+            out->evaluations += dop853 ? PTMC_DOP853_STAGES - 1 : 6;
             w->nonfinite_step = !finite;
             /* a step whose stages are not finite is rejected and shortened the most */
             accept = finite && err <= 1.0;
-            fac = PTMC_STEP_SAFETY * pow(err > 0 ? err : 1e-10, -0.2);
+            fac = PTMC_STEP_SAFETY * pow(err > 0 ? err : 1e-10, dop853 ? -0.125 : -0.2);
             fac = ptmc_minimum(ptmc_maximum(fac, PTMC_STEP_FACTOR_MIN), PTMC_STEP_FACTOR_MAX);
             if (!finite)
                 fac = PTMC_STEP_FACTOR_MIN;
@@ -634,25 +718,33 @@ static int ptmc_integrate(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w,
         }
         t_new = hits ? t_target : t + h_i;
         if ((status = ptmc_check_state(s, t_new, w->y_new, message, size)) != PTMC_OK
-            || (status = ptmc_check_rates(s, t_new, w->k[6], message, size)) != PTMC_OK)
+            || (status = ptmc_check_rates(s, t_new, w->k[last], message, size)) != PTMC_OK)
             return status;
         if (hy != NULL) {   /* like the stages, a step ending at a stop sees the equations
                              * just before it */
             double t_checked = t_limit < t_new ? t_limit : t_new;
             ptmc_event_values(s, hy, t_checked, w->y_new, w->g_new);
             if (ptmc_any_crossed(w)) {
-                status = ptmc_step_event(s, hy, w, out, rk4, &t, h_i, t_checked, message,
-                                         size);
+                if (o->method == PTMC_DOP853) {
+                    ptmc_dop853_dense(s, w, t, h_i, t_limit);
+                    out->evaluations += PTMC_DOP853_EXTENDED - PTMC_DOP853_STAGES;
+                }
+                status = ptmc_step_event(s, hy, w, out, o->method, &t, h_i, t_checked,
+                                         message, size);
                 if (status != PTMC_OK)
                     return status;
                 continue;
             }
             memcpy(w->g_prev, w->g_new, sizeof(double) * (size_t)w->ng);
         }
-        ptmc_fill_between(s, w, out, rk4, t, h_i, t_new);
+        if (o->method == PTMC_DOP853 && ptmc_row_inside(out, t_new)) {
+            ptmc_dop853_dense(s, w, t, h_i, t_limit);
+            out->evaluations += PTMC_DOP853_EXTENDED - PTMC_DOP853_STAGES;
+        }
+        ptmc_fill_between(s, w, out, o->method, t, h_i, t_new);
         t = t_new;
         memcpy(w->y, w->y_new, sizeof(double) * (size_t)w->ny);
-        memcpy(w->f, w->k[6], sizeof(double) * (size_t)w->ny);
+        memcpy(w->f, w->k[last], sizeof(double) * (size_t)w->ny);
         out->steps += 1;
         if (hits && t_target == t_stop) {
             if (stop_k == n_stops - 1) {

@@ -13,12 +13,13 @@ static void ptmc_usage(const ptmc_model *d, FILE *to, const char *program)
 {
     const ptmc_info *info = d->info;
     int k;
-    fprintf(to, "usage: %s --t-end T [--dt-out H] [--method dopri5|rk4] [--rtol R] "
+    fprintf(to, "usage: %s --t-end T [--dt-out H] [--method dopri5|dop853|rk4] [--rtol R] "
             "[--atol A]\n          [--dt H] [--state NAME] [-p NAME=VALUE]... [--energies] "
             "[--events FILE]\n"
             "Simulate model %s from t = 0 to T [s] and write CSV to stdout (SI units).\n"
             "  --dt-out H   output interval [s] (default: T/500)\n"
-            "  --method M   dopri5 (adaptive, default) or rk4 (fixed step --dt)\n"
+            "  --method M   dopri5 (adaptive 5(4), default), dop853 (adaptive 8(5,3),\n"
+            "               for tight tolerances) or rk4 (fixed step --dt)\n"
             "  --rtol R     relative tolerance (default 1e-6)\n"
             "  --atol A     absolute tolerance (default 1e-9)\n"
             "  --state S    gear state at t = 0 (default: %s)\n"
@@ -185,8 +186,9 @@ static int ptmc_program(const ptmc_model *d, int argc, char **argv, double *p, i
         else if (strcmp(option, "--method") == 0) {
             if (strcmp(value, "dopri5") == 0) method = PTMC_DOPRI5;
             else if (strcmp(value, "rk4") == 0) method = PTMC_RK4;
+            else if (strcmp(value, "dop853") == 0) method = PTMC_DOP853;
             else {
-                fprintf(stderr, "%s: error: unknown method '%s' (dopri5 or rk4)\n", program,
+                fprintf(stderr, "%s: error: unknown method '%s' (dopri5, dop853 or rk4)\n", program,
                         value);
                 return 2;
             }

@@ -189,9 +189,9 @@ static int ptmc_run(const ptmc_model *d, const double *p, double t_end, double d
     memset(&out, 0, sizeof out);
     if (!(t_end > 0))
         return ptmc_fail(r->message, size, PTMC_ERROR_ARGUMENT, "t_end must be positive");
-    if (o->method != PTMC_DOPRI5 && o->method != PTMC_RK4)
+    if (o->method != PTMC_DOPRI5 && o->method != PTMC_RK4 && o->method != PTMC_DOP853)
         return ptmc_fail(r->message, size, PTMC_ERROR_ARGUMENT,
-                         "unknown method %d (dopri5 or rk4)", o->method);
+                         "unknown method %d (dopri5, dop853 or rk4)", o->method);
     if (o->method == PTMC_RK4 && !(o->dt > 0))
         return ptmc_fail(r->message, size, PTMC_ERROR_ARGUMENT, "rk4 needs a positive step dt");
     s = ptmc_system_create(d, p, state, 0, &status, r->message, size);

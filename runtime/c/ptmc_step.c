@@ -50,7 +50,7 @@ ptmc_stepper *ptmc_stepper_new(const ptmc_model *m, const double *p, int state, 
         code = ptmc_fail(message, size, PTMC_ERROR_MEMORY, "out of memory");
         goto done;
     }
-    if (method != PTMC_DOPRI5 && method != PTMC_RK4) {
+    if (method != PTMC_DOPRI5 && method != PTMC_RK4 && method != PTMC_DOP853) {
         code = ptmc_fail(message, size, PTMC_ERROR_ARGUMENT, "unknown method %d", method);
         goto done;
     }
