@@ -417,20 +417,18 @@ class CLibrary:
                                         ctypes.byref(result)), monitor)
         if not result:
             raise MemoryError("the C runtime could not allocate its result")
-        try:
-            r = result.contents
-            data = _array(r.data, r.rows, self.info.n_columns)
-            grid = _array(r.grid_data, r.grid_rows, self.info.n_columns)
-            events = [(r.events[k].time, r.events[k].element, r.events[k].from_,
-                       r.events[k].to) for k in range(r.n_events)]
-            run = _Run(data, grid, events, r.steps, r.rejected, r.evaluations)
-            if status != OK:
-                err = _error(status, r.message.decode("utf-8", "replace"), r, self.info)
-                err.run = run  # the rows computed before the failure
-                raise err
-            return run
-        finally:
-            self._free_result(result)
+        owner = _Owner(self._free_result, result)  # the rows are views of the C arrays
+        r = result.contents
+        data = _view(r.data, r.rows, self.info.n_columns, owner)
+        grid = _view(r.grid_data, r.grid_rows, self.info.n_columns, owner)
+        events = [(r.events[k].time, r.events[k].element, r.events[k].from_,
+                   r.events[k].to) for k in range(r.n_events)]
+        run = _Run(data, grid, events, r.steps, r.rejected, r.evaluations)
+        if status != OK:
+            err = _error(status, r.message.decode("utf-8", "replace"), r, self.info)
+            err.run = run  # the rows computed before the failure
+            raise err
+        return run
 
     def _check_members(self, p: np.ndarray, state: int) -> None:
         """Set-up errors of every member before any integration, reported in the Python
@@ -561,11 +559,30 @@ def _event_log(module: ModuleType, events) -> list[tuple[float, str, str, str]]:
             for t, k, old, new in events]
 
 
-def _array(pointer, rows: int, columns: int) -> np.ndarray:
-    """A copy of a rows x columns C array (empty where there is none)."""
+class _Owner:
+    """A C result that numpy arrays view: freed (``ptmc_free_result``) when the last view,
+    and so the last Results column made from it, is gone. The rows are not copied: a run
+    with 6,000 rows of 24 columns spent more time copying them than integrating."""
+
+    def __init__(self, free, result):
+        self._free, self._result = free, result
+
+    def __del__(self) -> None:
+        if self._result:
+            self._free(self._result)
+            self._result = None
+
+
+def _view(pointer, rows: int, columns: int, owner: _Owner) -> np.ndarray:
+    """A rows x columns C array as a numpy array (no copy) that keeps ``owner`` (and so
+    the array) alive (empty where there is none)."""
     if not pointer or rows <= 0:
         return np.zeros((0, columns))
-    return np.ctypeslib.as_array(pointer, shape=(rows, columns)).copy()
+    address = ctypes.cast(pointer, ctypes.c_void_p).value
+    buffer = (ctypes.c_double * (rows * columns)).from_address(address)
+    buffer._owner = owner  # the buffer (the array's base) keeps the C result alive
+    array = np.frombuffer(buffer, dtype=float).reshape(rows, columns)
+    return array
 
 
 def _pointer(a: np.ndarray):
