@@ -18,6 +18,7 @@ milliseconds), and raises the same error with the engine's partial rows.
 
 from __future__ import annotations
 
+import concurrent.futures
 import contextlib
 import contextvars
 import ctypes
@@ -158,31 +159,37 @@ def _start_bar(monitor: Monitor, label: str) -> Callable[[], None] | None:
     return stop
 
 
+_worker: concurrent.futures.ThreadPoolExecutor | None = None
+
+
+def _executor() -> concurrent.futures.ThreadPoolExecutor:
+    """The one worker thread that runs C calls for the main thread, started once: a thread
+    per call cost more than a short run (tens of microseconds, more on a loaded machine)."""
+    global _worker
+    if _worker is None:
+        _worker = concurrent.futures.ThreadPoolExecutor(1, thread_name_prefix="ptmc-c-run")
+    return _worker
+
+
+def _forget_worker() -> None:
+    global _worker
+    _worker = None  # a forked child has no copy of the thread: it starts its own
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_worker)
+
+
 def call_interruptible(function: Callable[[], Any], monitor: Monitor | None) -> Any:
-    """``function()`` (a C call that polls ``monitor``) in a worker thread, so that a
+    """``function()`` (a C call that polls ``monitor``) in the worker thread, so that a
     KeyboardInterrupt in the main thread can ask it to stop; its result or exception.
     Without a monitor, or outside the main thread, a plain call."""
     if monitor is None or threading.current_thread() is not threading.main_thread():
         return function()
-    outcome: dict[str, Any] = {}
-    finished = threading.Event()
-
-    def work() -> None:
+    future = _executor().submit(function)
+    while not future.done():
         try:
-            outcome["value"] = function()
-        except BaseException as err:  # handed to the caller
-            outcome["error"] = err
-        finally:
-            finished.set()
-
-    # (an Event, not Thread.join: a join that KeyboardInterrupt cuts short can leave the
-    # thread looking finished while it still runs)
-    threading.Thread(target=work, name="ptmc-c-run", daemon=True).start()
-    while not finished.is_set():
-        try:
-            finished.wait(0.05)
+            concurrent.futures.wait((future,), timeout=0.05)
         except KeyboardInterrupt:  # the engine stops at its next step
             monitor.request_stop()
-    if "error" in outcome:
-        raise outcome["error"]
-    return outcome["value"]
+    return future.result()

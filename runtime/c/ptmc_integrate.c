@@ -37,8 +37,11 @@ typedef struct {
     double *row_state;
     double *g_prev, *g_new, *g_trial;                /* event functions */
     double *row_before, *row_after;                  /* an event's rows */
-    int limiting;        /* the component with the largest error in the last attempt */
+    double *err;         /* the last attempt's error estimate (dop853: its 5th-order one) */
+    int limiting;        /* the component with the largest error in the last attempt, set by
+                          * ptmc_find_limiting only where a message names it */
     int nonfinite_step;  /* the last attempt's stages were not finite */
+    int rk4;             /* fixed steps: no error estimate (limiting stays 0) */
 } ptmc_work;
 
 static void ptmc_work_free(ptmc_work *w)
@@ -51,6 +54,7 @@ static void ptmc_work_free(ptmc_work *w)
     free(w->y_new);
     free(w->stage);
     free(w->scale);
+    free(w->err);
     for (j = 0; j < PTMC_MAX_K; ++j)
         free(w->k[j]);
     for (j = 0; j < PTMC_MAX_DENSE; ++j)
@@ -80,13 +84,14 @@ static ptmc_work *ptmc_work_new(const ptmc_system *s)
     w->y_new = ptmc_doubles(ny);
     w->stage = ptmc_doubles(ny);
     w->scale = ptmc_doubles(ny);
+    w->err = ptmc_doubles(ny);
     w->row_state = ptmc_doubles(ny);
     w->g_prev = ptmc_doubles(ng);
     w->g_new = ptmc_doubles(ng);
     w->g_trial = ptmc_doubles(ng);
     w->row_before = ptmc_doubles(nc);
     w->row_after = ptmc_doubles(nc);
-    ok = w->y && w->f && w->y_new && w->stage && w->scale && w->row_state && w->g_prev
+    ok = w->y && w->f && w->y_new && w->stage && w->scale && w->err && w->row_state && w->g_prev
          && w->g_new && w->g_trial && w->row_before && w->row_after;
     for (j = 0; j < PTMC_MAX_K; ++j)
         ok = (w->k[j] = ptmc_doubles(ny)) != NULL && ok;
@@ -218,6 +223,24 @@ static double ptmc_initial_step(ptmc_system *s, ptmc_work *w, double t, double s
     return ptmc_minimum(ptmc_minimum(100 * h0, h1), span);
 }
 
+/* The component that limited the last attempt (the first non-finite one, if any): the
+ * largest |err_i / scale_i|, found only for a message. */
+static void ptmc_find_limiting(ptmc_work *w)
+{
+    double top = -1.0;
+    int i;
+    w->limiting = 0;
+    for (i = 0; i < w->ny; ++i) {
+        double ratio = fabs(w->err[i] / w->scale[i]);
+        if (!(ratio <= HUGE_VAL))
+            ratio = HUGE_VAL;
+        if (ratio > top) {
+            top = ratio;
+            w->limiting = i;
+        }
+    }
+}
+
 /* One Dormand-Prince step from (t, y, f = k[0]): y_new, k[6] = f(y_new) and the dense
  * output coefficients; returns the error norm. Stage times are clamped to t_limit, the
  * left neighbour of a stop that the step ends at (+inf otherwise), so that a source that
@@ -226,7 +249,7 @@ static double ptmc_dopri_step(ptmc_system *s, ptmc_work *w, double t, double h,
                               double t_limit, const ptmc_settings *o)
 {
     int i, stage;
-    double *err = w->stage;
+    double *err = w->err;
     memcpy(w->k[0], w->f, sizeof(double) * (size_t)w->ny);
     for (stage = 1; stage < 7; ++stage) {
         ptmc_combine(w->ny, w->y, h, ptmc_dopri5_a + stage * (stage - 1) / 2, stage, w->k,
@@ -239,19 +262,6 @@ static double ptmc_dopri_step(ptmc_system *s, ptmc_work *w, double t, double h,
     for (i = 0; i < w->ny; ++i) {
         err[i] = h * err[i];
         w->scale[i] = o->atol + o->rtol * ptmc_maximum(fabs(w->y[i]), fabs(w->y_new[i]));
-    }
-    w->limiting = 0;
-    {   /* the component that limits the step (the first non-finite one, if any) */
-        double top = -1.0;
-        for (i = 0; i < w->ny; ++i) {
-            double ratio = fabs(err[i] / w->scale[i]);
-            if (!(ratio <= HUGE_VAL))
-                ratio = HUGE_VAL;
-            if (ratio > top) {
-                top = ratio;
-                w->limiting = i;
-            }
-        }
     }
     ptmc_weighted_sum(w->ny, ptmc_dopri5_d, 7, w->k, w->dense[4]);
     for (i = 0; i < w->ny; ++i) {
@@ -273,7 +283,7 @@ static double ptmc_dop853_step(ptmc_system *s, ptmc_work *w, double t, double h,
                                double t_limit, const ptmc_settings *o)
 {
     int i, stage, last = PTMC_DOP853_STAGES - 1;
-    double *err5 = w->stage, *err3 = w->dense[7], e5, e3, top = -1.0;
+    double *err5 = w->stage, *err3 = w->dense[7], e5, e3;
     memcpy(w->k[0], w->f, sizeof(double) * (size_t)w->ny);
     for (stage = 1; stage <= last; ++stage) {
         ptmc_combine(w->ny, w->y, h, ptmc_dop853_a + stage * (stage - 1) / 2, stage, w->k,
@@ -282,21 +292,12 @@ static double ptmc_dop853_step(ptmc_system *s, ptmc_work *w, double t, double h,
                  stage == last ? w->y_new : w->stage, w->k[stage]);
     }
     w->dense_ready = 0;
-    ptmc_weighted_sum(w->ny, ptmc_dop853_e, PTMC_DOP853_STAGES, w->k, err5);
+    ptmc_weighted_sum(w->ny, ptmc_dop853_e, PTMC_DOP853_STAGES, w->k, w->err);
     ptmc_weighted_sum(w->ny, ptmc_dop853_e3, PTMC_DOP853_STAGES, w->k, err3);
-    w->limiting = 0;
     for (i = 0; i < w->ny; ++i) {
-        double ratio;
         w->scale[i] = o->atol + o->rtol * ptmc_maximum(fabs(w->y[i]), fabs(w->y_new[i]));
-        err5[i] /= w->scale[i];
+        err5[i] = w->err[i] / w->scale[i];
         err3[i] /= w->scale[i];
-        ratio = fabs(err5[i]);
-        if (!(ratio <= HUGE_VAL))
-            ratio = HUGE_VAL;
-        if (ratio > top) {
-            top = ratio;
-            w->limiting = i;
-        }
         err5[i] = err5[i] * err5[i];
         err3[i] = err3[i] * err3[i];
     }
@@ -609,10 +610,12 @@ static int ptmc_check_rates(ptmc_system *s, double t, const double *f, char *mes
 }
 
 /* The step size fell below rounding: why, in words (runtime/integrate.py, underflow). */
-static int ptmc_underflow(ptmc_system *s, const ptmc_work *w, double t, double h,
+static int ptmc_underflow(ptmc_system *s, ptmc_work *w, double t, double h,
                           char *message, size_t size)
 {
     char label[160];
+    if (!w->rk4)
+        ptmc_find_limiting(w);
     s->failure.time = t;
     s->failure.component = w->limiting;
     ptmc_component_label(s->d, w->limiting, label, sizeof label);
@@ -641,6 +644,8 @@ static int ptmc_integrate(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w,
     int stop_k = 0, done = 0, just_rejected = 0, rk4 = o->method == PTMC_RK4, status;
     int last = o->method == PTMC_DOP853 ? PTMC_DOP853_STAGES - 1 : 6;   /* k[last]: f(y_new) */
 
+    w->rk4 = rk4;
+    w->limiting = 0;
     if ((status = ptmc_check_state(s, t, w->y, message, size)) != PTMC_OK)
         return status;
     ptmc_rhs(s, t, w->y, w->f);
@@ -671,6 +676,8 @@ static int ptmc_integrate(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w,
         }
         if (out->steps + out->rejected > o->max_steps) {
             char label[160];
+            if (!rk4)
+                ptmc_find_limiting(w);
             s->failure.time = t;
             s->failure.component = w->limiting;
             ptmc_component_label(s->d, w->limiting, label, sizeof label);
