@@ -135,21 +135,21 @@ PAIRS = {pair.name: pair for pair in (DOPRI5, DOP853)}
 
 
 def _c_array(name: str, values: list[float]) -> str:
-    body = ", ".join(repr(float(v)) for v in values) if values else "0.0"
-    return f"static const double {name}[{max(len(values), 1)}] = {{{body}}};"
+    return (f"static const double {name}[{len(values)}] = "
+            f"{{{', '.join(repr(float(v)) for v in values)}}};")
 
 
 def c_tableaus() -> str:
     """The pairs as C arrays: ``ptmc_<name>_c``, ``_a`` (rows flattened, row i at
-    i(i−1)/2), ``_e``, ``_e3`` and ``_d`` (rows of length len(c), flattened)."""
+    i(i−1)/2), ``_e``, ``_e3`` (where the pair has one) and ``_d`` (rows of length
+    len(c), flattened)."""
     lines = []
     for pair in PAIRS.values():
         n = len(pair.c)
         flat = [v for row in pair.a for v in row]
         dense = [v for row in pair.d for v in (*row, *([0.0] * (n - len(row))))]
-        lines += [_c_array(f"ptmc_{pair.name}_c", list(pair.c)),
-                  _c_array(f"ptmc_{pair.name}_a", flat),
-                  _c_array(f"ptmc_{pair.name}_e", list(pair.e)),
-                  _c_array(f"ptmc_{pair.name}_e3", list(pair.e3)),
-                  _c_array(f"ptmc_{pair.name}_d", dense)]
+        arrays = {"c": list(pair.c), "a": flat, "e": list(pair.e), "e3": list(pair.e3),
+                  "d": dense}
+        lines += [_c_array(f"ptmc_{pair.name}_{key}", values)
+                  for key, values in arrays.items() if values]
     return "\n".join(lines) + "\n"
