@@ -24,8 +24,8 @@
    bench/parameters_scale.py (2,000 and 4,000 parameters), as they print.
 
 Times are the best of ``--repeat`` in-process calls (scipy and dsim: of fewer, they take
-longer), after a warm-up that compiles and loads. The machine and compiler are printed
-first.
+longer), after a warm-up that compiles and loads, in wall time or (``--clock cpu``) the
+CPU time of the process. The machine, compiler and load average are printed first.
 """
 
 from __future__ import annotations
@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 import scipy
 import scipy.sparse
+import timing
 from chain_benchmark import AMP, FREQ, T_END, C, J, K, chain_model
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
@@ -308,11 +309,18 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[20, 200])
     parser.add_argument("--repeat", type=int, default=10)
+    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                        help="wall time, or the CPU time of the process (all its threads: "
+                        "steadier on a shared machine)")
     parser.add_argument("--skip-slow", action="store_true",
                         help="leave out c_build, modal_scale and parameters_scale")
     args = parser.parse_args()
     start = time.perf_counter()
+    if args.clock == "cpu":
+        timing.CLOCK = time.process_time
     print("machine:", machine())
+    load = ", ".join(f"{x:.1f}" for x in os.getloadavg())
+    print(f"clock: {args.clock} time; load average {load}")
     summary = []
     with tempfile.TemporaryDirectory() as folder:
         for n in args.sizes:
