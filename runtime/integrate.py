@@ -415,11 +415,18 @@ def _interpolant(t0, h, y0, f0, y1, f1, dense):
     """y(t) on [t0, t0 + h]: the step's continuous extension (DOPRI5) or, for RK4, the
     cubic Hermite polynomial through the step's ends."""
     if dense is not None:
+        if len(dense) == 5:  # dopri5 (inline: event location calls it many times)
+            r1, r2, r3, r4, r5 = (d[0] for d in dense)
+
+            def at(t):
+                th = (t - t0) / h
+                return r1 + th * (r2 + (1 - th) * (r3 + th * (r4 + (1 - th) * r5)))
+            return at
         rows = [d[:1] for d in dense]
 
-        def at(t):
+        def at8(t):
             return _dense_at(rows, np.array([(t - t0) / h]))[0]
-        return at
+        return at8
 
     def hermite(t):
         th = (t - t0) / h

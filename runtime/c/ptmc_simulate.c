@@ -183,7 +183,6 @@ static int ptmc_run(const ptmc_model *d, const double *p, double t_end, double d
     ptmc_output out;
     double *grid = NULL, *stops = NULL, *times = NULL;
     int status, n_stops, merged, events = d->info->events;
-    long k;
     size_t size = sizeof r->message;
 
     memset(&out, 0, sizeof out);
@@ -216,8 +215,7 @@ static int ptmc_run(const ptmc_model *d, const double *p, double t_end, double d
         status = ptmc_fail(r->message, size, PTMC_ERROR_MEMORY, "out of memory");
         goto done;
     }
-    for (k = 0; k < out.n_grid * out.nc; ++k)
-        out.data[k] = NAN;   /* rows that an error leaves unreached */
+    /* (no fill: the rows are written in order, and a failed run keeps only those reached) */
     out.grid = grid;
     status = hy != NULL ? ptmc_start_actions(s, hy, w, &out, r->message, size) : PTMC_OK;
     if (status == PTMC_OK)
