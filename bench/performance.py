@@ -6,7 +6,8 @@
    c = 1 N·m·s/rad, the last node grounded by k, the first driven by 10·sin(2π·5·t) N·m),
    1 s with rows every 1 ms, at N = 20 and 200: a work-precision table. Each method runs
    at rtol 1e-3 … 1e-12 (atol = rtol·1e-3): ptmc's C backend with dopri5 and dop853, and
-   scipy's RK45, DOP853 and LSODA on a hand-written sparse right-hand side. The error of a
+   scipy's RK45, DOP853 and LSODA (with the exact Jacobian; only up to N = 50) on a
+   hand-written sparse right-hand side. The error of a
    run is the largest deviation of any node speed at any row from the exact solution (the
    matrix exponential of the first-order system with the sine as two more states), over
    the largest exact speed. Each curve's time is interpolated (log–log, on its Pareto
@@ -56,6 +57,8 @@ ERRORS = [10.0 ** -k for k in range(3, 10)]
 SCIPY_METHODS = ("RK45", "DOP853", "LSODA")
 PTMC_METHODS = ("dopri5", "dop853")
 SLOW_RUN = 4.0  # s: a scipy curve stops at the tolerance whose run takes longer than this
+LSODA_UP_TO = 50  # nodes: beyond, LSODA's stiff mode (a dense 2N x 2N Jacobian factored
+                  # again and again) takes over 10 s a run; it is left out
 DT_OUT = 1e-3
 
 
@@ -135,7 +138,7 @@ class ScipyChain:
         return self.a @ y + self.b * np.sin(self.omega * t)
 
     def speeds(self, rtol: float, method: str, grid: np.ndarray) -> np.ndarray:
-        extra = {"jac": self.jacobian} if method == "LSODA" else {}
+        extra = {"jac": lambda t, y: self.jacobian} if method == "LSODA" else {}
         sol = solve_ivp(self.rhs, (0, T_END), np.zeros(2 * self.n), method=method,
                         t_eval=grid, rtol=rtol, atol=rtol * 1e-3, **extra)
         return sol.y[self.n: 2 * self.n].T
@@ -184,6 +187,8 @@ def work_precision(n: int, repeat: int, folder: Path) -> dict:
             points.append((float(np.max(np.abs(speeds - exact))) / scale, seconds))
     chain = ScipyChain(n)
     for method in SCIPY_METHODS:
+        if method == "LSODA" and n > LSODA_UP_TO:
+            continue
         curves[method] = points = []
         for rtol in TOLERANCES:
             seconds, speeds = best_of(lambda rtol=rtol, m=method: chain.speeds(rtol, m, grid),
@@ -196,7 +201,8 @@ def work_precision(n: int, repeat: int, folder: Path) -> dict:
 
 def print_work_precision(result: dict) -> list[float]:
     n, curves = result["n"], result["curves"]
-    print(f"\nW1 chain, N = {n}: the runs (max speed error / max speed, time)")
+    print(f"\nW1 chain, N = {n}: the runs (max speed error / max speed, time)"
+          + (f"; LSODA left out above N = {LSODA_UP_TO}" if n > LSODA_UP_TO else ""))
     for name, points in curves.items():
         text = "  ".join(f"{e:.0e}:{s * 1e3:.3g}ms" for e, s in points)
         print(f"  {name:<13} {text}")
@@ -349,6 +355,7 @@ def main() -> None:
         print(f"  {name:<56} {value:>16}   target {target:<9} {'met' if met else 'NOT met'}")
     print(f"(benchmarks above: {time.perf_counter() - start:.0f} s)")
     if not args.skip_slow:
+        sys.stdout.flush()
         other_benches()
 
 

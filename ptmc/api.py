@@ -541,6 +541,8 @@ class Model:
                  progress: bool = False) -> Results:
         """Simulate from t = 0 to ``t_end`` [s]. ``params`` maps parameter names to SI
         numbers or to arrays (a batch: one run per element, stacked results).
+        ``method``: "dopri5" (adaptive Dormand–Prince 5(4)), "dop853" (adaptive
+        Dormand–Prince 8(5,3), for tight tolerances) or "rk4" (fixed step ``dt`` [s]).
         ``progress``: a progress bar (tqdm, on standard error) when that is a terminal and
         the run lasts longer than about a second. Ctrl-C (SIGINT) stops the run within a
         fraction of a second in either backend with :class:`~ptmc.Interrupted`, whose
