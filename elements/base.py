@@ -42,6 +42,10 @@ class AttributeSpec:
     value is known (constants and expressions of parameters, at the parameter values; a
     table's entries) and by the runtime where it varies in time; ``noun`` names the
     attribute in those messages ("the base radius 'ra'"; default: its quantity).
+    ``phase``: the value may vary over one mesh cycle: an expression of ``phase``, the
+    mesh phase φ [rad] (:data:`~ptmc.core.symbols.MESH_PHASE`, which the element replaces by
+    its own), with tables called at it; elaboration adds its cycle mean as the attribute
+    ``NAME_mean`` (:func:`ptmc.core.phase.cycle_mean`).
     ``choices``: the value is one of these words, not an expression (``mass = consistent``);
     it is stored as the word's index (an Integer), and ``default`` is the index of the
     default word.
@@ -59,6 +63,7 @@ class AttributeSpec:
     noun: str | None = None
     choices: tuple[str, ...] = ()
     many: bool = False
+    phase: bool = False
 
     @property
     def required(self) -> bool:
@@ -87,6 +92,12 @@ class ConstraintRow:
     element is ground. A prescribed motion has ``prescribed`` set and gives ṙ (``speed``),
     r̈ (``accel``) and, for a prescribed angle, r itself (``angle``; None for a prescribed
     speed, whose angle is integrated). Free-vibration analysis treats r as 0 (a fixed end).
+
+    ``defect``: a row whose reaction is not its own transpose (a lossy gear) adds, per unit
+    of its λ, the generalized forces Σ d_i·λ on the ports named there (``d`` may depend on
+    speeds and the element's mode), so the row's total reaction is (G + d)ᵀλ; the runtimes
+    solve for λ with it and book its power −λ·d·ω as the element's dissipation.
+    Free-vibration analysis takes the row without it.
     """
 
     element: str
@@ -97,6 +108,7 @@ class ConstraintRow:
     speed: sp.Expr = sp.Integer(0)
     accel: sp.Expr = sp.Integer(0)
     angle: sp.Expr | None = None
+    defect: tuple[tuple[str, sp.Expr], ...] = ()
 
 
 @dataclass(frozen=True)
@@ -140,6 +152,10 @@ class Contribution:
     discrete: Discrete | None = None
     states: tuple[ElementState, ...] = ()
     linear: bool = True  # False: M, C, K serve free vibration only; simulation uses forces
+    # with linear False: at an operating point (``modes --t``, ``frf``, ``linearize``) the
+    # Jacobian of the forces replaces the local K and C (a mesh whose stiffness varies over
+    # the mesh cycle: its stiffness at the point's phase instead of the cycle mean)
+    operating_forces: bool = False
     # why M, C, K over the node angles cannot represent the element (free vibration and the
     # printed matrices then refuse the model); None when they can
     no_free_vibration: str | None = None
@@ -192,6 +208,13 @@ class ElementKind(ABC):
 
     def check_given(self, given: set[str]) -> list[tuple[str | None, str]]:
         """Problems with which optional attributes were given (None: the declaration)."""
+        return []
+
+    def check_values(self, values: dict[str, sp.Expr], given: set[str]
+                     ) -> list[tuple[str | None, str]]:
+        """Problems with the attribute expressions themselves (which form a value takes:
+        a mesh stiffness that varies with angle needs the tooth count), as (attribute,
+        message) pairs. None by default."""
         return []
 
     def derive(self, values: dict[str, sp.Expr], given: set[str]) -> dict[str, sp.Expr]:
@@ -260,6 +283,12 @@ def angle(port: str | None) -> sp.Expr:
 def speed(port: str | None) -> sp.Expr:
     """ω of a port [rad/s]; 0 for ground."""
     return speed_of(port) if port is not None else sp.Integer(0)
+
+
+def square(x: sp.Expr) -> sp.Expr:
+    """x² for an energy or a power: a sum (θ_a − θ_b) is squared without SymPy's attempt to
+    evaluate the power of a sum, which cost a millisecond per element of a long chain."""
+    return sp.Pow(x, 2, evaluate=False) if isinstance(x, sp.Add) else x**2
 
 
 def lock_row(element: Element) -> ConstraintRow:

@@ -482,10 +482,20 @@ EVENT_RUNS = {
     "modelica_backlash": (1.0, {"dt_out": 0.01, "method": "rk4", "dt": 1e-3}),
     # kHz mesh modes and mesh backlash: RK4 below the stability limit
     "seed001_ptu": (0.02, {"dt_out": 5e-4, "method": "rk4", "dt": 5e-5}),
+    # the same PTU with its mesh stiffness varying over the mesh cycle: contact at 17 ms
+    "seed001_ptu_te": (0.03, {"dt_out": 5e-4, "method": "rk4", "dt": 5e-5}),
     # the 1-2 shift at 1.05 s, the clutch closing again from 1.5 s
     "manual_gearbox_synchro": (2.0, {"dt_out": 0.01, **TIGHT}),
     # the launch clutch slipping from 0.3 s and locking at about 1.18 s
     "vehicle_launch": (1.5, {"dt_out": 0.01, **TIGHT}),
+    # the 2-3 upshift moved from 0.5 s to 0.1 s
+    "seed000_at_shift": (0.5, {"dt_out": 0.005, "params": {"t_shift": 0.1}, **TIGHT}),
+    # the clutch change moved from 5.5 s to 0.1 s; RK4 as the seed (film modes near 500 Hz)
+    # the regime change moved from 2 s to 0.05 s (the HVC still waits for synchronism)
+    "seed000_cvt": (0.15, {"dt_out": 0.005, "params": {"t_rc": 0.05}, "method": "rk4",
+                           "dt": 4e-4}),
+    "seed003_htcvt": (0.35, {"dt_out": 0.005, "params": {"t_change": 0.1}, "method": "rk4",
+                             "dt": 4e-4}),
 }
 
 

@@ -1,5 +1,6 @@
-"""FMU export (FMI 2.0 co-simulation) checked with the real fmpy: validation, and agreement
-with ``ptmc simulate`` within 1e-6 of each column's range.
+"""FMU export (FMI 2.0), its co-simulation interface, checked with the real fmpy:
+validation, and agreement with ``ptmc simulate`` within 1e-6 of each column's range (model
+exchange: tests/test_fmu_me.py).
 
 The FMU restarts its integrator at every communication point, ``ptmc simulate`` integrates
 once with dense output, so the two agree to their tolerances: both run at rtol = 1e-9
@@ -73,7 +74,7 @@ def test_model_description(fmus):
     for name, unit in (("inertia3.w", "rad/s"), ("spring.tau", "N*m"),
                        ("damper_w_rel", "rad/s"), ("energy.dissipated", "J")):
         assert by_name[name].causality == "output" and by_name[name].unit == unit
-    assert md.coSimulation is not None and md.modelExchange is None
+    assert md.coSimulation is not None and md.modelExchange is not None
     with zipfile.ZipFile(fmus["modelica_first"]) as z:
         names = z.namelist()
     assert any(n.startswith("binaries/") for n in names)
