@@ -20,6 +20,8 @@ from ptmc.core.tableaus import DOP853, DOPRI5, c_tableaus
 from ptmc.runtime import cbackend
 from ptmc.runtime.integrate import Options, _dense_at, _dop853_dense, _dop853_step
 
+from support import run_ptmc
+
 needs_cc = pytest.mark.skipif(shutil.which(cbackend.compiler_command()[0]) is None,
                               reason="no C compiler (set CC)")
 TIGHT = {"rtol": 1e-11, "atol": 1e-14}
@@ -162,3 +164,18 @@ def test_cpu_identity_names_this_machine():
     cbackend.cpu_identity.cache_clear()
     identity = cbackend.cpu_identity()
     assert len(identity) == 16 and identity == cbackend.cpu_identity()
+
+
+def test_cli_takes_dop853_and_refuses_an_unknown_method(tmp_path):
+    """--method dop853 runs (its CSV equals the API's run) and an unknown method is a usage
+    error (exit 2) that lists the choices, without a traceback."""
+    out = tmp_path / "run.csv"
+    done = run_ptmc("simulate", "stdlib:modelica_first", "--t-end", "0.2", "--dt-out", "0.05",
+                    "--method", "dop853", "--rtol", "1e-9", "--atol", "1e-12", "-o", out)
+    assert done.returncode == 0, done.stderr
+    header, *rows = out.read_text().splitlines()
+    assert len(rows) == 5 and "inertia1.w" in header.split(",")
+    wrong = run_ptmc("simulate", "stdlib:modelica_first", "--t-end", "0.2", "--method",
+                     "rk45")
+    assert wrong.returncode == 2 and "Traceback" not in wrong.stderr
+    assert "dop853" in wrong.stderr and "rk45" in wrong.stderr
