@@ -41,8 +41,6 @@ from importlib import resources
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
-from ..compiler.codegen import hybrid_tables
-from ..compiler.emit_c import has_events
 from ..core.errors import CompilerError, UsageError
 from ..core.naming import content_hash, file_stem, symbol_prefix
 from .cbackend import COMPILE_TIMEOUT, compiler_command, compiler_flags
@@ -158,7 +156,10 @@ def state_names(model) -> list[str]:
 def event_indicators(model) -> int:
     """The number of event indicators: the hybrid elements' event slots (0 without events)."""
     eqs = model.equations
-    return hybrid_tables(eqs).events if has_events(eqs) else 0
+    # a run has events with schedules or an element that changes mode by itself (the
+    # generated code's test, compiler.emit_c.has_events; the runtime layer reads the data)
+    events = bool(eqs.schedules) or any(h.discrete.automatic for h in eqs.hybrids)
+    return sum(h.discrete.events for h in eqs.hybrids) if events else 0
 
 
 def _per_second(unit: str) -> str:
