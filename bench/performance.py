@@ -21,8 +21,9 @@
    installed (``pip install opentorsion``; not a dependency of ptmc).
 3. The coupled-clutches model, 1.5 s, C in-process (target ≤ 0.3 ms), and the PTU's 15 s
    thesis run (``stdlib:seed001_ptu``, default settings, C in-process; target ≤ 0.15 s).
-4. Unless ``--skip-slow``: bench/c_build.py, bench/modal_scale.py (N = 100, 300) and
-   bench/parameters_scale.py (2,000 and 4,000 parameters), as they print.
+4. Unless ``--skip-slow``: bench/c_build.py, bench/modal_scale.py (N = 300 against the
+   dense path, and N = 2,000: target ≤ 10 s) and bench/parameters_scale.py (2,000 and 4,000
+   parameters), as they print.
 
 Times are the best of ``--repeat`` in-process calls (scipy and dsim: of fewer, they take
 longer), after a warm-up that compiles and loads, in wall time or (``--clock cpu``) the
@@ -304,7 +305,8 @@ def hybrid_runs(repeat: int) -> dict:
 
 
 def other_benches() -> None:
-    for script, args in (("c_build.py", []), ("modal_scale.py", ["--sizes", "100", "300"]),
+    for script, args in (("c_build.py", []),
+                         ("modal_scale.py", ["--sizes", "300", "2000", "--dense-up-to", "300"]),
                          ("parameters_scale.py", ["--sizes", "2000", "4000"])):
         print(f"\n$ python bench/{script} {' '.join(args)}", flush=True)
         env = {**os.environ, "OPENBLAS_NUM_THREADS": "1"}
