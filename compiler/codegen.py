@@ -266,6 +266,44 @@ def temporary_index(symbol: sp.Symbol) -> int | None:
     return None
 
 
+def symbol_text(arguments: dict[sp.Symbol, tuple[str, int]], expr: sp.Symbol,
+                temporary: str) -> str:
+    """How every generated backend spells a symbol: an argument (``p[3]``, or ``t`` for a
+    scalar), or a CSE temporary as ``temporary`` + its number (a local no model name reaches)."""
+    if expr in arguments:
+        array, index = arguments[expr]
+        return array if index < 0 else f"{array}[{index}]"
+    k = temporary_index(expr)
+    if k is not None:
+        return f"{temporary}{k}"
+    raise ValueError(f"symbol {expr} has no place in the generated code")
+
+
+class RuntimeHelperCalls:
+    """The calls of the Python backends (numpy module and its scalar twins) to the helpers
+    printed into every generated module: table look-ups and periodic pulses."""
+
+    def _print_Interp1(self, expr) -> str:
+        return f"_interp1({int(expr.args[0])}, {self._print(expr.args[1])})"
+
+    def _print_Interp1Slope(self, expr) -> str:
+        return f"_interp1_slope({int(expr.args[0])}, {self._print(expr.args[1])})"
+
+    def _print_PulseEdge(self, expr) -> str:
+        return f"_pulse_edge({', '.join(self._print(a) for a in expr.args)})"
+
+    def _print_PulseTrain(self, expr) -> str:
+        return f"_pulse_train({', '.join(self._print(a) for a in expr.args)})"
+
+    def _print_Interp2(self, expr) -> str:
+        k, x, y = expr.args
+        return f"_interp2({int(k)}, {self._print(x)}, {self._print(y)})"
+
+    def _print_Modulo(self, expr) -> str:
+        # the floored remainder, as the C engine's ptmc_mod
+        return f"numpy.mod({self._print(expr.args[0])}, {self._print(expr.args[1])})"
+
+
 def common_subexpressions(exprs: list[sp.Expr]) -> tuple[list[tuple[sp.Symbol, sp.Expr]],
                                                           list[sp.Expr]]:
     """SymPy CSE over all results of one function, with deterministic temporaries."""

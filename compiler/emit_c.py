@@ -35,7 +35,7 @@ from .codegen import (
     functions,
     hybrid_tables,
     row_lossy,
-    temporary_index,
+    symbol_text,
 )
 from .equations import Equations
 
@@ -113,13 +113,7 @@ class ModelPrinter(C99CodePrinter):
         self.used_helpers: set[str] = set()
 
     def _print_Symbol(self, expr: sp.Symbol) -> str:
-        if expr in self.arguments:
-            array, index = self.arguments[expr]
-            return array if index < 0 else f"{array}[{index}]"
-        k = temporary_index(expr)
-        if k is not None:
-            return f"x{k}"
-        raise ValueError(f"symbol {expr} has no place in the generated code")
+        return symbol_text(self.arguments, expr, "x")
 
     def _table(self, k: sp.Expr, helper: str) -> int:
         index = int(k)

@@ -17,19 +17,20 @@ from .codegen import (
     GENERATOR_VERSION,
     Function,
     HybridTables,
+    RuntimeHelperCalls,
     argument_symbols,
     common_subexpressions,
     derived_parameters,
     functions,
     hybrid_tables,
     row_lossy,
-    temporary_index,
+    symbol_text,
 )
 from .emit_scalar import SCALAR_HELPERS, ScalarPrinter, scalar_function
 from .equations import Equations
 
 
-class ModulePrinter(NumPyPrinter):
+class ModulePrinter(RuntimeHelperCalls, NumPyPrinter):
     """NumPy printer that prints argument symbols as batch columns (``q[:, 3]``)."""
 
     def __init__(self, symbols: dict[sp.Symbol, tuple[str, int]]):
@@ -37,13 +38,7 @@ class ModulePrinter(NumPyPrinter):
         self.arguments = symbols
 
     def _print_Symbol(self, expr: sp.Symbol) -> str:
-        if expr in self.arguments:
-            array, index = self.arguments[expr]
-            return array if index < 0 else f"{array}[{index}]"
-        k = temporary_index(expr)
-        if k is not None:
-            return f"_x{k}"  # a CSE temporary
-        raise ValueError(f"symbol {expr} has no place in the generated code")
+        return symbol_text(self.arguments, expr, "_x")
 
     def _print_Integer(self, expr) -> str:
         # beyond 2**53 as a float: numpy cannot mix a Python int past int64 into float
@@ -76,25 +71,6 @@ class ModulePrinter(NumPyPrinter):
             text = f"{func}({self._print(arg)}, {text})"
         return text
 
-    def _print_Interp1(self, expr) -> str:
-        return f"_interp1({int(expr.args[0])}, {self._print(expr.args[1])})"
-
-    def _print_Interp1Slope(self, expr) -> str:
-        return f"_interp1_slope({int(expr.args[0])}, {self._print(expr.args[1])})"
-
-    def _print_PulseEdge(self, expr) -> str:
-        return f"_pulse_edge({', '.join(self._print(a) for a in expr.args)})"
-
-    def _print_PulseTrain(self, expr) -> str:
-        return f"_pulse_train({', '.join(self._print(a) for a in expr.args)})"
-
-    def _print_Interp2(self, expr) -> str:
-        k, x, y = expr.args
-        return f"_interp2({int(k)}, {self._print(x)}, {self._print(y)})"
-
-    def _print_Modulo(self, expr) -> str:
-        # the floored remainder, as the C engine's ptmc_mod
-        return f"numpy.mod({self._print(expr.args[0])}, {self._print(expr.args[1])})"
 
 
 def emit_python(eqs: Equations) -> str:

@@ -19,10 +19,10 @@ from __future__ import annotations
 import sympy as sp
 from sympy.printing.pycode import PythonCodePrinter
 
-from .codegen import Function, temporary_index
+from .codegen import Function, RuntimeHelperCalls, symbol_text
 
 
-class ScalarPrinter(PythonCodePrinter):
+class ScalarPrinter(RuntimeHelperCalls, PythonCodePrinter):
     """Python printer on floats: argument symbols as sequence items (``q[3]``)."""
 
     def __init__(self, symbols: dict[sp.Symbol, tuple[str, int]]):
@@ -30,13 +30,7 @@ class ScalarPrinter(PythonCodePrinter):
         self.arguments = symbols
 
     def _print_Symbol(self, expr: sp.Symbol) -> str:
-        if expr in self.arguments:
-            array, index = self.arguments[expr]
-            return array if index < 0 else f"{array}[{index}]"
-        k = temporary_index(expr)
-        if k is not None:
-            return f"_x{k}"
-        raise ValueError(f"symbol {expr} has no place in the generated code")
+        return symbol_text(self.arguments, expr, "_x")
 
     def _print_Integer(self, expr) -> str:
         value = int(expr)  # beyond 2**53 as a float, as the numpy printer
@@ -87,24 +81,6 @@ class ScalarPrinter(PythonCodePrinter):
                 text = f"(({self._print(value)}) if ({self._print(cond)}) else ({text}))"
         return text
 
-    def _print_Interp1(self, expr) -> str:
-        return f"_interp1({int(expr.args[0])}, {self._print(expr.args[1])})"
-
-    def _print_Interp1Slope(self, expr) -> str:
-        return f"_interp1_slope({int(expr.args[0])}, {self._print(expr.args[1])})"
-
-    def _print_PulseEdge(self, expr) -> str:
-        return f"_pulse_edge({', '.join(self._print(a) for a in expr.args)})"
-
-    def _print_PulseTrain(self, expr) -> str:
-        return f"_pulse_train({', '.join(self._print(a) for a in expr.args)})"
-
-    def _print_Interp2(self, expr) -> str:
-        k, x, y = expr.args
-        return f"_interp2({int(k)}, {self._print(x)}, {self._print(y)})"
-
-    def _print_Modulo(self, expr) -> str:
-        return f"numpy.mod({self._print(expr.args[0])}, {self._print(expr.args[1])})"
 
 
 SCALAR_HELPERS = '''

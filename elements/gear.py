@@ -34,7 +34,7 @@ from .base import (
     lumped,
     register,
 )
-from .lossy_gear import LOSS_ATTRIBUTES, efficiency_problems, lossy_gear
+from .lossy_gear import LOSS_ATTRIBUTES, efficiency_bounds, efficiency_problems, lossy_gear
 
 ZERO = sp.Integer(0)
 RATIO_WAYS = (("ratio",), ("za", "zb"), ("ra", "rb"))  # the ways of giving the ratio
@@ -86,8 +86,7 @@ class Gear(ElementKind):
         if "ratio" in values and values["ratio"] == 0:
             return [("ratio", "a gear ratio must not be zero (it would hold the first node "
                               "still)")]
-        return [(name, f"the efficiency '{name}' must lie in (0, 1]")
-                for name in ("eta_ab", "eta_ba") if name in values and values[name] > 1]
+        return efficiency_bounds(values)
 
     def contribute(self, element: Element) -> Contribution:
         a, b = element.ports

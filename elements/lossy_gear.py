@@ -71,6 +71,12 @@ def efficiency_problems(given: set[str]) -> list[tuple[str | None, str]]:
     return []
 
 
+def efficiency_bounds(values: dict[str, float]) -> list[tuple[str, str]]:
+    """Efficiencies above 1 (positivity is the attributes' own bound)."""
+    return [(name, f"the efficiency '{name}' must lie in (0, 1]")
+            for name in ("eta_ab", "eta_ba") if name in values and values[name] > 1]
+
+
 def _in(mode: sp.Symbol, modes: tuple[int, ...]) -> sp.Basic:
     return sp.Or(*(sp.Eq(mode, m) for m in modes))
 

@@ -64,7 +64,7 @@ from .base import (
     square,
 )
 from .lash import LASH_LAW, lash_law, lash_law_problems
-from .lossy_gear import LOSS_ATTRIBUTES, efficiency_problems
+from .lossy_gear import LOSS_ATTRIBUTES, efficiency_bounds, efficiency_problems
 
 ZERO = sp.Integer(0)
 PRESSURE_ANGLE = 20 * sp.pi / 180  # the standard pressure angle of involute gears [rad]
@@ -156,8 +156,7 @@ class Mesh(ElementKind):
         return {"ra": base * values["za"], "rb": base * values["zb"], "teeth_a": values["za"]}
 
     def check(self, values: dict[str, float]) -> list[tuple[str, str]]:
-        return [(name, f"the efficiency '{name}' must lie in (0, 1]")
-                for name in ("eta_ab", "eta_ba") if name in values and values[name] > 1]
+        return efficiency_bounds(values)
 
     def contribute(self, element: Element) -> Contribution:
         ra, rb = element.attr("ra"), element.attr("rb")

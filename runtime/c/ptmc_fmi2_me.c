@@ -49,6 +49,14 @@ static fmi2Status ptmc_me_size(ptmc_fmu *c, const char *function, size_t n, size
                           (unsigned long)n, (unsigned long)expected);
 }
 
+/* The phase check, then the length of a vector argument. */
+static fmi2Status ptmc_me_vector(ptmc_fmu *c, const char *function, int event, int continuous,
+                                 size_t n, size_t expected)
+{
+    fmi2Status status = ptmc_me_phase(c, function, event, continuous);
+    return status != fmi2OK ? status : ptmc_me_size(c, function, n, expected);
+}
+
 static fmi2Status ptmc_me_failed(ptmc_fmu *c)
 {
     c->phase = PTMC_FAILED;
@@ -123,11 +131,9 @@ fmi2Status fmi2SetTime(fmi2Component component, fmi2Real time)
 fmi2Status fmi2SetContinuousStates(fmi2Component component, const fmi2Real x[], size_t nx)
 {
     ptmc_fmu *c = component;
-    fmi2Status status = ptmc_me_phase(c, "fmi2SetContinuousStates", 1, 1);
+    fmi2Status status = ptmc_me_vector(c, "fmi2SetContinuousStates", 1, 1, nx,
+                                       (size_t)ptmc_exchange_size(c->exchange));
     if (status != fmi2OK)
-        return status;
-    if ((status = ptmc_me_size(c, "fmi2SetContinuousStates", nx,
-                               (size_t)ptmc_exchange_size(c->exchange))) != fmi2OK)
         return status;
     memcpy(ptmc_exchange_state(c->exchange), x, sizeof(double) * nx);
     return fmi2OK;
@@ -136,11 +142,9 @@ fmi2Status fmi2SetContinuousStates(fmi2Component component, const fmi2Real x[], 
 fmi2Status fmi2GetContinuousStates(fmi2Component component, fmi2Real x[], size_t nx)
 {
     ptmc_fmu *c = component;
-    fmi2Status status = ptmc_me_phase(c, "fmi2GetContinuousStates", 0, 0);
+    fmi2Status status = ptmc_me_vector(c, "fmi2GetContinuousStates", 0, 0, nx,
+                                       (size_t)ptmc_exchange_size(c->exchange));
     if (status != fmi2OK)
-        return status;
-    if ((status = ptmc_me_size(c, "fmi2GetContinuousStates", nx,
-                               (size_t)ptmc_exchange_size(c->exchange))) != fmi2OK)
         return status;
     memcpy(x, ptmc_exchange_state(c->exchange), sizeof(double) * nx);
     return fmi2OK;
@@ -149,11 +153,9 @@ fmi2Status fmi2GetContinuousStates(fmi2Component component, fmi2Real x[], size_t
 fmi2Status fmi2GetDerivatives(fmi2Component component, fmi2Real derivatives[], size_t nx)
 {
     ptmc_fmu *c = component;
-    fmi2Status status = ptmc_me_phase(c, "fmi2GetDerivatives", 0, 0);
+    fmi2Status status = ptmc_me_vector(c, "fmi2GetDerivatives", 0, 0, nx,
+                                       (size_t)ptmc_exchange_size(c->exchange));
     if (status != fmi2OK)
-        return status;
-    if ((status = ptmc_me_size(c, "fmi2GetDerivatives", nx,
-                               (size_t)ptmc_exchange_size(c->exchange))) != fmi2OK)
         return status;
     if (ptmc_exchange_derivatives(c->exchange, derivatives, c->message, sizeof c->message)
         != PTMC_OK)
@@ -164,12 +166,9 @@ fmi2Status fmi2GetDerivatives(fmi2Component component, fmi2Real derivatives[], s
 fmi2Status fmi2GetEventIndicators(fmi2Component component, fmi2Real indicators[], size_t ni)
 {
     ptmc_fmu *c = component;
-    fmi2Status status = ptmc_me_phase(c, "fmi2GetEventIndicators", 0, 0);
+    fmi2Status status = ptmc_me_vector(c, "fmi2GetEventIndicators", 0, 0, ni,
+                                       (size_t)ptmc_exchange_indicator_count(c->exchange));
     if (status != fmi2OK)
-        return status;
-    if ((status = ptmc_me_size(c, "fmi2GetEventIndicators", ni,
-                               (size_t)ptmc_exchange_indicator_count(c->exchange)))
-        != fmi2OK)
         return status;
     if (ptmc_exchange_indicators(c->exchange, indicators, c->message, sizeof c->message)
         != PTMC_OK)
