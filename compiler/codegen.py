@@ -31,7 +31,7 @@ from ..core.symbols import (
 from ..elements.hybrid import DISENGAGE, ENGAGE
 from .equations import Equations
 
-GENERATOR_VERSION = "4"  # bump when generated code changes for the same model
+GENERATOR_VERSION = "5"  # bump when generated code changes for the same model
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,7 @@ from .codegen import (
 )
 from .emit_scalar import SCALAR_HELPERS, ScalarPrinter, scalar_function
 from .equations import Equations
+from .linear_form import linear_form
 
 
 class ModulePrinter(RuntimeHelperCalls, NumPyPrinter):
@@ -83,9 +84,33 @@ def emit_python(eqs: Equations) -> str:
         out.append(_function(fn, printer, replacements, reduced))
         out.append(scalar_function(fn, replacements, reduced, scalar))
     out.append(_derive(eqs, printer))
+    out.append(_linear(eqs, printer))
     if not eqs.hybrids and not eqs.schedules:
         out.append(_SOLVE_IVP)
     return "\n".join(out).rstrip() + "\n"
+
+
+def _linear(eqs: Equations, printer: ModulePrinter) -> str:
+    """The affine form of the motion (compiler/linear_form.py) for the exponential
+    integrator: LTI_REASON ('' when the model is linear and time-invariant), the Jacobian's
+    positions and ``lti_jacobian``, the inputs' targets and ``lti_inputs`` (numpy only: the
+    C backend runs this integrator's steps from the matrices the runtime builds)."""
+    form = linear_form(eqs)
+    lines = [f"LTI_REASON = {form.reason!r}",
+             f"LTI_JACOBIAN_POSITIONS = {tuple(ij for ij, _ in form.jacobian)!r}",
+             f"LTI_FORCE_TARGETS = {form.force_targets!r}",
+             f"LTI_POWER_STATES = {form.power_states!r}"]
+    text = "\n" + "\n".join(lines) + "\n"
+    for fn in (Function("lti_jacobian", ("p", "mode"), (len(form.jacobian),),
+                        tuple(((k,), e) for k, (_, e) in enumerate(form.jacobian)),
+                        "entries of d(f, z')/d(q, w, z) at LTI_JACOBIAN_POSITIONS"),
+               Function("lti_inputs", ("t", "p", "mode"), (len(form.inputs),),
+                        tuple(((k,), e) for k, e in enumerate(form.inputs)),
+                        "the inputs u(t): forcing (LTI_FORCE_TARGETS), then the power's "
+                        "coefficients (LTI_POWER_STATES)")):
+        replacements, reduced = common_subexpressions([e for _, e in fn.results])
+        text += _function(fn, printer, replacements, reduced)
+    return text
 
 
 def _derive(eqs: Equations, printer: ModulePrinter) -> str:

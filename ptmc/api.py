@@ -544,7 +544,10 @@ class Model:
         """Simulate from t = 0 to ``t_end`` [s]. ``params`` maps parameter names to SI
         numbers or to arrays (a batch: one run per element, stacked results).
         ``method``: "dopri5" (adaptive Dormand–Prince 5(4)), "dop853" (adaptive
-        Dormand–Prince 8(5,3), for tight tolerances) or "rk4" (fixed step ``dt`` [s]).
+        Dormand–Prince 8(5,3), for tight tolerances), "rk4" (fixed step ``dt`` [s]) or
+        "exponential" (exact steps of a linear time-invariant model, the sources as
+        polynomials of degree 4 per step to ``rtol``; no stability limit, so stiff chains
+        cost nothing; a usage error naming what is not linear for other models).
         ``progress``: a progress bar (tqdm, on standard error) when that is a terminal and
         the run lasts longer than about a second. Ctrl-C (SIGINT) stops the run within a
         fraction of a second in either backend with :class:`~ptmc.Interrupted`, whose

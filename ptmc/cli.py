@@ -171,10 +171,12 @@ def _parser() -> argparse.ArgumentParser:
     sim.add_argument("--backend", choices=("c", "python"), default="c",
                      help="c: the generated C, in-process; python: the generated numpy "
                      "module")
-    sim.add_argument("--method", choices=("dopri5", "dop853", "rk4"), default="dopri5",
+    sim.add_argument("--method", choices=("dopri5", "dop853", "rk4", "exponential"),
+                     default="dopri5",
                      help="dopri5: adaptive Dormand-Prince 5(4); dop853: adaptive "
                      "Dormand-Prince 8(5,3), for tight tolerances; rk4: fixed-step RK4 "
-                     "(give --dt)")
+                     "(give --dt); exponential: exact steps of a linear time-invariant "
+                     "model (stiff chains cost nothing)")
     sim.add_argument("--rtol", type=float, default=1e-6,
                      help="relative tolerance (dopri5, dop853)")
     sim.add_argument("--atol", type=float, default=1e-9,

@@ -35,9 +35,10 @@ def add_sweep(sub, common: argparse.ArgumentParser) -> None:
                        help="output interval [s] (default: t-end/500)")
     sweep.add_argument("--backend", choices=("c", "python"), default="c",
                        help="generated C (default) or the numpy module, on every worker")
-    sweep.add_argument("--method", choices=("dopri5", "dop853", "rk4"), default="dopri5",
-                       help="adaptive Dormand-Prince 5(4) (default), adaptive 8(5,3) or "
-                       "fixed-step RK4")
+    sweep.add_argument("--method", choices=("dopri5", "dop853", "rk4", "exponential"),
+                       default="dopri5",
+                       help="adaptive Dormand-Prince 5(4) (default), adaptive 8(5,3), "
+                       "fixed-step RK4, or exact steps of a linear time-invariant model")
     sweep.add_argument("--rtol", type=float, default=1e-6,
                        help="relative tolerance (dopri5, dop853)")
     sweep.add_argument("--atol", type=float, default=1e-9,

@@ -29,7 +29,7 @@ if TYPE_CHECKING:
     from .compiler.equations import Equations
 
 BACKENDS = ("c", "python")
-METHODS = ("dopri5", "dop853", "rk4")
+METHODS = ("dopri5", "dop853", "rk4", "exponential")
 # Option names as the API spells them; the CLI passes its own (--t-end, …).
 API_NAMES = {"t_end": "t_end", "dt_out": "dt_out", "rtol": "rtol", "atol": "atol", "dt": "dt",
              "method": "method"}
@@ -153,7 +153,8 @@ def check_options(t_end: float, dt_out: float | None, method: str, rtol: float, 
             raise UsageError(f"{names['dt_out']} must be a positive, finite interval [s], "
                              f"not {dt_out:g}")
     if method not in METHODS:
-        raise UsageError(f"unknown {names['method']} '{method}' (dopri5, dop853 or rk4)")
+        raise UsageError(f"unknown {names['method']} '{method}' "
+                         "(dopri5, dop853, rk4 or exponential)")
     if method == "rk4":
         if dt is None:
             raise UsageError(f"the rk4 method takes a fixed step: give {names['dt']}")

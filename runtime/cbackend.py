@@ -45,7 +45,7 @@ from .files import atomic_path, write_atomic
 from .integrate import Options, Trajectory
 from .monitor import CMonitor, call_interruptible, current
 from .results import Results
-from .simulate import _assemble, check_output, is_hybrid, output_grid
+from .simulate import _assemble, check_output, is_hybrid, output_grid, simulate_exponential
 from .system import mode_name
 
 # -ffp-contract=off: no fused multiply-adds, so the C arithmetic rounds as numpy's does
@@ -288,6 +288,10 @@ class CLibrary:
             ctypes.c_void_p, double_p, ctypes.c_double, ctypes.c_double, ctypes.c_int,
             ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_long,
             ctypes.POINTER(CMonitor), ctypes.POINTER(ctypes.POINTER(_Result))]
+        self._linear = self.lib.ptmc_linear_run
+        self._linear.restype = ctypes.c_int
+        self._linear.argtypes = ([ctypes.c_void_p] + [ctypes.c_int] * 2 + [ctypes.c_long]
+                                 + [ctypes.c_void_p] * 12)
         self._check = self._function("check", ctypes.c_int, [
             double_p, ctypes.c_int, ctypes.c_int, ctypes.c_char_p, ctypes.c_size_t])
         self._info = self._function("info", ctypes.POINTER(_Info), [])
@@ -366,6 +370,9 @@ class CLibrary:
         grid = output_grid(t_end, dt_out)
         if options.method == "rk4" and not options.dt:
             raise SimulationError(f"the rk4 method needs a step: {option('dt')}")
+        if options.method == "exponential":
+            return simulate_exponential(module, p, t_end, grid, options, state, batch, "c",
+                                        self.exponential_rows(index))
         if options.method not in METHODS:
             raise ValueError(f"unknown method '{options.method}' (dopri5, dop853 or rk4)")
         if options.method == "rk4" and not options.dt > 0:
@@ -400,6 +407,24 @@ class CLibrary:
             else:
                 result.events = logs[0]
         return result
+
+    def exponential_rows(self, index: int):
+        """The exponential method's step loop and rows in C (``ptmc_linear_run``) for
+        :func:`~ptmc.runtime.simulate.simulate_exponential`, in gear state ``index``."""
+        def member_rows(system, b, plan, matrices, x0, grid):
+            stacked = [np.ascontiguousarray(np.stack([getattr(m, name).T for m in matrices]))
+                       for name in ("phi", "gamma", "P", "Q")]  # each matrix by columns
+            data = np.empty((len(grid), self.info.n_columns))
+            arrays = (plan.kind, plan.record, *stacked, plan.forcing, plan.power,
+                      plan.constant, np.ascontiguousarray(grid),
+                      np.ascontiguousarray(x0, dtype=float), data)
+            with CSystem(self, system.p[b], index) as c:
+                status = self._linear(c.handle, plan.forcing.shape[1], plan.power.shape[1],
+                                      len(plan.kind), *(a.ctypes.data for a in arrays))
+            if status != OK:
+                raise MemoryError("the C runtime could not allocate the exponential steps")
+            return _rows(system.module, data)
+        return member_rows
 
     def _run(self, row: np.ndarray, t_end: float, dt_out: float, options: Options,
              state: int, monitor=None) -> _Run:

@@ -19,7 +19,7 @@ HEADER = "ptmc_engine.h"
 SOURCE = "ptmc_engine.c"
 PARTS = ("ptmc_tables.c", "ptmc_system.c", "ptmc_motion.c", "ptmc_hybrid.c",
          "ptmc_integrate.c", "ptmc_simulate.c", "ptmc_main.c", "ptmc_step.c",
-         "ptmc_exchange.c")
+         "ptmc_exchange.c", "ptmc_linear.c")
 _PREAMBLE = """/* ptmc engine (generated from ptmc's runtime/c/ parts; do not edit). */
 #include "ptmc_engine.h"
 

@@ -20,7 +20,8 @@ from types import ModuleType
 import numpy as np
 
 from ..core.constants import GRID_END_TOLERANCE, TIME_TOLERANCE
-from ..core.errors import SimulationError, UsageError, option
+from ..core.errors import IntegrationError, SimulationError, UsageError, option
+from . import exponential
 from .hybrid import HybridEvents
 from .integrate import DIVERGENCE_BOUND, Options, Trajectory, Watch, integrate
 from .monitor import current
@@ -69,6 +70,8 @@ def _simulate(module: ModuleType, params: np.ndarray, t_end: float, *, dt_out: f
     grid = output_grid(t_end, dt_out)
     if options.method == "rk4" and not options.dt:
         raise SimulationError(f"the rk4 method needs a step: {option('dt')}")
+    if options.method == "exponential":
+        return simulate_exponential(module, p, t_end, grid, options, state, batch, "python")
     if not is_hybrid(module):
         system = PythonSystem(module, p, state)
         y0 = initial_state(system)
@@ -140,6 +143,62 @@ def _hybrid_member(module: ModuleType, p: np.ndarray, state: str, grid: np.ndarr
     return rows, trajectory, list(events.log)
 
 
+def simulate_exponential(module: ModuleType, p: np.ndarray, t_end: float, grid: np.ndarray,
+                         options: Options, state: str, batch: bool, backend: str,
+                         member_rows=None) -> Results:
+    """Every member with exact steps (:mod:`runtime.exponential`). ``member_rows(system, b,
+    plan, matrices, x0, grid)`` runs one member's steps and makes its rows (default: in
+    numpy, :func:`exponential_rows`; the C backend passes the engine's)."""
+    exponential.require_lti(module)
+    system = PythonSystem(module, p, state)
+    y0 = initial_state(system)
+    stops = stop_times(module.breakpoints(p), t_end)
+    n_x = 2 * module.N + module.N_STATES
+    rows, counts = [], []
+    for b in range(len(p)):
+        lin = exponential.linear_system(system, b)
+        plan = exponential.plan(module, system.p[b:b + 1], system.mode_matrix(1), lin, grid,
+                                stops[b], options.rtol)
+        matrices = [exponential.step_matrices(lin, L) for L in plan.lengths]
+        member = (member_rows or exponential_rows)(system, b, plan, matrices, y0[b, :n_x], grid)
+        check_rows(module, grid, member["y"], b if len(p) > 1 else None)
+        rows.append(member)
+        counts.append((len(plan.kind), plan.halvings, plan.samples))
+    steps, halvings, samples = (np.array(c) for c in zip(*counts, strict=True))
+    trajectory = Trajectory(grid, None, steps, halvings, samples)
+    return _assemble(module, system.p, grid, rows, trajectory, backend, batch, options)
+
+
+def exponential_rows(system: PythonSystem, b: int, plan, matrices, x0: np.ndarray,
+                     grid: np.ndarray) -> dict:
+    """Member b's rows by the numpy step loop; the dissipated energy from the balance."""
+    states = exponential.steps_numpy(matrices, plan, x0, len(grid))
+    n_x, e = len(x0), system.energy
+    y = np.zeros((len(grid), system.size))
+    y[:, :n_x], y[:, e] = states[:, :-1], states[:, -1]
+    member = _member_rows(system, b, grid, y, None)
+    energies = member["energies"]
+    total = energies["kinetic"] + energies["potential"]
+    energies["dissipated"] = y[:, e + 1] = energies["input"] + total[0] - total
+    return member
+
+
+def check_rows(module: ModuleType, grid: np.ndarray, y: np.ndarray, member) -> None:
+    """An angle or speed past DIVERGENCE_BOUND, or non-finite, in a row of states ``y``: an
+    IntegrationError (exact steps have no stability limit: the model's own motion grows)."""
+    n = 2 * module.N
+    bad = ~np.isfinite(y[:, :n]) | (np.abs(y[:, :n]) > DIVERGENCE_BOUND)
+    if not bad.any():
+        return
+    r, i = (int(v[0]) for v in np.nonzero(bad))
+    label = state_labels(module)[i]
+    which = f" (parameter set {member})" if member is not None else ""
+    raise IntegrationError(f"the solution diverges: {label} reached {y[r, i]:.3g} at t = "
+                           f"{grid[r]:.9g} s (beyond {DIVERGENCE_BOUND:g}){which}",
+                           "diverged" if np.isfinite(y[r, i]) else "not finite",
+                           time=float(grid[r]), component=label)
+
+
 def _merged_rows(system: PythonSystem, grid: np.ndarray, y: np.ndarray, modes: np.ndarray,
                  event_rows: list) -> dict:
     """One member's rows: the grid's and two at every event (before, after), in order of
@@ -207,13 +266,13 @@ def _member_rows(system: PythonSystem, b: int, times: np.ndarray, y: np.ndarray,
         q, w, z = system.split(y[idx])
         p = np.broadcast_to(system.p[b], (len(idx), system.p.shape[1]))
         mm = np.broadcast_to(system.modes, (len(idx), mod.N_HYBRID))
-        qdd, f, _, c = system.accelerations(member, times[idx], q, w, z, p)
         lam = np.zeros((len(idx), mod.N_ROWS))
-        if c.active.size:
+        if system.at(member, times[idx]).active.size:  # λ from the accelerations
+            qdd, f, _, c = system.accelerations(member, times[idx], q, w, z, p)
             lam[:, c.active] = system.constraint_forces(member, q, qdd, f, c)
         outputs[idx] = mod.outputs(times[idx], q, w, z, lam, p, mm)
         M = system.config.M[min(b, system.config.M.shape[0] - 1)]
-        kinetic[idx] = 0.5 * np.einsum("ri,ij,rj->r", w, M, w)
+        kinetic[idx] = 0.5 * np.sum((w @ M) * w, axis=1)
         potential[idx] = mod.potential(q, z, p, mm)[:, 0]
     system.set_modes(saved)
     e = system.energy

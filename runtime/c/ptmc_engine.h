@@ -240,6 +240,16 @@ void ptmc_stepper_derivatives(ptmc_stepper *stepper, double *dydt);
 void ptmc_stepper_free(ptmc_stepper *stepper);
 
 /*
+ * The exponential method's step loop (runtime/c/ptmc_linear.c): exact steps of a linear
+ * time-invariant model from the matrices and the plan the Python runtime builds.
+ */
+int ptmc_linear_run(ptmc_system *system, int nu, int np, long steps, const int *kind,
+                    const int *record, const double *phi, const double *gamma,
+                    const double *pm, const double *qm, const double *forcing,
+                    const double *power, const double *constant, const double *grid,
+                    const double *x0, double *rows);
+
+/*
  * Model exchange: a run whose state y (see ptmc_result: q, w, z, the energy accumulators;
  * ptmc_exchange_size() values, the same in every mode) another solver integrates. It
  * starts at t = 0 as ptmc_simulate does. The caller sets the time and writes the state

@@ -1,0 +1,122 @@
+"""The affine form of a model's motion, for the exponential integrator.
+
+A model is *linear and time-invariant* (LTI) when, in the full coordinates and for its gear
+state, its generalised forces f and element-state rates ż are affine in the state
+x = [q, ω, z] with coefficients that are constant in time, its mass matrix is constant, its
+rigid rows have constant coefficients and prescribe no motion, and no element switches
+modes by itself. Then
+
+    M q̈ = f = J_f x + Σ_k e_k u_k(t),   ż = J_z x + Σ_k e_k u_k(t),
+
+with J = ∂(f, ż)/∂x (expressions of the parameters only) and inputs u_k(t) (the parts of f
+and ż at x = 0: torque sources, preloads), and the sources' power is bilinear,
+P_in = Σ_j π_j(t) x_j + π_0(t). The runtime (``runtime/exponential.py``) integrates such a
+model exactly but for the polynomial representation of the inputs on each step.
+
+The check is symbolic: an expression e is affine in x when every ∂e/∂x_j is free of x and of
+t and e − Σ (∂e/∂x_j) x_j no longer contains x (which also rejects functions whose
+derivative SymPy cannot form: floor, sign, tables and maps of the state).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import sympy as sp
+
+from ..core.symbols import TIME, angle_of, speed_of, state_of
+from .equations import Equations
+
+
+@dataclass(frozen=True)
+class LinearForm:
+    """``reason``: empty when the model is LTI, else why not (for the message). Otherwise:
+
+    - ``jacobian``: ((row, column), expression) of J; rows 0…n−1 are the forces on the
+      coordinates, n… the element-state rates; columns index x = [q (n), ω (n), z].
+    - ``inputs``: the expressions u_k(t) — first the forcing inputs, then the power inputs.
+    - ``force_targets``: per forcing input, the row (as in ``jacobian``) it acts on.
+    - ``power_states``: per power input, the state index j of its π_j (−1: π_0).
+    """
+
+    reason: str
+    jacobian: tuple[tuple[tuple[int, int], sp.Expr], ...] = ()
+    inputs: tuple[sp.Expr, ...] = ()
+    force_targets: tuple[int, ...] = ()
+    power_states: tuple[int, ...] = ()
+
+
+def linear_form(eqs: Equations) -> LinearForm:
+    """The model's affine form, or the first reason it has none."""
+    reason = _structural_reason(eqs)
+    if reason:
+        return LinearForm(reason)
+    x = ([angle_of(c) for c in eqs.coordinates] + [speed_of(c) for c in eqs.coordinates]
+         + [state_of(s.element, s.name) for s in eqs.element_states])
+    position = {s: j for j, s in enumerate(x)}
+    state = frozenset(x)
+    for (i, j), m in eqs.mass:
+        if m.free_symbols & (state | {TIME}):
+            return LinearForm(f"its mass matrix depends on the motion or on time "
+                              f"(entry {eqs.coordinates[i]}, {eqs.coordinates[j]})")
+    what = ([f"the forces on '{c}'" for c in eqs.coordinates]
+            + [f"the rate of '{s.column}'" for s in eqs.element_states])
+    jacobian, inputs, targets = [], [], []
+    for row, expr in enumerate([*eqs.forces, *(s.rate for s in eqs.element_states)]):
+        split = _affine(sp.sympify(expr), state, position, constant_coefficients=True)
+        if split is None:
+            return LinearForm(f"{what[row]} are not linear in the motion with constant "
+                              "coefficients" if row < eqs.n else
+                              f"{what[row]} is not linear in the motion with constant "
+                              "coefficients")
+        coefficients, rest = split
+        jacobian += [((row, j), c) for j, c in coefficients]
+        if rest != 0:
+            inputs.append(rest)
+            targets.append(row)
+    power = _affine(sp.sympify(eqs.power_in), state, position, constant_coefficients=False)
+    if power is None:
+        return LinearForm("the power of its sources is not linear in the motion")
+    coefficients, rest = power
+    powers = [j for j, _ in coefficients]
+    inputs += [c for _, c in coefficients]
+    if rest != 0:
+        inputs.append(rest)
+        powers.append(-1)
+    return LinearForm("", tuple(jacobian), tuple(inputs), tuple(targets), tuple(powers))
+
+
+def _structural_reason(eqs: Equations) -> str:
+    if eqs.schedules:
+        return "it has a schedule"
+    for h in eqs.hybrids:
+        if h.discrete.automatic:
+            return f"'{h.element}' switches modes by itself (events)"
+    for row in eqs.rows:
+        if row.kind == "prescribed":
+            return f"'{row.element}' prescribes a motion"
+        if row.varies:
+            return f"the coefficients of '{row.element}' vary in time"
+        if row.defect:
+            return f"'{row.element}' has losses that depend on the direction of power"
+    return ""
+
+
+def _affine(expr: sp.Expr, state: frozenset, position: dict,
+            constant_coefficients: bool) -> tuple[list[tuple[int, sp.Expr]], sp.Expr] | None:
+    """(sorted (j, ∂expr/∂x_j), expr at x = 0), or None when expr is not affine in x (or,
+    with ``constant_coefficients``, when a coefficient depends on time)."""
+    used = sorted(expr.free_symbols & state, key=position.__getitem__)
+    coefficients = []
+    for s in used:
+        c = sp.diff(expr, s)
+        banned = state | {TIME} if constant_coefficients else state
+        if c.free_symbols & banned or c.has(sp.Derivative):
+            return None
+        coefficients.append((position[s], c))
+    rest = expr.xreplace({s: sp.S.Zero for s in used})
+    residual = expr - sum((c * s for s, (_, c) in zip(used, coefficients, strict=True)),
+                          sp.S.Zero) - rest
+    if residual.free_symbols & state and sp.expand(residual).free_symbols & state:
+        return None
+    return coefficients, rest

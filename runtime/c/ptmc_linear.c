@@ -1,0 +1,88 @@
+/* ==== ptmc engine, part 10 (runtime/c/ptmc_linear.c): the exponential method's steps ====
+ *
+ * The step loop of the method "exponential" for linear time-invariant models
+ * (runtime/exponential.py builds the plan and the matrices, and reads the rows back):
+ *
+ *   s  = P[c] x + Q[c] u_k          (the states the sources' power involves, at the nodes)
+ *   W += power_k . s + constant_k   (the work of the sources, Gauss rule)
+ *   x  = phi[c] x + gamma[c] u_k    (exact for the inputs' polynomial on the step)
+ *
+ * for steps k = 0 … steps-1 of length class c = kind[k], from x = x0 (the system's initial
+ * state x0) and W = 0. Row 0 of rows is the start; after step k, when record[k] >= 0,
+ * the state gives row record[k] (at grid[record[k]]; ptmc_outputs, nc values per row),
+ * the dissipated energy from the balance. Matrices are stored by columns
+ * (Fortran order), one set per length class: phi (nx × nx), gamma (nx × nu), P (np × nx),
+ * Q (np × nu). */
+
+/* out += A x for A stored by columns (rows × cols, column j at a + j·rows): the inner loop
+ * is an axpy over contiguous memory, which the compiler vectorises without reordering any
+ * sum (a dot product per row would need -ffast-math for that). */
+static void ptmc_matvec_add(const double *a, const double *x, int rows, int cols, double *out)
+{
+    int i, j;
+    for (j = 0; j < cols; ++j) {
+        const double *column = a + (size_t)j * (size_t)rows;
+        const double xj = x[j];
+        for (i = 0; i < rows; ++i)
+            out[i] += column[i] * xj;
+    }
+}
+
+/* The energy columns of a row (as ptmc_outputs writes them): kinetic, potential,
+ * dissipated, input. The dissipated energy follows from the balance with the input. */
+static void ptmc_linear_balance(const ptmc_system *s, double *row, double start_energy)
+{
+    double *energy = row + 1 + 2 * s->n + s->d->nz + s->d->no;
+    energy[2] = energy[3] + start_energy - energy[0] - energy[1];
+}
+
+int ptmc_linear_run(ptmc_system *s, int nu, int np, long steps, const int *kind,
+                    const int *record, const double *phi, const double *gamma,
+                    const double *pm, const double *qm, const double *forcing,
+                    const double *power, const double *constant, const double *grid,
+                    const double *x0, double *rows)
+{
+    const int nx = 2 * s->n + s->d->nz, e = nx, nc = s->nc;
+    double *y = ptmc_doubles((size_t)s->ny), *next = ptmc_doubles((size_t)nx + (size_t)np);
+    double *s_nodes = next + nx, start_energy, *energy;
+    long k;
+    int i;
+    if (y == NULL || next == NULL) {
+        free(y);
+        free(next);
+        return PTMC_ERROR_MEMORY;
+    }
+    for (i = 0; i < s->ny; ++i)
+        y[i] = i < nx ? x0[i] : 0.0;
+    ptmc_outputs(s, grid[0], y, rows);
+    energy = rows + 1 + e + s->d->no;
+    start_energy = energy[0] + energy[1];
+    ptmc_linear_balance(s, rows, start_energy);
+    for (k = 0; k < steps; ++k) {
+        const int c = kind[k];
+        const double *u = forcing + (size_t)k * (size_t)nu;
+        if (np > 0) {
+            const double *weights = power + (size_t)k * (size_t)np;
+            for (i = 0; i < np; ++i)
+                s_nodes[i] = 0.0;
+            ptmc_matvec_add(pm + (size_t)c * (size_t)np * (size_t)nx, y, np, nx, s_nodes);
+            ptmc_matvec_add(qm + (size_t)c * (size_t)np * (size_t)nu, u, np, nu, s_nodes);
+            for (i = 0; i < np; ++i)
+                y[e] += weights[i] * s_nodes[i];
+        }
+        y[e] += constant[k];
+        for (i = 0; i < nx; ++i)
+            next[i] = 0.0;
+        ptmc_matvec_add(phi + (size_t)c * (size_t)nx * (size_t)nx, y, nx, nx, next);
+        ptmc_matvec_add(gamma + (size_t)c * (size_t)nx * (size_t)nu, u, nx, nu, next);
+        memcpy(y, next, sizeof(double) * (size_t)nx);
+        if (record[k] >= 0) {
+            double *row = rows + (size_t)record[k] * (size_t)nc;
+            ptmc_outputs(s, grid[record[k]], y, row);
+            ptmc_linear_balance(s, row, start_energy);
+        }
+    }
+    free(y);
+    free(next);
+    return PTMC_OK;
+}

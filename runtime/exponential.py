@@ -1,0 +1,334 @@
+"""Exact steps for linear time-invariant models: the method ``exponential``.
+
+For a model the compiler found linear and time-invariant (``LTI_REASON`` empty, see
+``compiler/linear_form.py``) the motion in the full coordinates is x' = A x + B u(t), with
+x = [q, ω, z], A = [[0, I, 0], [R J_f], [J_z]] (R: accelerations per unit generalised
+force in the gear state's configuration, R = T (TᵀMT)⁻¹Tᵀ), B the inputs' columns, and u(t)
+the inputs (torque sources, preloads). Over a step [t, t + L] the inputs are represented
+by their interpolating polynomial at the NODES Gauss–Legendre points, and the step is
+exact for that polynomial:
+
+    x(t + σL) = Φ(σL) x(t) + Γ(σ) u_nodes,
+
+with Φ and Γ blocks of the exponential of one augmented matrix (the polynomial generated
+by a chain of integrators). The step has no stability limit: stiff modes cost nothing. The
+error is the inputs' representation alone; a step is halved until each input's polynomial
+matches it at two check points to ``rtol`` of the input's largest value, and steps end at
+the output rows and at the sources' breakpoints (where inputs jump or kink).
+
+The work of the sources, W' = Σ π_j(t) x_j + π_0(t) (bilinear), is integrated by the
+Gauss rule on the same nodes, with x at the nodes from Φ(c L), Γ(c) (rows of the states it
+involves only). The dissipated energy follows from the balance, E_diss = W + E(0) − E_k −
+E_p: for the exact flow of a linear model that balance holds identically, so the dissipation
+is as accurate as the states (and the balance is no check of this method's accuracy).
+
+The step matrices are cached per (A, B, length): runs with the same parameters but other
+inputs, or the same run again, skip the exponentials. The step loop runs in numpy here and
+in C (``ptmc_linear_steps`` of the engine) for the C backend; both take the same plan.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+from types import ModuleType
+
+import numpy as np
+import scipy.linalg
+
+from ..core.constants import TIME_TOLERANCE
+from ..core.errors import IntegrationError, UsageError
+from .system import PythonSystem
+
+NODES = 5          # Gauss–Legendre points per step: inputs as polynomials of degree 4
+CHECKS = (0.005, 0.995)  # where a step's input polynomial is compared with the inputs
+MAX_HALVINGS = 24  # an output interval split into at most 2**24 steps
+CACHE_SIZE = 32    # step-matrix sets kept (one per distinct (A, B, length))
+
+_c, _w = np.polynomial.legendre.leggauss(NODES)
+GAUSS_C, GAUSS_W = (_c + 1) / 2, _w / 2          # on [0, 1]
+_VANDERMONDE_INV = np.linalg.inv(np.vander(GAUSS_C, NODES, increasing=True))
+# u(σ) = Σ_a coef_a σ^a, coef = _VANDERMONDE_INV @ u_nodes; at the check points:
+_AT_CHECKS = np.vander(np.array(CHECKS), NODES, increasing=True) @ _VANDERMONDE_INV
+
+
+def lti_reason(module: ModuleType) -> str:
+    """Why the module cannot run with the exponential method ('' when it can)."""
+    reason = getattr(module, "LTI_REASON", "the module predates the exponential method")
+    if not reason and (module.SCHEDULE or any(module.AUTOMATIC)):
+        reason = "it has events"
+    return reason
+
+
+def require_lti(module: ModuleType) -> None:
+    reason = lti_reason(module)
+    if reason:
+        raise UsageError(f"the exponential method needs a linear time-invariant model, and "
+                         f"'{module.MODEL}' is not: {reason}; use dopri5 or dop853")
+
+
+@dataclass(frozen=True)
+class LinearSystem:
+    """One member's x' = A x + B u_f(t) (u_f: the forcing inputs) and its power's states."""
+
+    A: np.ndarray        # (nx, nx)
+    B: np.ndarray        # (nx, mf)
+    power_states: np.ndarray  # (mp,) state indices j of the π_j inputs
+    constant_power: bool      # the last input is π_0
+
+
+def linear_system(system: PythonSystem, b: int) -> LinearSystem:
+    """A and B of member b from the generated Jacobian and the configuration's reduction."""
+    mod, n, nz = system.module, system.n, system.nz
+    nx = 2 * n + nz
+    p = system.p[b:b + 1]
+    modes = system.mode_matrix(1)
+    J = np.zeros((n + nz, nx))
+    for (i, j), v in zip(mod.LTI_JACOBIAN_POSITIONS, mod.lti_jacobian(p, modes)[0],
+                         strict=True):
+        J[i, j] = v
+    c = system.at(np.array([b]), 0.0)
+    k = min(b, (c.reduce if c.reduce is not None else c.inverse_mass).shape[0] - 1)
+    if c.T is None and c.inverse_mass is not None:
+        R = np.diag(c.inverse_mass[min(b, c.inverse_mass.shape[0] - 1)])
+    elif c.T is None:
+        R = c.reduce[k]
+    else:
+        R = c.T[min(b, c.T.shape[0] - 1)] @ c.reduce[k]
+    A = np.zeros((nx, nx))
+    A[:n, n:2 * n] = np.eye(n)
+    A[n:2 * n] = R @ J[:n]
+    A[2 * n:] = J[n:]
+    targets = mod.LTI_FORCE_TARGETS
+    B = np.zeros((nx, len(targets)))
+    for col, row in enumerate(targets):
+        if row < n:
+            B[n:2 * n, col] = R[:, row]
+        else:
+            B[n + row, col] = 1.0  # an element state's rate (row n + k → x index 2n + k)
+    powers = np.array(mod.LTI_POWER_STATES, dtype=int)
+    constant = bool(len(powers)) and powers[-1] < 0
+    return LinearSystem(A, B, powers[:-1] if constant else powers, constant)
+
+
+@dataclass(frozen=True)
+class StepMatrices:
+    """The matrices of one step length L: x⁺ = phi x + gamma u, and the states the power
+    involves at the Gauss nodes, s = P x + Q u (rows (node, state)); u stacked (node, input)."""
+
+    phi: np.ndarray
+    gamma: np.ndarray
+    P: np.ndarray
+    Q: np.ndarray
+
+
+_cache: OrderedDict = OrderedDict()
+
+
+def step_matrices(lin: LinearSystem, length: float) -> StepMatrices:
+    key = (lin.A.tobytes(), lin.B.tobytes(), lin.power_states.tobytes(), length)
+    hit = _cache.get(key)
+    if hit is not None:
+        _cache.move_to_end(key)
+        return hit
+    made = _step_matrices(lin, length)
+    _cache[key] = made
+    if len(_cache) > CACHE_SIZE:
+        _cache.popitem(last=False)
+    return made
+
+
+def _step_matrices(lin: LinearSystem, L: float) -> StepMatrices:
+    nx, mf = lin.B.shape
+    q = NODES
+    # d/dσ [x; g_0 … g_{q-1}] = [[L A, L B, 0 …], [0, 0, I, …], …, [0 …]] [x; g]: g_0 is the
+    # input polynomial Σ_a coef_a σ^a when g_a(0) = a! coef_a
+    size = nx + q * mf
+    aug = np.zeros((size, size))
+    aug[:nx, :nx] = L * lin.A
+    aug[:nx, nx:nx + mf] = L * lin.B
+    for a in range(q - 1):
+        rows = slice(nx + a * mf, nx + (a + 1) * mf)
+        aug[rows, nx + (a + 1) * mf:nx + (a + 2) * mf] = np.eye(mf)
+    # u_nodes (node l, input k) → g(0): g_a = a! Σ_l V⁻¹[a, l] u_l
+    to_g = np.kron(np.diag([math.factorial(a) for a in range(q)]) @ _VANDERMONDE_INV,
+                   np.eye(mf))
+
+    def at(sigma: float) -> tuple[np.ndarray, np.ndarray]:
+        E = scipy.linalg.expm(aug * sigma)
+        return E[:nx, :nx], E[:nx, nx:] @ to_g
+
+    phi, gamma = at(1.0)
+    S = lin.power_states
+    if len(S):
+        inner = [at(c) for c in GAUSS_C]
+        P = np.concatenate([e[0][S] for e in inner])
+        Q = np.concatenate([e[1][S] for e in inner])
+    else:
+        P, Q = np.zeros((0, nx)), np.zeros((0, q * mf))
+    return StepMatrices(phi, gamma, P, Q)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The steps of one member: start time, step-length index, grid row recorded after the
+    step (−1: none), the forcing inputs at the nodes (stacked (node, input)), the power
+    inputs weighted by L·w (stacked (node, state)), the constant power's contribution."""
+
+    lengths: tuple[float, ...]
+    kind: np.ndarray     # (K,) int
+    record: np.ndarray   # (K,) int
+    forcing: np.ndarray  # (K, q·mf)
+    power: np.ndarray    # (K, q·mp)
+    constant: np.ndarray  # (K,)
+    halvings: int
+    samples: int
+
+
+def plan(module: ModuleType, p: np.ndarray, modes: np.ndarray, lin: LinearSystem,
+         grid: np.ndarray, stops: np.ndarray, rtol: float) -> Plan:
+    """The steps over ``grid`` (ending at every grid time and at every stop), each output
+    interval halved until the inputs are represented to ``rtol`` (see the module text)."""
+    inside = stops[np.isfinite(stops) & (stops > 0) & (stops < grid[-1])]
+    ends = grid
+    if len(inside):
+        ends = np.union1d(grid, inside)
+        ends = ends[np.concatenate([[True], np.diff(ends) > TIME_TOLERANCE * np.maximum(
+            1.0, np.abs(ends[1:]))])]
+    starts, widths = ends[:-1], np.diff(ends)
+    # every interval as one step first; the failing ones halved, level by level
+    u = _sample(module, p, modes, starts, widths, with_checks=True)
+    samples = u.shape[0] * u.shape[1]
+    flat = u.reshape(-1, u.shape[2])  # (one reduction per input: along axis 0 numpy is slow)
+    scale = np.array([np.abs(flat[:, k]).max() for k in range(flat.shape[1])])
+    bad = _misfit(u, rtol, scale)
+    pieces = {}  # interval → (its steps' starts, their length, their node samples)
+    level, pending = 0, np.flatnonzero(bad)
+    while len(pending):
+        level += 1
+        if level > MAX_HALVINGS:
+            k = pending[0]
+            raise IntegrationError(
+                f"the inputs cannot be represented to rtol {rtol:g} near t = "
+                f"{starts[k]:.9g} s even with steps of {widths[k] / 2 ** MAX_HALVINGS:.3g} s "
+                "(a jump that is not a breakpoint of a source?)", "step underflow",
+                time=float(starts[k]))
+        count = 2 ** level
+        h = np.repeat(widths[pending] / count, count)
+        t0 = np.repeat(starts[pending], count) + np.tile(np.arange(count), len(pending)) * h
+        sub = _sample(module, p, modes, t0, h, with_checks=True)
+        samples += sub.shape[0] * sub.shape[1]
+        failed = _misfit(sub, rtol, scale).reshape(len(pending), count).any(axis=1)
+        for j, k in enumerate(pending):
+            if not failed[j]:
+                part = slice(j * count, (j + 1) * count)
+                pieces[int(k)] = (t0[part], h[part], sub[part, :NODES])
+        pending = pending[failed]
+    halvings = sum(len(v[0]) - 1 for v in pieces.values())
+    u = u[:, :NODES]
+    h = widths
+    record = np.arange(1, len(starts) + 1) if ends is grid else np.searchsorted(grid, ends[1:])
+    if len(inside):
+        on_grid = np.abs(grid[np.minimum(record, len(grid) - 1)] - ends[1:]) <= \
+            TIME_TOLERANCE * np.maximum(1.0, ends[1:])
+        record = np.where(on_grid, record, -1)
+    if pieces:  # the refined intervals' steps in place of theirs; only the last records
+        order = sorted(pieces)
+        counts = np.ones(len(starts), dtype=int)
+        counts[order] = [len(pieces[k][0]) for k in order]
+        position = np.cumsum(counts) - counts
+        total = int(counts.sum())
+        keep = np.ones(len(starts), dtype=bool)
+        keep[order] = False
+        new_u = np.empty((total, NODES, u.shape[2]))
+        new_h = np.empty(total)
+        new_record = np.full(total, -1)
+        new_u[position[keep]] = u[keep]
+        new_h[position[keep]] = h[keep]
+        new_record[position[keep]] = record[keep]
+        for k in order:
+            at = slice(position[k], position[k] + counts[k])
+            new_u[at], new_h[at] = pieces[k][2], pieces[k][1]
+            new_record[position[k] + counts[k] - 1] = record[k]
+        u, h, record = new_u, new_h, new_record
+    mf = lin.B.shape[1]
+    forcing = u[:, :, :mf].reshape(len(h), -1)
+    mp = len(lin.power_states)
+    power = (u[:, :, mf:mf + mp] * (h[:, None, None] * GAUSS_W[None, :, None])).reshape(
+        len(h), -1)
+    constant = (u[:, :, -1] @ GAUSS_W) * h if lin.constant_power else np.zeros(len(h))
+    lengths, kind = _length_classes(h)
+    return Plan(tuple(float(v) for v in lengths), kind.astype(np.intc), record.astype(np.intc),
+                np.ascontiguousarray(forcing), np.ascontiguousarray(power),
+                np.ascontiguousarray(constant), halvings, samples)
+
+
+def _sample(module: ModuleType, p: np.ndarray, modes: np.ndarray, t0: np.ndarray,
+            h: np.ndarray, with_checks: bool) -> np.ndarray:
+    """The inputs at the Gauss nodes (then at the check points) of the steps [t0, t0 + h]:
+    (steps, nodes (+ checks), inputs)."""
+    sigma = np.concatenate([GAUSS_C, CHECKS]) if with_checks else GAUSS_C
+    times = (t0[:, None] + h[:, None] * sigma[None, :]).ravel()
+    return np.ascontiguousarray(_inputs(module, p, modes, times)).reshape(len(t0), len(sigma),
+                                                                          -1)
+
+
+def _misfit(u: np.ndarray, rtol: float, scale: np.ndarray) -> np.ndarray:
+    """Per step: whether its input polynomial (through the node samples) misses an input at
+    a check point by more than rtol of that input's largest value."""
+    if not u.shape[2]:
+        return np.zeros(u.shape[0], dtype=bool)
+    steps, _, m = u.shape
+    # (interpolant − input) at the checks, as one product over the flat samples
+    misfit = np.kron(np.concatenate([_AT_CHECKS.T, -np.eye(len(CHECKS))]), np.eye(m))
+    error = np.abs(u.reshape(steps, -1) @ misfit)
+    bad = np.zeros(steps, dtype=bool)
+    width = len(CHECKS) * m
+    bad[np.flatnonzero(error > np.tile(rtol * scale + 1e-300, len(CHECKS))) // width] = True
+    return bad
+
+
+def _length_classes(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Step lengths equal up to rounding (grid times are k·dt_out, so their differences
+    vary in the last digits) share one matrix set: (representative lengths, class of each
+    step). Lengths within 1e-9 of each other form a class; its median represents it (the
+    steps still start at their exact times, so the difference does not accumulate)."""
+    middle = np.median(h)
+    if np.all(np.abs(h - middle) <= 1e-9 * middle):
+        return np.array([middle]), np.zeros(len(h), dtype=int)
+    order = np.argsort(h, kind="stable")
+    sorted_h = h[order]
+    new = np.concatenate([[True], sorted_h[1:] > sorted_h[:-1] * (1 + 1e-9)])
+    label = np.cumsum(new) - 1
+    kind = np.empty(len(h), dtype=int)
+    kind[order] = label
+    lengths = np.array([np.median(sorted_h[label == g]) for g in range(label[-1] + 1)])
+    return lengths, kind
+
+
+def _inputs(module: ModuleType, p: np.ndarray, modes: np.ndarray,
+            times: np.ndarray) -> np.ndarray:
+    """The inputs u at ``times`` (rows) for one member's parameters ``p`` (1, n_p)."""
+    R = len(times)
+    return module.lti_inputs(times, np.broadcast_to(p, (R, p.shape[1])),
+                             np.broadcast_to(modes, (R, modes.shape[1])))
+
+
+def steps_numpy(matrices: list[StepMatrices], steps: Plan, x0: np.ndarray,
+                rows: int) -> np.ndarray:
+    """The step loop: (rows, nx + 1) states [x, W] at the recorded grid rows (row 0: x0)."""
+    out = np.full((rows, len(x0) + 1), np.nan)
+    out[0, :-1], out[0, -1] = x0, 0.0
+    x, work = x0.copy(), 0.0
+    for k in range(len(steps.kind)):
+        m = matrices[steps.kind[k]]
+        u = steps.forcing[k]
+        if len(m.P):
+            work += float(steps.power[k] @ (m.P @ x + m.Q @ u))
+        work += float(steps.constant[k])
+        x = m.phi @ x + m.gamma @ u
+        r = steps.record[k]
+        if r >= 0:
+            out[r, :-1], out[r, -1] = x, work
+    return out
