@@ -5,14 +5,16 @@
 1. W1, the linear chain of bench/chain_benchmark.py (J = 0.01 kg·m², k = 1e4 N·m/rad,
    c = 1 N·m·s/rad, the last node grounded by k, the first driven by 10·sin(2π·5·t) N·m),
    1 s with rows every 1 ms, at N = 20 and 200: a work-precision table. Each method runs
-   at rtol 1e-3 … 1e-12 (atol = rtol·1e-3): ptmc's C backend with dopri5 and dop853, and
+   at rtol 1e-3 … 1e-12 (atol = rtol·1e-3): ptmc's C backend with dopri5, dop853 and
+   exponential (exact steps of a linear model; "exp. cold": the same with its step matrices
+   and plan made again in every run, as for new parameters), and
    scipy's RK45, DOP853 and LSODA (with the exact Jacobian; only up to N = 50) on a
    hand-written sparse right-hand side. The error of a
    run is the largest deviation of any node speed at any row from the exact solution (the
    matrix exponential of the first-order system with the sine as two more states), over
    the largest exact speed. Each curve's time is interpolated (log–log, on its Pareto
-   front) at the errors 1e-3 … 1e-9; the ratio is the best scipy method's time over the
-   best ptmc method's. Target: ≥ 100×.
+   front) at the errors 1e-3 … 1e-9; the ratios are the best scipy method's time over the
+   best of each group of ptmc curves (explicit: dopri5 and dop853). Target: ≥ 100×.
 2. OpenTorsion's transient example (bench/opentorsion_transient.ptm, 6 s, rows every
    1 ms) against OpenTorsion's discrete-time ``Assembly.dsim`` (exact for its piecewise
    constant loads), with the largest differences of speeds and shaft torques; and the cost
@@ -51,12 +53,16 @@ from scipy.linalg import expm
 from timing import best_of
 
 import ptmc
+from ptmc.runtime import exponential
 
 HERE = Path(__file__).resolve().parent
 TOLERANCES = [10.0 ** -k for k in range(3, 13)]
 ERRORS = [10.0 ** -k for k in range(3, 10)]
 SCIPY_METHODS = ("RK45", "DOP853", "LSODA")
-PTMC_METHODS = ("dopri5", "dop853")
+PTMC_METHODS = ("dopri5", "dop853", "exponential")
+# ratio columns: the best of these ptmc curves against the best scipy curve
+GROUPS = {"explicit": ("ptmc dopri5", "ptmc dop853"), "exponential": ("ptmc exponential",),
+          "exp. cold": ("ptmc exp. cold",)}
 SLOW_RUN = 4.0  # s: a scipy curve stops at the tolerance whose run takes longer than this
 LSODA_UP_TO = 50  # nodes: beyond, LSODA's stiff mode (a dense 2N x 2N Jacobian factored
                   # again and again) takes over 10 s a run; it is left out
@@ -178,12 +184,17 @@ def work_precision(n: int, repeat: int, folder: Path) -> dict:
     model = ptmc.load(str(path))
     model.simulate(0.01, backend="c")  # compile and load outside the timing
     curves: dict[str, list[tuple[float, float]]] = {}
-    for method in PTMC_METHODS:
-        curves[f"ptmc {method}"] = points = []
+    runs = [(f"ptmc {m}", m, False) for m in PTMC_METHODS] + [
+        ("ptmc exp. cold", "exponential", True)]
+    for name, method, cold in runs:
+        curves[name] = points = []
         for rtol in TOLERANCES:
-            seconds, r = best_of(lambda rtol=rtol, m=method: model.simulate(
-                T_END, backend="c", dt_out=DT_OUT, rtol=rtol, atol=rtol * 1e-3, method=m),
-                repeat)
+            def once(rtol=rtol, m=method, cold=cold):
+                if cold:  # step matrices (the exponentials) and plans made in every run
+                    exponential.clear_caches()
+                return model.simulate(T_END, backend="c", dt_out=DT_OUT, rtol=rtol,
+                                      atol=rtol * 1e-3, method=m)
+            seconds, r = best_of(once, repeat)
             speeds = np.stack([r[f"n{i}.w"] for i in range(n)], axis=1)
             points.append((float(np.max(np.abs(speeds - exact))) / scale, seconds))
     chain = ScipyChain(n)
@@ -200,36 +211,41 @@ def work_precision(n: int, repeat: int, folder: Path) -> dict:
     return {"n": n, "curves": curves}
 
 
-def print_work_precision(result: dict) -> list[float]:
+def print_work_precision(result: dict) -> dict[str, list[float]]:
+    """The runs and the time-at-equal-error table; the ratios per group of ptmc curves."""
     n, curves = result["n"], result["curves"]
     print(f"\nW1 chain, N = {n}: the runs (max speed error / max speed, time)"
           + (f"; LSODA left out above N = {LSODA_UP_TO}" if n > LSODA_UP_TO else ""))
     for name, points in curves.items():
         text = "  ".join(f"{e:.0e}:{s * 1e3:.3g}ms" for e, s in points)
-        print(f"  {name:<13} {text}")
+        print(f"  {name:<15} {text}")
     names = list(curves)
     print(f"\nW1 chain, N = {n}: time at equal error [ms] ('<': its cheapest run is more "
-          "accurate; '-': not reached)")
-    print(f"  {'error':>7} " + " ".join(f"{name:>13}" for name in names)
-          + f" {'best scipy':>11} {'ratio':>7}")
-    ratios = []
+          "accurate; '-': not reached); ratios: best scipy ÷ best of the group")
+    print(f"  {'error':>7} " + " ".join(f"{name[5:] if name.startswith('ptmc') else name:>11}"
+                                     for name in names)
+          + f" {'best scipy':>10} " + " ".join(f"{g:>11}" for g in GROUPS))
+    ratios: dict[str, list[float]] = {g: [] for g in GROUPS}
     for error in ERRORS:
-        cells, ptmc_best, scipy_best = [], None, None
+        cells, times, scipy_best = [], {}, None
         for name in names:
             seconds, mark = time_at(curves[name], error)
             cells.append(f"{mark}{seconds * 1e3:.3g}" if seconds is not None else "-")
             if seconds is None:
                 continue
             if name.startswith("ptmc"):
-                ptmc_best = seconds if ptmc_best is None else min(ptmc_best, seconds)
+                times[name] = seconds
             elif not mark:  # a scipy time that is an upper bound would flatter ptmc
                 scipy_best = seconds if scipy_best is None else min(scipy_best, seconds)
-        ratio = scipy_best / ptmc_best if ptmc_best and scipy_best else None
-        if ratio is not None:
-            ratios.append(ratio)
-        print(f"  {error:>7.0e} " + " ".join(f"{c:>13}" for c in cells)
-              + f" {scipy_best * 1e3 if scipy_best else float('nan'):>11.3g}"
-              + (f" {ratio:>6.0f}×" if ratio else f" {'-':>7}"))
+        row = []
+        for group, members in GROUPS.items():
+            best = min((times[m] for m in members if m in times), default=None)
+            ratio = scipy_best / best if best and scipy_best else None
+            if ratio is not None:
+                ratios[group].append(ratio)
+            row.append(f"{ratio:>10.0f}×" if ratio else f"{'-':>11}")
+        print(f"  {error:>7.0e} " + " ".join(f"{c:>11}" for c in cells)
+              + f" {scipy_best * 1e3 if scipy_best else float('nan'):>10.3g} " + " ".join(row))
     return ratios
 
 
@@ -261,7 +277,8 @@ def opentorsion_case(repeat: int) -> dict | None:
     model = ptmc.load(str(HERE / "opentorsion_transient.ptm"))
     settings = {"default (dopri5, rtol 1e-6)": dict(rtol=1e-6, atol=1e-9),
                 "dopri5, rtol 1e-10": dict(rtol=1e-10, atol=1e-13),
-                "dop853, rtol 1e-12": dict(rtol=1e-12, atol=1e-15, method="dop853")}
+                "dop853, rtol 1e-12": dict(rtol=1e-12, atol=1e-15, method="dop853"),
+                "exponential, rtol 1e-10": dict(rtol=1e-10, method="exponential")}
     runs = {}
     for label, options in settings.items():
         model.simulate(6.0, dt_out=DT_OUT, **options)
@@ -332,18 +349,21 @@ def main() -> None:
     summary = []
     with tempfile.TemporaryDirectory() as folder:
         for n in args.sizes:
-            ratios = print_work_precision(work_precision(n, args.repeat, Path(folder)))
-            if ratios:
-                summary.append((f"W1 N = {n}: C vs best scipy at equal error, 1e-3…1e-9",
-                                f"{min(ratios):.0f}× … {max(ratios):.0f}×", "≥ 100×",
-                                min(ratios) >= 100))
+            groups = print_work_precision(work_precision(n, args.repeat, Path(folder)))
+            for group, ratios in groups.items():
+                if ratios:
+                    summary.append((f"W1 N = {n}, {group}: best scipy ÷ C, 1e-3…1e-9",
+                                    f"{min(ratios):.0f}× … {max(ratios):.0f}×", "≥ 100×",
+                                    min(ratios) >= 100))
     runs = opentorsion_case(args.repeat)
     if runs:
         default = runs["default (dopri5, rtol 1e-6)"]
         tight = runs["dopri5, rtol 1e-10"]
-        summary.append(("OpenTorsion 6 s: dsim ÷ C (default / rtol 1e-10)",
-                        f"{default['ratio']:.0f}× / {tight['ratio']:.0f}×", "≥ 100×",
-                        default["ratio"] >= 100))
+        exact = runs["exponential, rtol 1e-10"]
+        summary.append(("OpenTorsion 6 s: dsim ÷ C (default / rtol 1e-10 / exponential)",
+                        f"{default['ratio']:.0f}× / {tight['ratio']:.0f}× / "
+                        f"{exact['ratio']:.0f}×", "≥ 100×",
+                        max(default["ratio"], exact["ratio"]) >= 100))
         per = default["per_column"]
         summary.append(("output row cost per column (OpenTorsion, default)", f"{per:.1f} ns",
                         "≤ ~20 ns", per <= 20))

@@ -99,11 +99,15 @@ def _linear(eqs: Equations, printer: ModulePrinter) -> str:
     lines = [f"LTI_REASON = {form.reason!r}",
              f"LTI_JACOBIAN_POSITIONS = {tuple(ij for ij, _ in form.jacobian)!r}",
              f"LTI_FORCE_TARGETS = {form.force_targets!r}",
-             f"LTI_POWER_STATES = {form.power_states!r}"]
+             f"LTI_POWER_STATES = {form.power_states!r}",
+             f"LTI_POWER_QUADRATIC_POSITIONS = {tuple(ij for ij, _ in form.power_quadratic)!r}"]
     text = "\n" + "\n".join(lines) + "\n"
     for fn in (Function("lti_jacobian", ("p", "mode"), (len(form.jacobian),),
                         tuple(((k,), e) for k, (_, e) in enumerate(form.jacobian)),
                         "entries of d(f, z')/d(q, w, z) at LTI_JACOBIAN_POSITIONS"),
+               Function("lti_power_quadratic", ("p", "mode"), (len(form.power_quadratic),),
+                        tuple(((k,), e) for k, (_, e) in enumerate(form.power_quadratic)),
+                        "the power's quadratic coefficients at LTI_POWER_QUADRATIC_POSITIONS"),
                Function("lti_inputs", ("t", "p", "mode"), (len(form.inputs),),
                         tuple(((k,), e) for k, e in enumerate(form.inputs)),
                         "the inputs u(t): forcing (LTI_FORCE_TARGETS), then the power's "

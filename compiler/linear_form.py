@@ -37,6 +37,7 @@ class LinearForm:
     - ``inputs``: the expressions u_k(t) — first the forcing inputs, then the power inputs.
     - ``force_targets``: per forcing input, the row (as in ``jacobian``) it acts on.
     - ``power_states``: per power input, the state index j of its π_j (−1: π_0).
+    - ``power_quadratic``: ((i, j), c_ij) with i ≤ j, the power's quadratic terms.
     """
 
     reason: str
@@ -44,6 +45,7 @@ class LinearForm:
     inputs: tuple[sp.Expr, ...] = ()
     force_targets: tuple[int, ...] = ()
     power_states: tuple[int, ...] = ()
+    power_quadratic: tuple[tuple[tuple[int, int], sp.Expr], ...] = ()
 
 
 def linear_form(eqs: Equations) -> LinearForm:
@@ -74,16 +76,18 @@ def linear_form(eqs: Equations) -> LinearForm:
         if rest != 0:
             inputs.append(rest)
             targets.append(row)
-    power = _affine(sp.sympify(eqs.power_in), state, position, constant_coefficients=False)
+    power = _quadratic(sp.sympify(eqs.power_in), state, position)
     if power is None:
-        return LinearForm("the power of its sources is not linear in the motion")
-    coefficients, rest = power
+        return LinearForm("the power of its sources is not a quadratic form of the motion "
+                          "with constant coefficients")
+    quadratic, coefficients, rest = power
     powers = [j for j, _ in coefficients]
     inputs += [c for _, c in coefficients]
     if rest != 0:
         inputs.append(rest)
         powers.append(-1)
-    return LinearForm("", tuple(jacobian), tuple(inputs), tuple(targets), tuple(powers))
+    return LinearForm("", tuple(jacobian), tuple(inputs), tuple(targets), tuple(powers),
+                      tuple(quadratic))
 
 
 def _structural_reason(eqs: Equations) -> str:
@@ -100,6 +104,35 @@ def _structural_reason(eqs: Equations) -> str:
         if row.defect:
             return f"'{row.element}' has losses that depend on the direction of power"
     return ""
+
+
+def _quadratic(expr: sp.Expr, state: frozenset, position: dict):
+    """(((i, j), c_ij) for i ≤ j, [(j, π_j(t))], π_0(t)) of expr = Σ c_ij x_i x_j + Σ π_j x_j
+    + π_0 with constant c_ij, or None when expr is no such form."""
+    used = sorted(expr.free_symbols & state, key=position.__getitem__)
+    zero = {s: sp.S.Zero for s in used}
+    quadratic, linear = [], []
+    for a, si in enumerate(used):
+        first = sp.diff(expr, si)
+        for sj in used[a:]:
+            c = sp.diff(first, sj)
+            if c.free_symbols & (state | {TIME}) or c.has(sp.Derivative):
+                return None
+            if c != 0:
+                quadratic.append(((position[si], position[sj]), c if sj != si else c / 2))
+        coefficient = first.xreplace(zero)
+        if coefficient.free_symbols & state or coefficient.has(sp.Derivative):
+            return None
+        if coefficient != 0:
+            linear.append((position[si], coefficient))
+    rest = expr.xreplace(zero)
+    symbol = {position[s]: s for s in used}
+    model = (sum((c * symbol[i] * symbol[j] for (i, j), c in quadratic), sp.S.Zero)
+             + sum((c * symbol[j] for j, c in linear), sp.S.Zero) + rest)
+    residual = expr - model
+    if residual.free_symbols & state and sp.expand(residual).free_symbols & state:
+        return None
+    return quadratic, linear, rest
 
 
 def _affine(expr: sp.Expr, state: frozenset, position: dict,

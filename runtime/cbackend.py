@@ -290,8 +290,8 @@ class CLibrary:
             ctypes.POINTER(CMonitor), ctypes.POINTER(ctypes.POINTER(_Result))]
         self._linear = self.lib.ptmc_linear_run
         self._linear.restype = ctypes.c_int
-        self._linear.argtypes = ([ctypes.c_void_p] + [ctypes.c_int] * 2 + [ctypes.c_long]
-                                 + [ctypes.c_void_p] * 12)
+        self._linear.argtypes = ([ctypes.c_void_p] + [ctypes.c_int] * 3 + [ctypes.c_long]
+                                 + [ctypes.c_void_p] * 14)
         self._check = self._function("check", ctypes.c_int, [
             double_p, ctypes.c_int, ctypes.c_int, ctypes.c_char_p, ctypes.c_size_t])
         self._info = self._function("info", ctypes.POINTER(_Info), [])
@@ -411,16 +411,18 @@ class CLibrary:
     def exponential_rows(self, index: int):
         """The exponential method's step loop and rows in C (``ptmc_linear_run``) for
         :func:`~ptmc.runtime.simulate.simulate_exponential`, in gear state ``index``."""
-        def member_rows(system, b, plan, matrices, x0, grid):
+        def member_rows(system, b, lin, plan, matrices, x0, grid):
             stacked = [np.ascontiguousarray(np.stack([getattr(m, name).T for m in matrices]))
                        for name in ("phi", "gamma", "P", "Q")]  # each matrix by columns
+            quadratic = np.ascontiguousarray(lin.quadratic.T) if np.any(lin.quadratic) else None
             data = np.empty((len(grid), self.info.n_columns))
-            arrays = (plan.kind, plan.record, *stacked, plan.forcing, plan.power,
-                      plan.constant, np.ascontiguousarray(grid),
+            arrays = (plan.kind, plan.record, *stacked, quadratic, plan.forcing, plan.power,
+                      plan.weights, plan.constant, np.ascontiguousarray(grid),
                       np.ascontiguousarray(x0, dtype=float), data)
             with CSystem(self, system.p[b], index) as c:
                 status = self._linear(c.handle, plan.forcing.shape[1], plan.power.shape[1],
-                                      len(plan.kind), *(a.ctypes.data for a in arrays))
+                                      len(lin.power_states), len(plan.kind),
+                                      *(None if a is None else a.ctypes.data for a in arrays))
             if status != OK:
                 raise MemoryError("the C runtime could not allocate the exponential steps")
             return _rows(system.module, data)

@@ -74,7 +74,9 @@ class LinearSystem:
 
     A: np.ndarray        # (nx, nx)
     B: np.ndarray        # (nx, mf)
-    power_states: np.ndarray  # (mp,) state indices j of the π_j inputs
+    power_states: np.ndarray  # (ns,) the states the power involves (S)
+    power_inputs: np.ndarray  # (mp,) position in S of each π_j input's state
+    quadratic: np.ndarray     # (ns, ns): the power's quadratic part is sᵀ Π s, s = x[S]
     constant_power: bool      # the last input is π_0
 
 
@@ -109,7 +111,15 @@ def linear_system(system: PythonSystem, b: int) -> LinearSystem:
             B[n + row, col] = 1.0  # an element state's rate (row n + k → x index 2n + k)
     powers = np.array(mod.LTI_POWER_STATES, dtype=int)
     constant = bool(len(powers)) and powers[-1] < 0
-    return LinearSystem(A, B, powers[:-1] if constant else powers, constant)
+    linear = powers[:-1] if constant else powers
+    pairs = mod.LTI_POWER_QUADRATIC_POSITIONS
+    S = np.array(sorted({*linear.tolist(), *(i for ij in pairs for i in ij)}), dtype=int)
+    at = {j: a for a, j in enumerate(S.tolist())}
+    quadratic = np.zeros((len(S), len(S)))
+    for (i, j), v in zip(pairs, mod.lti_power_quadratic(p, modes)[0], strict=True):
+        quadratic[at[i], at[j]] += v
+    return LinearSystem(A, B, S, np.array([at[j] for j in linear.tolist()], dtype=int),
+                        quadratic, constant)
 
 
 @dataclass(frozen=True)
@@ -124,18 +134,31 @@ class StepMatrices:
 
 
 _cache: OrderedDict = OrderedDict()
+_plans: OrderedDict = OrderedDict()
+PLAN_CACHE_VALUES = 4_000_000  # a plan is kept when it holds fewer values than this
+
+
+def clear_caches() -> None:
+    """Forget the step matrices and plans (a benchmark's cold runs)."""
+    _cache.clear()
+    _plans.clear()
+
+
+def _remember(cache: OrderedDict, key, value) -> None:
+    cache[key] = value
+    if len(cache) > CACHE_SIZE:
+        cache.popitem(last=False)
 
 
 def step_matrices(lin: LinearSystem, length: float) -> StepMatrices:
-    key = (lin.A.tobytes(), lin.B.tobytes(), lin.power_states.tobytes(), length)
+    key = (lin.A.shape, lin.A.tobytes(), lin.B.shape, lin.B.tobytes(),
+           lin.power_states.tobytes(), length)
     hit = _cache.get(key)
     if hit is not None:
         _cache.move_to_end(key)
         return hit
     made = _step_matrices(lin, length)
-    _cache[key] = made
-    if len(_cache) > CACHE_SIZE:
-        _cache.popitem(last=False)
+    _remember(_cache, key, made)
     return made
 
 
@@ -174,7 +197,8 @@ def _step_matrices(lin: LinearSystem, L: float) -> StepMatrices:
 class Plan:
     """The steps of one member: start time, step-length index, grid row recorded after the
     step (−1: none), the forcing inputs at the nodes (stacked (node, input)), the power
-    inputs weighted by L·w (stacked (node, state)), the constant power's contribution."""
+    inputs weighted by L·w (stacked (node, state of S)), the constant power's contribution,
+    the Gauss weights L·w_l."""
 
     lengths: tuple[float, ...]
     kind: np.ndarray     # (K,) int
@@ -182,6 +206,7 @@ class Plan:
     forcing: np.ndarray  # (K, q·mf)
     power: np.ndarray    # (K, q·mp)
     constant: np.ndarray  # (K,)
+    weights: np.ndarray   # (K, q): L·w_l, the Gauss weights of the power's quadratic part
     halvings: int
     samples: int
 
@@ -189,7 +214,24 @@ class Plan:
 def plan(module: ModuleType, p: np.ndarray, modes: np.ndarray, lin: LinearSystem,
          grid: np.ndarray, stops: np.ndarray, rtol: float) -> Plan:
     """The steps over ``grid`` (ending at every grid time and at every stop), each output
-    interval halved until the inputs are represented to ``rtol`` (see the module text)."""
+    interval halved until the inputs are represented to ``rtol`` (see the module text).
+    A run again with the same inputs (the generated module, whose name holds its source's
+    hash, parameters, modes, grid, stops, rtol) and power terms reuses its plan."""
+    key = (module.__name__, p.tobytes(), modes.tobytes(), len(grid), grid[-1],
+           grid[1] if len(grid) > 1 else 0.0, stops.tobytes(), rtol,
+           lin.power_states.tobytes(), lin.power_inputs.tobytes(), lin.B.shape)
+    hit = _plans.get(key)
+    if hit is not None:
+        _plans.move_to_end(key)
+        return hit
+    made = _plan(module, p, modes, lin, grid, stops, rtol)
+    if made.forcing.size + made.power.size < PLAN_CACHE_VALUES:
+        _remember(_plans, key, made)
+    return made
+
+
+def _plan(module: ModuleType, p: np.ndarray, modes: np.ndarray, lin: LinearSystem,
+          grid: np.ndarray, stops: np.ndarray, rtol: float) -> Plan:
     inside = stops[np.isfinite(stops) & (stops > 0) & (stops < grid[-1])]
     ends = grid
     if len(inside):
@@ -254,14 +296,16 @@ def plan(module: ModuleType, p: np.ndarray, modes: np.ndarray, lin: LinearSystem
         u, h, record = new_u, new_h, new_record
     mf = lin.B.shape[1]
     forcing = u[:, :, :mf].reshape(len(h), -1)
-    mp = len(lin.power_states)
-    power = (u[:, :, mf:mf + mp] * (h[:, None, None] * GAUSS_W[None, :, None])).reshape(
-        len(h), -1)
+    mp, ns = len(lin.power_inputs), len(lin.power_states)
+    weights = h[:, None] * GAUSS_W[None, :]   # L·w_l per step and node
+    power = np.zeros((len(h), NODES, ns))
+    power[:, :, lin.power_inputs] = u[:, :, mf:mf + mp] * weights[:, :, None]
     constant = (u[:, :, -1] @ GAUSS_W) * h if lin.constant_power else np.zeros(len(h))
     lengths, kind = _length_classes(h)
     return Plan(tuple(float(v) for v in lengths), kind.astype(np.intc), record.astype(np.intc),
-                np.ascontiguousarray(forcing), np.ascontiguousarray(power),
-                np.ascontiguousarray(constant), halvings, samples)
+                np.ascontiguousarray(forcing), np.ascontiguousarray(power.reshape(len(h), -1)),
+                np.ascontiguousarray(constant), np.ascontiguousarray(weights), halvings,
+                samples)
 
 
 def _sample(module: ModuleType, p: np.ndarray, modes: np.ndarray, t0: np.ndarray,
@@ -315,9 +359,10 @@ def _inputs(module: ModuleType, p: np.ndarray, modes: np.ndarray,
                              np.broadcast_to(modes, (R, modes.shape[1])))
 
 
-def steps_numpy(matrices: list[StepMatrices], steps: Plan, x0: np.ndarray,
+def steps_numpy(matrices: list[StepMatrices], steps: Plan, lin: LinearSystem, x0: np.ndarray,
                 rows: int) -> np.ndarray:
     """The step loop: (rows, nx + 1) states [x, W] at the recorded grid rows (row 0: x0)."""
+    quadratic = lin.quadratic if np.any(lin.quadratic) else None
     out = np.full((rows, len(x0) + 1), np.nan)
     out[0, :-1], out[0, -1] = x0, 0.0
     x, work = x0.copy(), 0.0
@@ -325,7 +370,11 @@ def steps_numpy(matrices: list[StepMatrices], steps: Plan, x0: np.ndarray,
         m = matrices[steps.kind[k]]
         u = steps.forcing[k]
         if len(m.P):
-            work += float(steps.power[k] @ (m.P @ x + m.Q @ u))
+            s = m.P @ x + m.Q @ u
+            work += float(steps.power[k] @ s)
+            if quadratic is not None:
+                s = s.reshape(NODES, -1)
+                work += float(steps.weights[k] @ np.einsum("li,ij,lj->l", s, quadratic, s))
         work += float(steps.constant[k])
         x = m.phi @ x + m.gamma @ u
         r = steps.record[k]

@@ -147,7 +147,7 @@ def simulate_exponential(module: ModuleType, p: np.ndarray, t_end: float, grid: 
                          options: Options, state: str, batch: bool, backend: str,
                          member_rows=None) -> Results:
     """Every member with exact steps (:mod:`runtime.exponential`). ``member_rows(system, b,
-    plan, matrices, x0, grid)`` runs one member's steps and makes its rows (default: in
+    lin, plan, matrices, x0, grid)`` runs one member's steps and makes its rows (default: in
     numpy, :func:`exponential_rows`; the C backend passes the engine's)."""
     exponential.require_lti(module)
     system = PythonSystem(module, p, state)
@@ -160,7 +160,8 @@ def simulate_exponential(module: ModuleType, p: np.ndarray, t_end: float, grid: 
         plan = exponential.plan(module, system.p[b:b + 1], system.mode_matrix(1), lin, grid,
                                 stops[b], options.rtol)
         matrices = [exponential.step_matrices(lin, L) for L in plan.lengths]
-        member = (member_rows or exponential_rows)(system, b, plan, matrices, y0[b, :n_x], grid)
+        member = (member_rows or exponential_rows)(system, b, lin, plan, matrices,
+                                                   y0[b, :n_x], grid)
         check_rows(module, grid, member["y"], b if len(p) > 1 else None)
         rows.append(member)
         counts.append((len(plan.kind), plan.halvings, plan.samples))
@@ -169,10 +170,10 @@ def simulate_exponential(module: ModuleType, p: np.ndarray, t_end: float, grid: 
     return _assemble(module, system.p, grid, rows, trajectory, backend, batch, options)
 
 
-def exponential_rows(system: PythonSystem, b: int, plan, matrices, x0: np.ndarray,
+def exponential_rows(system: PythonSystem, b: int, lin, plan, matrices, x0: np.ndarray,
                      grid: np.ndarray) -> dict:
     """Member b's rows by the numpy step loop; the dissipated energy from the balance."""
-    states = exponential.steps_numpy(matrices, plan, x0, len(grid))
+    states = exponential.steps_numpy(matrices, plan, lin, x0, len(grid))
     n_x, e = len(x0), system.energy
     y = np.zeros((len(grid), system.size))
     y[:, :n_x], y[:, e] = states[:, :-1], states[:, -1]

@@ -125,7 +125,8 @@ def test_dop853_locates_the_same_events(backend):
 
 
 def test_unknown_method_is_a_clear_error(first):
-    with pytest.raises(UsageError, match="unknown method 'rk45' \\(dopri5, dop853 or rk4\\)"):
+    with pytest.raises(UsageError, match="unknown method 'rk45' "
+                       "\\(dopri5, dop853, rk4 or exponential\\)"):
         first.simulate(1.0, method="rk45")
     with pytest.raises(UsageError, match="fixed step of the rk4 method; dop853 chooses"):
         first.simulate(1.0, method="dop853", dt=1e-3)

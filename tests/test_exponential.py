@@ -241,3 +241,31 @@ def test_a_diverging_solution_is_an_error(write_model, backend):
     model = ptmc.load(str(write_model(text)))
     with pytest.raises(IntegrationError, match="diverges: a.w"):
         model.simulate(1.0, backend=backend, method="exponential")
+
+
+ROAD_LOAD = """\
+model road_load
+inertia engine J = 0.2 kg*m^2
+inertia wheel J = 1.5 kg*m^2
+shaft s engine -- wheel k = 800 N*m/rad, c = 2 N*m*s/rad
+torque drive at engine = 20 N*m * (1 + 0.3 * sin(2*pi*4 Hz * t))
+torque road at wheel = -(0.8 N*m*s/rad * wheel.w + 0.05 N*m/rad * wheel.phi)
+"""
+
+
+def test_speed_dependent_source_is_linear_with_a_quadratic_power(write_model, backend):
+    """A road load linear in the wheel's speed and angle is part of A; its power,
+    −(0.8 ω² + 0.05 φ ω), is the quadratic part of the sources' power, integrated by the
+    Gauss rule at the nodes: the input work as dop853 integrates it."""
+    model = ptmc.load(str(write_model(ROAD_LOAD)))
+    r = model.simulate(4.0, backend=backend, dt_out=1e-2, method="exponential", rtol=1e-10)
+    ref = model.simulate(4.0, backend=backend, dt_out=1e-2, method="dop853", rtol=1e-12,
+                         atol=1e-15)
+    for column in ("engine.w", "wheel.w", "road.tau", "s.tau"):
+        scale = float(np.max(np.abs(ref[column])))
+        assert np.max(np.abs(r[column] - ref[column])) <= 1e-8 * scale, column
+    for name in ("input", "dissipated"):
+        scale = float(np.max(np.abs(ref.energies[name])))
+        assert np.max(np.abs(r.energies[name] - ref.energies[name])) <= 1e-8 * scale, name
+    road = np.trapezoid(r["road.tau"] * r["wheel.w"], r.time)
+    assert road < -1.0  # the load takes real work: the quadratic term matters

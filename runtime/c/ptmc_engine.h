@@ -243,10 +243,11 @@ void ptmc_stepper_free(ptmc_stepper *stepper);
  * The exponential method's step loop (runtime/c/ptmc_linear.c): exact steps of a linear
  * time-invariant model from the matrices and the plan the Python runtime builds.
  */
-int ptmc_linear_run(ptmc_system *system, int nu, int np, long steps, const int *kind,
-                    const int *record, const double *phi, const double *gamma,
-                    const double *pm, const double *qm, const double *forcing,
-                    const double *power, const double *constant, const double *grid,
+int ptmc_linear_run(ptmc_system *system, int nu, int np, int ns, long steps,
+                    const int *kind, const int *record, const double *phi,
+                    const double *gamma, const double *pm, const double *qm,
+                    const double *quadratic, const double *forcing, const double *power,
+                    const double *weights, const double *constant, const double *grid,
                     const double *x0, double *rows);
 
 /*

@@ -4,7 +4,8 @@
  * (runtime/exponential.py builds the plan and the matrices, and reads the rows back):
  *
  *   s  = P[c] x + Q[c] u_k          (the states the sources' power involves, at the nodes)
- *   W += power_k . s + constant_k   (the work of the sources, Gauss rule)
+ *   W += power_k . s + Σ_l weights_kl s_l' Π s_l + constant_k
+ *                                   (the work of the sources, Gauss rule; s_l: node l's ns)
  *   x  = phi[c] x + gamma[c] u_k    (exact for the inputs' polynomial on the step)
  *
  * for steps k = 0 … steps-1 of length class c = kind[k], from x = x0 (the system's initial
@@ -12,7 +13,7 @@
  * the state gives row record[k] (at grid[record[k]]; ptmc_outputs, nc values per row),
  * the dissipated energy from the balance. Matrices are stored by columns
  * (Fortran order), one set per length class: phi (nx × nx), gamma (nx × nu), P (np × nx),
- * Q (np × nu). */
+ * Q (np × nu); Π (ns × ns, np = nodes × ns) is NULL when the power has no quadratic part. */
 
 /* out += A x for A stored by columns (rows × cols, column j at a + j·rows): the inner loop
  * is an axpy over contiguous memory, which the compiler vectorises without reordering any
@@ -28,6 +29,24 @@ static void ptmc_matvec_add(const double *a, const double *x, int rows, int cols
     }
 }
 
+/* Σ_l w_l s_lᵀ Π s_l over the nodes (s: nodes × ns; Π by columns): the power's quadratic
+ * part by the Gauss rule. */
+static double ptmc_linear_quadratic(const double *quadratic, const double *s, int nodes, int ns,
+                                    const double *w)
+{
+    double total = 0.0;
+    int l, i, j;
+    for (l = 0; l < nodes; ++l) {
+        const double *v = s + (size_t)l * (size_t)ns;
+        double form = 0.0;
+        for (j = 0; j < ns; ++j)
+            for (i = 0; i < ns; ++i)
+                form += v[i] * quadratic[(size_t)j * (size_t)ns + (size_t)i] * v[j];
+        total += w[l] * form;
+    }
+    return total;
+}
+
 /* The energy columns of a row (as ptmc_outputs writes them): kinetic, potential,
  * dissipated, input. The dissipated energy follows from the balance with the input. */
 static void ptmc_linear_balance(const ptmc_system *s, double *row, double start_energy)
@@ -36,11 +55,12 @@ static void ptmc_linear_balance(const ptmc_system *s, double *row, double start_
     energy[2] = energy[3] + start_energy - energy[0] - energy[1];
 }
 
-int ptmc_linear_run(ptmc_system *s, int nu, int np, long steps, const int *kind,
+int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const int *kind,
                     const int *record, const double *phi, const double *gamma,
-                    const double *pm, const double *qm, const double *forcing,
-                    const double *power, const double *constant, const double *grid,
-                    const double *x0, double *rows)
+                    const double *pm, const double *qm, const double *quadratic,
+                    const double *forcing, const double *power, const double *weights,
+                    const double *constant, const double *grid, const double *x0,
+                    double *rows)
 {
     const int nx = 2 * s->n + s->d->nz, e = nx, nc = s->nc;
     double *y = ptmc_doubles((size_t)s->ny), *next = ptmc_doubles((size_t)nx + (size_t)np);
@@ -62,13 +82,16 @@ int ptmc_linear_run(ptmc_system *s, int nu, int np, long steps, const int *kind,
         const int c = kind[k];
         const double *u = forcing + (size_t)k * (size_t)nu;
         if (np > 0) {
-            const double *weights = power + (size_t)k * (size_t)np;
+            const double *coefficients = power + (size_t)k * (size_t)np;
             for (i = 0; i < np; ++i)
                 s_nodes[i] = 0.0;
             ptmc_matvec_add(pm + (size_t)c * (size_t)np * (size_t)nx, y, np, nx, s_nodes);
             ptmc_matvec_add(qm + (size_t)c * (size_t)np * (size_t)nu, u, np, nu, s_nodes);
             for (i = 0; i < np; ++i)
-                y[e] += weights[i] * s_nodes[i];
+                y[e] += coefficients[i] * s_nodes[i];
+            if (quadratic != NULL)
+                y[e] += ptmc_linear_quadratic(quadratic, s_nodes, np / ns, ns,
+                                              weights + (size_t)k * (size_t)(np / ns));
         }
         y[e] += constant[k];
         for (i = 0; i < nx; ++i)
