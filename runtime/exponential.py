@@ -242,7 +242,8 @@ def _plan(module: ModuleType, p: np.ndarray, modes: np.ndarray, lin: LinearSyste
     # every interval as one step first; the failing ones halved, level by level
     u = _sample(module, p, modes, starts, widths, with_checks=True)
     samples = u.shape[0] * u.shape[1]
-    flat = u.reshape(-1, u.shape[2])  # (one reduction per input: along axis 0 numpy is slow)
+    flat = u.reshape(u.shape[0] * u.shape[1], u.shape[2])
+    # (a reduction per input: numpy's along axis 0 is slow for few columns)
     scale = np.array([np.abs(flat[:, k]).max() for k in range(flat.shape[1])])
     bad = _misfit(u, rtol, scale)
     pieces = {}  # interval → (its steps' starts, their length, their node samples)

@@ -269,3 +269,19 @@ def test_speed_dependent_source_is_linear_with_a_quadratic_power(write_model, ba
         assert np.max(np.abs(r.energies[name] - ref.energies[name])) <= 1e-8 * scale, name
     road = np.trapezoid(r["road.tau"] * r["wheel.w"], r.time)
     assert road < -1.0  # the load takes real work: the quadratic term matters
+
+
+def test_free_vibration_without_inputs(write_model, backend):
+    """No source at all (an initial speed): x(t) = e^{At} x(0) by the steps alone; an
+    undamped oscillator keeps its energy, and neither work nor dissipation appears."""
+    text = ("model swing\ninertia a J = 0.5 kg*m^2\nspring s a -- ground k = 200 N*m/rad\n"
+            "initial a w = 3 rad/s\n")
+    model = ptmc.load(str(write_model(text)))
+    r = model.simulate(2.0, backend=backend, dt_out=1e-2, method="exponential")
+    omega = np.sqrt(200 / 0.5)
+    np.testing.assert_allclose(r["a.phi"], 3 / omega * np.sin(omega * r.time), rtol=0,
+                               atol=1e-12)
+    np.testing.assert_allclose(r["a.w"], 3 * np.cos(omega * r.time), rtol=0, atol=1e-11)
+    stored = r.energies["kinetic"] + r.energies["potential"]
+    assert np.max(np.abs(stored - 0.5 * 0.5 * 9)) <= 1e-11
+    assert np.all(r.energies["input"] == 0) and np.max(np.abs(r.energies["dissipated"])) < 1e-11
