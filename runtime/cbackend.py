@@ -291,7 +291,7 @@ class CLibrary:
         self._linear = self.lib.ptmc_linear_run
         self._linear.restype = ctypes.c_int
         self._linear.argtypes = ([ctypes.c_void_p] + [ctypes.c_int] * 3 + [ctypes.c_long]
-                                 + [ctypes.c_void_p] * 14)
+                                 + [ctypes.c_void_p] * 11)
         self._check = self._function("check", ctypes.c_int, [
             double_p, ctypes.c_int, ctypes.c_int, ctypes.c_char_p, ctypes.c_size_t])
         self._info = self._function("info", ctypes.POINTER(_Info), [])
@@ -412,11 +412,10 @@ class CLibrary:
         """The exponential method's step loop and rows in C (``ptmc_linear_run``) for
         :func:`~ptmc.runtime.simulate.simulate_exponential`, in gear state ``index``."""
         def member_rows(system, b, lin, plan, matrices, x0, grid):
-            stacked = [np.ascontiguousarray(np.stack([getattr(m, name).T for m in matrices]))
-                       for name in ("phi", "gamma", "P", "Q")]  # each matrix by columns
+            fused = np.concatenate([m.fused.ravel(order="F") for m in matrices])
             quadratic = np.ascontiguousarray(lin.quadratic.T) if np.any(lin.quadratic) else None
             data = np.empty((len(grid), self.info.n_columns))
-            arrays = (plan.kind, plan.record, *stacked, quadratic, plan.forcing, plan.power,
+            arrays = (plan.kind, plan.record, fused, quadratic, plan.forcing, plan.power,
                       plan.weights, plan.constant, np.ascontiguousarray(grid),
                       np.ascontiguousarray(x0, dtype=float), data)
             with CSystem(self, system.p[b], index) as c:

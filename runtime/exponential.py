@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 from collections import OrderedDict
 from dataclasses import dataclass
+from functools import cached_property
 from types import ModuleType
 
 import numpy as np
@@ -122,7 +123,7 @@ def linear_system(system: PythonSystem, b: int) -> LinearSystem:
                         quadratic, constant)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class StepMatrices:
     """The matrices of one step length L: x⁺ = phi x + gamma u, and the states the power
     involves at the Gauss nodes, s = P x + Q u (rows (node, state)); u stacked (node, input)."""
@@ -131,6 +132,11 @@ class StepMatrices:
     gamma: np.ndarray
     P: np.ndarray
     Q: np.ndarray
+
+    @cached_property
+    def fused(self) -> np.ndarray:
+        """[[phi, gamma], [P, Q]] by columns (the C step loop's one product a step)."""
+        return np.asfortranarray(np.block([[self.phi, self.gamma], [self.P, self.Q]]))
 
 
 _cache: OrderedDict = OrderedDict()

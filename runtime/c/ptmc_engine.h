@@ -244,8 +244,7 @@ void ptmc_stepper_free(ptmc_stepper *stepper);
  * time-invariant model from the matrices and the plan the Python runtime builds.
  */
 int ptmc_linear_run(ptmc_system *system, int nu, int np, int ns, long steps,
-                    const int *kind, const int *record, const double *phi,
-                    const double *gamma, const double *pm, const double *qm,
+                    const int *kind, const int *record, const double *fused,
                     const double *quadratic, const double *forcing, const double *power,
                     const double *weights, const double *constant, const double *grid,
                     const double *x0, double *rows);

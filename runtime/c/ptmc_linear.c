@@ -3,17 +3,18 @@
  * The step loop of the method "exponential" for linear time-invariant models
  * (runtime/exponential.py builds the plan and the matrices, and reads the rows back):
  *
- *   s  = P[c] x + Q[c] u_k          (the states the sources' power involves, at the nodes)
+ *   [x; s] = F[c] [x; u_k]          (x: exact for the inputs' polynomial on the step;
+ *                                     s: the states the sources' power involves, at the
+ *                                     nodes, ns per node)
  *   W += power_k . s + Σ_l weights_kl s_l' Π s_l + constant_k
- *                                   (the work of the sources, Gauss rule; s_l: node l's ns)
- *   x  = phi[c] x + gamma[c] u_k    (exact for the inputs' polynomial on the step)
+ *                                   (the work of the sources, Gauss rule)
  *
- * for steps k = 0 … steps-1 of length class c = kind[k], from x = x0 (the system's initial
- * state x0) and W = 0. Row 0 of rows is the start; after step k, when record[k] >= 0,
- * the state gives row record[k] (at grid[record[k]]; ptmc_outputs, nc values per row),
- * the dissipated energy from the balance. Matrices are stored by columns
- * (Fortran order), one set per length class: phi (nx × nx), gamma (nx × nu), P (np × nx),
- * Q (np × nu); Π (ns × ns, np = nodes × ns) is NULL when the power has no quadratic part. */
+ * for steps k = 0 … steps-1 of length class c = kind[k], from x = x0 and W = 0. F[c] is
+ * [[Φ, Γ], [P, Q]] ((nx + np) × (nx + nu)) stored by columns (Fortran order), one per
+ * length class; Π (ns × ns, by columns; np = nodes × ns) is NULL when the power has no
+ * quadratic part. Row 0 of rows is the start; after step k, when record[k] >= 0, the state
+ * gives row record[k] (at grid[record[k]]; ptmc_outputs, nc values per row), the
+ * dissipated energy from the balance. */
 
 /* out += A x for A stored by columns (rows × cols, column j at a + j·rows): the inner loop
  * is an axpy over contiguous memory, which the compiler vectorises without reordering any
@@ -56,19 +57,20 @@ static void ptmc_linear_balance(const ptmc_system *s, double *row, double start_
 }
 
 int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const int *kind,
-                    const int *record, const double *phi, const double *gamma,
-                    const double *pm, const double *qm, const double *quadratic,
+                    const int *record, const double *fused, const double *quadratic,
                     const double *forcing, const double *power, const double *weights,
                     const double *constant, const double *grid, const double *x0,
                     double *rows)
 {
     const int nx = 2 * s->n + s->d->nz, e = nx, nc = s->nc;
-    double *y = ptmc_doubles((size_t)s->ny), *next = ptmc_doubles((size_t)nx + (size_t)np);
-    double *s_nodes = next + nx, start_energy, *energy;
+    const size_t size = ((size_t)nx + (size_t)np) * ((size_t)nx + (size_t)nu);
+    double *y = ptmc_doubles((size_t)s->ny), *xu = ptmc_doubles((size_t)nx + (size_t)nu);
+    double *next = ptmc_doubles((size_t)nx + (size_t)np), start_energy, *energy;
     long k;
     int i;
-    if (y == NULL || next == NULL) {
+    if (y == NULL || xu == NULL || next == NULL) {
         free(y);
+        free(xu);
         free(next);
         return PTMC_ERROR_MEMORY;
     }
@@ -79,14 +81,14 @@ int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const in
     start_energy = energy[0] + energy[1];
     ptmc_linear_balance(s, rows, start_energy);
     for (k = 0; k < steps; ++k) {
-        const int c = kind[k];
-        const double *u = forcing + (size_t)k * (size_t)nu;
+        const double *s_nodes = next + nx;
+        memcpy(xu, y, sizeof(double) * (size_t)nx);
+        memcpy(xu + nx, forcing + (size_t)k * (size_t)nu, sizeof(double) * (size_t)nu);
+        for (i = 0; i < nx + np; ++i)
+            next[i] = 0.0;
+        ptmc_matvec_add(fused + (size_t)kind[k] * size, xu, nx + np, nx + nu, next);
         if (np > 0) {
             const double *coefficients = power + (size_t)k * (size_t)np;
-            for (i = 0; i < np; ++i)
-                s_nodes[i] = 0.0;
-            ptmc_matvec_add(pm + (size_t)c * (size_t)np * (size_t)nx, y, np, nx, s_nodes);
-            ptmc_matvec_add(qm + (size_t)c * (size_t)np * (size_t)nu, u, np, nu, s_nodes);
             for (i = 0; i < np; ++i)
                 y[e] += coefficients[i] * s_nodes[i];
             if (quadratic != NULL)
@@ -94,10 +96,6 @@ int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const in
                                               weights + (size_t)k * (size_t)(np / ns));
         }
         y[e] += constant[k];
-        for (i = 0; i < nx; ++i)
-            next[i] = 0.0;
-        ptmc_matvec_add(phi + (size_t)c * (size_t)nx * (size_t)nx, y, nx, nx, next);
-        ptmc_matvec_add(gamma + (size_t)c * (size_t)nx * (size_t)nu, u, nx, nu, next);
         memcpy(y, next, sizeof(double) * (size_t)nx);
         if (record[k] >= 0) {
             double *row = rows + (size_t)record[k] * (size_t)nc;
@@ -106,6 +104,7 @@ int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const in
         }
     }
     free(y);
+    free(xu);
     free(next);
     return PTMC_OK;
 }

@@ -256,7 +256,12 @@ void ptmc_outputs(ptmc_system *s, double t, const double *y, double *row)
     row[0] = t;
     for (i = 0; i < e; ++i)
         row[1 + i] = y[i];
-    ptmc_constraint_forces(s, t, q, w, z);
+    if (ptmc_current(s, t)->m > 0) {
+        ptmc_constraint_forces(s, t, q, w, z);
+    } else {   /* no active row: no constraint force, and no accelerations to compute */
+        for (k = 0; k < d->nr; ++k)
+            s->lam_all[k] = 0.0;
+    }
     d->outputs(t, q, w, z, s->lam_all, s->p, s->mode, row + 1 + e);
     d->potential(q, z, s->p, s->mode, potential);
     row[at] = ptmc_kinetic(s, w);
