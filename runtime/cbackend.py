@@ -41,6 +41,7 @@ from ..core.errors import (
 from ..core.naming import content_hash, symbol_prefix
 from .cache import cache_dir, fallback_dir
 from .cengine import HEADER, engine_files
+from .exponential import interleaved
 from .files import atomic_path, write_atomic
 from .integrate import Options, Trajectory
 from .monitor import CMonitor, call_interruptible, current
@@ -291,7 +292,7 @@ class CLibrary:
         self._linear = self.lib.ptmc_linear_run
         self._linear.restype = ctypes.c_int
         self._linear.argtypes = ([ctypes.c_void_p] + [ctypes.c_int] * 3 + [ctypes.c_long]
-                                 + [ctypes.c_void_p] * 11)
+                                 + [ctypes.c_void_p] * 14)
         self._check = self._function("check", ctypes.c_int, [
             double_p, ctypes.c_int, ctypes.c_int, ctypes.c_char_p, ctypes.c_size_t])
         self._info = self._function("info", ctypes.POINTER(_Info), [])
@@ -412,11 +413,15 @@ class CLibrary:
         """The exponential method's step loop and rows in C (``ptmc_linear_run``) for
         :func:`~ptmc.runtime.simulate.simulate_exponential`, in gear state ``index``."""
         def member_rows(system, b, lin, plan, matrices, x0, grid):
-            fused = np.concatenate([m.fused.ravel(order="F") for m in matrices])
+            banded = [m.banded for m in matrices]
+            fused = np.concatenate([F.ravel(order="F") for F, _, _ in banded])
+            lo = np.concatenate([low for _, low, _ in banded])
+            hi = np.concatenate([high for _, _, high in banded])
+            order = interleaved(len(x0), matrices[0].n).astype(np.intc)
             quadratic = np.ascontiguousarray(lin.quadratic.T) if np.any(lin.quadratic) else None
             data = np.empty((len(grid), self.info.n_columns))
-            arrays = (plan.kind, plan.record, fused, quadratic, plan.forcing, plan.power,
-                      plan.weights, plan.constant, np.ascontiguousarray(grid),
+            arrays = (plan.kind, plan.record, fused, lo, hi, order, quadratic, plan.forcing,
+                      plan.power, plan.weights, plan.constant, np.ascontiguousarray(grid),
                       np.ascontiguousarray(x0, dtype=float), data)
             with CSystem(self, system.p[b], index) as c:
                 status = self._linear(c.handle, plan.forcing.shape[1], plan.power.shape[1],

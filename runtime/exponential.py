@@ -46,6 +46,7 @@ NODES = 5          # Gauss–Legendre points per step: inputs as polynomials of 
 CHECKS = (0.005, 0.995)  # where a step's input polynomial is compared with the inputs
 MAX_HALVINGS = 24  # an output interval split into at most 2**24 steps
 CACHE_SIZE = 32    # step-matrix sets kept (one per distinct (A, B, length))
+DROP = 1e-18       # entries of a step matrix below this fraction of its largest are skipped
 
 _c, _w = np.polynomial.legendre.leggauss(NODES)
 GAUSS_C, GAUSS_W = (_c + 1) / 2, _w / 2          # on [0, 1]
@@ -69,7 +70,7 @@ def require_lti(module: ModuleType) -> None:
                          f"'{module.MODEL}' is not: {reason}; use dopri5 or dop853")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class LinearSystem:
     """One member's x' = A x + B u_f(t) (u_f: the forcing inputs) and its power's states."""
 
@@ -79,10 +80,26 @@ class LinearSystem:
     power_inputs: np.ndarray  # (mp,) position in S of each π_j input's state
     quadratic: np.ndarray     # (ns, ns): the power's quadratic part is sᵀ Π s, s = x[S]
     constant_power: bool      # the last input is π_0
+    nz: int = 0               # element states (x = [q, ω, z])
+    key: tuple = ()           # what A and B follow from: module, parameters, modes, rows
 
 
 def linear_system(system: PythonSystem, b: int) -> LinearSystem:
-    """A and B of member b from the generated Jacobian and the configuration's reduction."""
+    """A and B of member b from the generated Jacobian and the configuration's reduction
+    (kept for the next run with the same module, parameters and configuration)."""
+    p, modes = system.p[b:b + 1], system.mode_matrix(1)
+    c = system.at(np.array([b]), 0.0)
+    key = (system.module.__name__, p.tobytes(), modes.tobytes(), c.active.tobytes())
+    hit = _systems.get(key)
+    if hit is None:
+        hit = _linear_system(system, b, key)
+        _remember(_systems, key, hit)
+    else:
+        _systems.move_to_end(key)
+    return hit
+
+
+def _linear_system(system: PythonSystem, b: int, key: tuple) -> LinearSystem:
     mod, n, nz = system.module, system.n, system.nz
     nx = 2 * n + nz
     p = system.p[b:b + 1]
@@ -120,7 +137,14 @@ def linear_system(system: PythonSystem, b: int) -> LinearSystem:
     for (i, j), v in zip(pairs, mod.lti_power_quadratic(p, modes)[0], strict=True):
         quadratic[at[i], at[j]] += v
     return LinearSystem(A, B, S, np.array([at[j] for j in linear.tolist()], dtype=int),
-                        quadratic, constant)
+                        quadratic, constant, nz, key)
+
+
+def interleaved(nx: int, n: int) -> np.ndarray:
+    """The state order [q_0, ω_0, q_1, ω_1, …, z] (from [q, ω, z], n coordinates): a
+    coordinate's angle and speed side by side, so that a chain's step matrix is banded."""
+    pairs = np.stack([np.arange(n), n + np.arange(n)], axis=1).ravel()
+    return np.concatenate([pairs, np.arange(2 * n, nx)]).astype(int)
 
 
 @dataclass(frozen=True, eq=False)
@@ -132,22 +156,38 @@ class StepMatrices:
     gamma: np.ndarray
     P: np.ndarray
     Q: np.ndarray
+    n: int  # coordinates: x = [q (n), ω (n), z]
 
     @cached_property
-    def fused(self) -> np.ndarray:
-        """[[phi, gamma], [P, Q]] by columns (the C step loop's one product a step)."""
-        return np.asfortranarray(np.block([[self.phi, self.gamma], [self.P, self.Q]]))
+    def banded(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The C step loop's one product a step: F = [[phi, gamma], [P, Q]] with the state
+        in :func:`interleaved` order (rows and columns), by columns, and per column the
+        rows [lo, hi) outside which its entries are below DROP of F's largest. Over a
+        step the motion of a long chain reaches only a few neighbours, so in that order
+        phi is banded and a step touches a band instead of the whole matrix. The
+        entries left out sum, in any row, to less than 1 % of the dense product's own
+        rounding error bound (n ε ‖F‖ ‖x‖ with DROP < ε/100)."""
+        order = interleaved(len(self.phi), self.n)
+        F = np.block([[self.phi[np.ix_(order, order)], self.gamma[order]],
+                      [self.P[:, order], self.Q]])
+        big = np.abs(F) > DROP * max(float(np.max(np.abs(F), initial=0.0)), 1e-300)
+        rows = np.arange(F.shape[0])[:, None]
+        lo = np.where(big.any(axis=0), np.where(big, rows, F.shape[0]).min(axis=0), 0)
+        hi = np.where(big.any(axis=0), np.where(big, rows, -1).max(axis=0) + 1, 0)
+        return np.asfortranarray(F), lo.astype(np.intc), hi.astype(np.intc)
 
 
 _cache: OrderedDict = OrderedDict()
 _plans: OrderedDict = OrderedDict()
+_systems: OrderedDict = OrderedDict()
 PLAN_CACHE_VALUES = 4_000_000  # a plan is kept when it holds fewer values than this
 
 
 def clear_caches() -> None:
-    """Forget the step matrices and plans (a benchmark's cold runs)."""
+    """Forget the linear systems, step matrices and plans (a benchmark's cold runs)."""
     _cache.clear()
     _plans.clear()
+    _systems.clear()
 
 
 def _remember(cache: OrderedDict, key, value) -> None:
@@ -157,8 +197,7 @@ def _remember(cache: OrderedDict, key, value) -> None:
 
 
 def step_matrices(lin: LinearSystem, length: float) -> StepMatrices:
-    key = (lin.A.shape, lin.A.tobytes(), lin.B.shape, lin.B.tobytes(),
-           lin.power_states.tobytes(), length)
+    key = (lin.key, length)
     hit = _cache.get(key)
     if hit is not None:
         _cache.move_to_end(key)
@@ -196,7 +235,7 @@ def _step_matrices(lin: LinearSystem, L: float) -> StepMatrices:
         Q = np.concatenate([e[1][S] for e in inner])
     else:
         P, Q = np.zeros((0, nx)), np.zeros((0, q * mf))
-    return StepMatrices(phi, gamma, P, Q)
+    return StepMatrices(phi, gamma, P, Q, (nx - lin.nz) // 2)
 
 
 @dataclass(frozen=True)

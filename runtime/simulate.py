@@ -188,9 +188,9 @@ def check_rows(module: ModuleType, grid: np.ndarray, y: np.ndarray, member) -> N
     """An angle or speed past DIVERGENCE_BOUND, or non-finite, in a row of states ``y``: an
     IntegrationError (exact steps have no stability limit: the model's own motion grows)."""
     n = 2 * module.N
-    bad = ~np.isfinite(y[:, :n]) | (np.abs(y[:, :n]) > DIVERGENCE_BOUND)
-    if not bad.any():
+    if np.max(np.abs(y[:, :n]), initial=0.0) <= DIVERGENCE_BOUND:  # (False for a NaN)
         return
+    bad = ~np.isfinite(y[:, :n]) | (np.abs(y[:, :n]) > DIVERGENCE_BOUND)
     r, i = (int(v[0]) for v in np.nonzero(bad))
     label = state_labels(module)[i]
     which = f" (parameter set {member})" if member is not None else ""

@@ -245,7 +245,7 @@ void ptmc_stepper_free(ptmc_stepper *stepper);
  */
 int ptmc_linear_run(ptmc_system *system, int nu, int np, int ns, long steps,
                     const int *kind, const int *record, const double *fused,
-                    const double *quadratic, const double *forcing, const double *power,
+                    const int *lo, const int *hi, const int *order, const double *quadratic, const double *forcing, const double *power,
                     const double *weights, const double *constant, const double *grid,
                     const double *x0, double *rows);
 

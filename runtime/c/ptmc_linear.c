@@ -11,21 +11,24 @@
  *
  * for steps k = 0 … steps-1 of length class c = kind[k], from x = x0 and W = 0. F[c] is
  * [[Φ, Γ], [P, Q]] ((nx + np) × (nx + nu)) stored by columns (Fortran order), one per
- * length class; Π (ns × ns, by columns; np = nodes × ns) is NULL when the power has no
+ * length class, with the state in the order `order` (position i holds component order[i]
+ * of y) and column j used over rows lo[c][j] … hi[c][j] - 1; Π (ns × ns, by columns; np = nodes × ns) is NULL when the power has no
  * quadratic part. Row 0 of rows is the start; after step k, when record[k] >= 0, the state
  * gives row record[k] (at grid[record[k]]; ptmc_outputs, nc values per row), the
  * dissipated energy from the balance. */
 
-/* out += A x for A stored by columns (rows × cols, column j at a + j·rows): the inner loop
- * is an axpy over contiguous memory, which the compiler vectorises without reordering any
- * sum (a dot product per row would need -ffast-math for that). */
-static void ptmc_matvec_add(const double *a, const double *x, int rows, int cols, double *out)
+/* out += A x for A stored by columns (rows × cols, column j at a + j·rows), column j
+ * only over its rows lo[j] … hi[j] - 1: the inner loop is an axpy over contiguous memory,
+ * which the compiler vectorises without reordering any sum (a dot product per row would
+ * need -ffast-math for that), and a banded A costs its band. */
+static void ptmc_matvec_band(const double *a, const double *x, int rows, int cols,
+                             const int *lo, const int *hi, double *out)
 {
     int i, j;
     for (j = 0; j < cols; ++j) {
         const double *column = a + (size_t)j * (size_t)rows;
         const double xj = x[j];
-        for (i = 0; i < rows; ++i)
+        for (i = lo[j]; i < hi[j]; ++i)
             out[i] += column[i] * xj;
     }
 }
@@ -57,7 +60,8 @@ static void ptmc_linear_balance(const ptmc_system *s, double *row, double start_
 }
 
 int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const int *kind,
-                    const int *record, const double *fused, const double *quadratic,
+                    const int *record, const double *fused, const int *lo, const int *hi,
+                    const int *order, const double *quadratic,
                     const double *forcing, const double *power, const double *weights,
                     const double *constant, const double *grid, const double *x0,
                     double *rows)
@@ -76,17 +80,20 @@ int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const in
     }
     for (i = 0; i < s->ny; ++i)
         y[i] = i < nx ? x0[i] : 0.0;
+    for (i = 0; i < nx; ++i)
+        xu[i] = x0[order[i]];
     ptmc_outputs(s, grid[0], y, rows);
     energy = rows + 1 + e + s->d->no;
     start_energy = energy[0] + energy[1];
     ptmc_linear_balance(s, rows, start_energy);
     for (k = 0; k < steps; ++k) {
         const double *s_nodes = next + nx;
-        memcpy(xu, y, sizeof(double) * (size_t)nx);
+        const size_t band = (size_t)kind[k] * ((size_t)nx + (size_t)nu);
         memcpy(xu + nx, forcing + (size_t)k * (size_t)nu, sizeof(double) * (size_t)nu);
         for (i = 0; i < nx + np; ++i)
             next[i] = 0.0;
-        ptmc_matvec_add(fused + (size_t)kind[k] * size, xu, nx + np, nx + nu, next);
+        ptmc_matvec_band(fused + (size_t)kind[k] * size, xu, nx + np, nx + nu, lo + band,
+                         hi + band, next);
         if (np > 0) {
             const double *coefficients = power + (size_t)k * (size_t)np;
             for (i = 0; i < np; ++i)
@@ -96,9 +103,11 @@ int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const in
                                               weights + (size_t)k * (size_t)(np / ns));
         }
         y[e] += constant[k];
-        memcpy(y, next, sizeof(double) * (size_t)nx);
+        memcpy(xu, next, sizeof(double) * (size_t)nx);
         if (record[k] >= 0) {
             double *row = rows + (size_t)record[k] * (size_t)nc;
+            for (i = 0; i < nx; ++i)
+                y[order[i]] = xu[i];
             ptmc_outputs(s, grid[record[k]], y, row);
             ptmc_linear_balance(s, row, start_energy);
         }
