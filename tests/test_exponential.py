@@ -285,3 +285,28 @@ def test_free_vibration_without_inputs(write_model, backend):
     stored = r.energies["kinetic"] + r.energies["potential"]
     assert np.max(np.abs(stored - 0.5 * 0.5 * 9)) <= 1e-11
     assert np.all(r.energies["input"] == 0) and np.max(np.abs(r.energies["dissipated"])) < 1e-11
+
+
+def test_long_chain_band_in_c_equals_the_dense_steps(write_model):
+    """Over a 1 ms step a 60-inertia chain's motion reaches a few neighbours: the C loop
+    takes each column of the step matrix over its band (the rest below 1e-18 of its
+    largest entry) and gives what numpy's dense products give, and the exact solution."""
+    if shutil.which(compiler_command()[0]) is None:
+        pytest.skip("no C compiler")
+    from ptmc.runtime import exponential
+
+    n = 60
+    model = ptmc.load(str(write_model(chain(n))))
+    runs = {b: model.simulate(0.3, backend=b, dt_out=1e-3, method="exponential")
+            for b in ("c", "python")}
+    matrices = list(exponential._cache.values())[-1]
+    F, lo, hi = matrices.banded
+    assert np.sum(hi - lo) < 0.6 * F.size  # a band, not the whole matrix
+    exact = exact_chain(n, runs["c"].time)
+    scale = np.max(np.abs(exact[:, n:]))
+    for b, r in runs.items():
+        speeds = np.stack([r[f"n{i}.w"] for i in range(n)], axis=1)
+        assert np.max(np.abs(speeds - exact[:, n:])) <= 1e-11 * scale, b
+    for column in ("n0.w", "n30.w", "n59.w", "s30.tau"):
+        top = np.max(np.abs(runs["python"][column]))
+        assert np.max(np.abs(runs["c"][column] - runs["python"][column])) <= 1e-12 * top
