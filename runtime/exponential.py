@@ -37,6 +37,8 @@ from types import ModuleType
 
 import numpy as np
 import scipy.linalg
+import scipy.sparse
+import scipy.sparse.linalg
 
 from ..core.constants import TIME_TOLERANCE
 from ..core.errors import IntegrationError, UsageError
@@ -46,6 +48,7 @@ NODES = 5          # Gauss–Legendre points per step: inputs as polynomials of 
 CHECKS = (0.005, 0.995)  # where a step's input polynomial is compared with the inputs
 MAX_HALVINGS = 24  # an output interval split into at most 2**24 steps
 CACHE_SIZE = 32    # step-matrix sets kept (one per distinct (A, B, length))
+DENSE_UP_TO = 100  # augmented size up to which the node rows come from whole exponentials
 DROP = 1e-18       # entries of a step matrix below this fraction of its largest are skipped
 
 _c, _w = np.polynomial.legendre.leggauss(NODES)
@@ -229,7 +232,17 @@ def _step_matrices(lin: LinearSystem, L: float) -> StepMatrices:
 
     phi, gamma = at(1.0)
     S = lin.power_states
-    if len(S):
+    if len(S) and size > DENSE_UP_TO:
+        # only rows S of e^{aug·c} at the nodes: (e^{augᵀ·c} e_S)ᵀ, by the action of the
+        # exponential on |S| vectors (a long chain's aug is sparse) instead of q more
+        # exponentials of the whole matrix
+        units = np.zeros((size, len(S)))
+        units[S, np.arange(len(S))] = 1.0
+        transposed = scipy.sparse.csr_matrix(aug.T)
+        rows = [scipy.sparse.linalg.expm_multiply(transposed * c, units).T for c in GAUSS_C]
+        P = np.concatenate([r[:, :nx] for r in rows])
+        Q = np.concatenate([r[:, nx:] @ to_g for r in rows])
+    elif len(S):
         inner = [at(c) for c in GAUSS_C]
         P = np.concatenate([e[0][S] for e in inner])
         Q = np.concatenate([e[1][S] for e in inner])
