@@ -202,6 +202,10 @@ def test_batch_members_match_single_runs(write_model, backend):
     ("model m\ninertia a J = 1 kg*m^2\ninertia b J = 1 kg*m^2\n"
      "clutch c a -- b capacity = 10 N*m\ntorque d at a = 20 N*m\n",
      "'c' switches modes by itself"),
+    ("model m\ninertia a J = 1 kg*m^2\ninertia b J = 1 kg*m^2\n"
+     "coupling cp a -- b\ntorque d at a = 1 N*m\n"
+     "state held: lock cp\n",
+     "'cp' switches modes by itself"),
     ("model m\ninertia a J = 1 kg*m^2\nspring s a -- ground k = 10 N*m/rad\n"
      "torque d at a = -(0.1 N*m*s^2/rad^2 * a.w^2)\ninitial a w = 1 rad/s\n",
      "the forces on 'a' are not linear in the motion"),
