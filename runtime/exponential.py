@@ -420,23 +420,37 @@ def _inputs(module: ModuleType, p: np.ndarray, modes: np.ndarray,
 
 def steps_numpy(matrices: list[StepMatrices], steps: Plan, lin: LinearSystem, x0: np.ndarray,
                 rows: int) -> np.ndarray:
-    """The step loop: (rows, nx + 1) states [x, W] at the recorded grid rows (row 0: x0)."""
-    quadratic = lin.quadratic if np.any(lin.quadratic) else None
-    out = np.full((rows, len(x0) + 1), np.nan)
+    """The step loop: (rows, nx + 1) states [x, W] at the recorded grid rows (row 0: x0).
+
+    Only x_{k+1} = Φ x_k + g_k is sequential: the inputs' responses g_k = Γ u_k, and the
+    work from the states at the steps' starts, are products over all steps at once."""
+    K, nx = len(steps.kind), len(x0)
+    g = np.empty((K, nx))
+    for c, m in enumerate(matrices):
+        mine = steps.kind == c
+        g[mine] = steps.forcing[mine] @ m.gamma.T
+    starts = np.empty((K + 1, nx))
+    starts[0] = x = x0
+    phis = [m.phi for m in matrices]
+    kind = steps.kind.tolist()
+    for k in range(K):
+        x = phis[kind[k]] @ x + g[k]
+        starts[k + 1] = x
+    work = steps.constant.copy()
+    if matrices[0].P.shape[0]:
+        nodes = np.empty((K, matrices[0].P.shape[0]))
+        for c, m in enumerate(matrices):
+            mine = steps.kind == c
+            nodes[mine] = starts[:-1][mine] @ m.P.T + steps.forcing[mine] @ m.Q.T
+        work += np.sum(steps.power * nodes, axis=1)
+        if np.any(lin.quadratic):
+            s = nodes.reshape(K, NODES, -1)
+            work += np.sum(steps.weights * np.einsum("kli,ij,klj->kl", s, lin.quadratic, s),
+                           axis=1)
+    total = np.concatenate([[0.0], np.cumsum(work)])
+    out = np.full((rows, nx + 1), np.nan)
     out[0, :-1], out[0, -1] = x0, 0.0
-    x, work = x0.copy(), 0.0
-    for k in range(len(steps.kind)):
-        m = matrices[steps.kind[k]]
-        u = steps.forcing[k]
-        if len(m.P):
-            s = m.P @ x + m.Q @ u
-            work += float(steps.power[k] @ s)
-            if quadratic is not None:
-                s = s.reshape(NODES, -1)
-                work += float(steps.weights[k] @ np.einsum("li,ij,lj->l", s, quadratic, s))
-        work += float(steps.constant[k])
-        x = m.phi @ x + m.gamma @ u
-        r = steps.record[k]
-        if r >= 0:
-            out[r, :-1], out[r, -1] = x, work
+    recorded = np.flatnonzero(steps.record >= 0)
+    out[steps.record[recorded], :-1] = starts[recorded + 1]
+    out[steps.record[recorded], -1] = total[recorded + 1]
     return out
