@@ -268,7 +268,7 @@ def _member_rows(system: PythonSystem, b: int, times: np.ndarray, y: np.ndarray,
         p = np.broadcast_to(system.p[b], (len(idx), system.p.shape[1]))
         mm = np.broadcast_to(system.modes, (len(idx), mod.N_HYBRID))
         lam = np.zeros((len(idx), mod.N_ROWS))
-        if system.at(member, times[idx]).active.size:  # λ from the accelerations
+        if system.config.active.size:  # λ from the accelerations (rows set by the modes)
             qdd, f, _, c = system.accelerations(member, times[idx], q, w, z, p)
             lam[:, c.active] = system.constraint_forces(member, q, qdd, f, c)
         outputs[idx] = mod.outputs(times[idx], q, w, z, lam, p, mm)
