@@ -16,15 +16,19 @@ error is the inputs' representation alone; a step is halved until each input's p
 matches it at two check points to ``rtol`` of the input's largest value, and steps end at
 the output rows and at the sources' breakpoints (where inputs jump or kink).
 
-The work of the sources, W' = Σ π_j(t) x_j + π_0(t) (bilinear), is integrated by the
-Gauss rule on the same nodes, with x at the nodes from Φ(c L), Γ(c) (rows of the states it
-involves only). The dissipated energy follows from the balance, E_diss = W + E(0) − E_k −
-E_p: for the exact flow of a linear model that balance holds identically, so the dissipation
-is as accurate as the states (and the balance is no check of this method's accuracy).
+The work of the sources, W' = sᵀ Π s + Σ π_j(t) x_j + π_0(t) (s: the states it involves;
+a torque linear in a speed makes the quadratic part), is integrated by the Gauss rule on
+the same nodes, with those states at the nodes from rows of Φ(c L) and Γ(c). The
+dissipated energy follows from the balance, E_diss = W + E(0) − E_k − E_p: for the exact
+flow of a linear model that balance holds identically, so the dissipation is as accurate
+as the states (and the balance is no check of this method's accuracy).
 
-The step matrices are cached per (A, B, length): runs with the same parameters but other
-inputs, or the same run again, skip the exponentials. The step loop runs in numpy here and
-in C (``ptmc_linear_steps`` of the engine) for the C backend; both take the same plan.
+Linear systems, step matrices and plans are cached by what they follow from (the
+generated module, whose name holds its source's hash, the parameters, modes and
+configuration, the step length, the grid): the same run again, or one with other inputs
+but the same matrices, skips the exponentials. The step loop runs in numpy here and in C
+(``ptmc_linear_run`` of the engine, over each column's band) for the C backend; both take
+the same plan.
 """
 
 from __future__ import annotations
@@ -112,13 +116,17 @@ def _linear_system(system: PythonSystem, b: int, key: tuple) -> LinearSystem:
                          strict=True):
         J[i, j] = v
     c = system.at(np.array([b]), 0.0)
-    k = min(b, (c.reduce if c.reduce is not None else c.inverse_mass).shape[0] - 1)
-    if c.T is None and c.inverse_mass is not None:
-        R = np.diag(c.inverse_mass[min(b, c.inverse_mass.shape[0] - 1)])
-    elif c.T is None:
-        R = c.reduce[k]
+
+    def mine(a: np.ndarray) -> np.ndarray:  # member b's entry (one stored for all: the 0th)
+        return a[min(b, a.shape[0] - 1)]
+
+    # R: accelerations per unit generalised force, q̈ = R f
+    if c.T is not None:
+        R = mine(c.T) @ mine(c.reduce)
+    elif c.inverse_mass is not None:
+        R = np.diag(mine(c.inverse_mass))
     else:
-        R = c.T[min(b, c.T.shape[0] - 1)] @ c.reduce[k]
+        R = mine(c.reduce)
     A = np.zeros((nx, nx))
     A[:n, n:2 * n] = np.eye(n)
     A[n:2 * n] = R @ J[:n]
