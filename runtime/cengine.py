@@ -28,6 +28,7 @@ _PREAMBLE = """/* ptmc engine (generated from ptmc's runtime/c/ parts; do not ed
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 """
 
 

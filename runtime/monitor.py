@@ -11,9 +11,9 @@ with ``PTMC_PROGRESS=always`` in the environment).
 
 Ctrl-C (SIGINT): the Python backend's loop turns the KeyboardInterrupt into
 :class:`~ptmc.core.errors.Interrupted` carrying the rows computed so far; the C backend runs
-the engine in a worker thread, and the main thread, woken by the KeyboardInterrupt, sets
-the monitor's stop flag, which the engine polls once per step (within microseconds to
-milliseconds), and raises the same error with the engine's partial rows.
+the engine in the main thread with a SIGINT handler that sets the monitor's stop flag (the
+engine calls back into Python every few hundredths of a second, where the handler runs),
+the engine sees the flag at its next step and the same error carries its partial rows.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import contextlib
 import contextvars
 import ctypes
 import os
+import signal
 import sys
 import threading
 from collections.abc import Callable, Iterator
@@ -32,10 +33,19 @@ PROGRESS_DELAY = 1.0     # s: runs shorter than this show no bar
 PROGRESS_INTERVAL = 0.1  # s: how often the bar is refreshed
 
 
-class CMonitor(ctypes.Structure):
-    """``ptmc_monitor`` of ptmc_engine.h: ``stop`` (set to end the run), ``time`` [s]."""
+POLL = ctypes.CFUNCTYPE(None)
 
-    _fields_ = [("stop", ctypes.c_int), ("time", ctypes.c_double)]
+
+class CMonitor(ctypes.Structure):
+    """``ptmc_monitor`` of ptmc_engine.h: ``stop`` (set to end the run), ``time`` [s],
+    ``poll`` (called by the engine from the running thread now and then; NULL: never)."""
+
+    _fields_ = [("stop", ctypes.c_int), ("time", ctypes.c_double), ("poll", POLL)]
+
+
+# The engine's poll: entering Python code lets the interpreter run the signal handlers
+# that are pending in the main thread (a Ctrl-C during a C call made there).
+_RUN_PENDING_HANDLERS = POLL(lambda: None)
 
 
 class Monitor:
@@ -181,11 +191,30 @@ if hasattr(os, "register_at_fork"):
 
 
 def call_interruptible(function: Callable[[], Any], monitor: Monitor | None) -> Any:
-    """``function()`` (a C call that polls ``monitor``) in the worker thread, so that a
-    KeyboardInterrupt in the main thread can ask it to stop; its result or exception.
-    Without a monitor, or outside the main thread, a plain call."""
+    """``function()`` (a C call that polls ``monitor``) such that Ctrl-C asks it to stop.
+
+    In the main thread the call runs right there, with a SIGINT handler that sets the
+    monitor's stop flag; the engine calls the monitor's poll every few hundredths of a
+    second of CPU time, which lets Python run that handler (a worker thread, as before,
+    cost ~60 µs of hand-over a call: a quarter of a short run). Where the handler cannot be
+    replaced (one installed outside Python), the call goes to the worker thread and the main
+    thread turns its KeyboardInterrupt into the stop flag. Without a monitor, or outside the
+    main thread, a plain call."""
     if monitor is None or threading.current_thread() is not threading.main_thread():
         return function()
+    previous = signal.getsignal(signal.SIGINT)
+    if previous is None:
+        return _in_worker(function, monitor)
+    signal.signal(signal.SIGINT, lambda signum, frame: monitor.request_stop())
+    monitor.c.poll = _RUN_PENDING_HANDLERS
+    try:
+        return function()  # (a Ctrl-C after its last poll is lost, as with the worker)
+    finally:
+        monitor.c.poll = POLL()
+        signal.signal(signal.SIGINT, previous)
+
+
+def _in_worker(function: Callable[[], Any], monitor: Monitor) -> Any:
     future = _executor().submit(function)
     while not future.done():
         try:

@@ -206,11 +206,15 @@ void ptmc_free_result(ptmc_result *result);
 /* A run's link to its caller, polled once per integration step: another thread or a
  * signal handler sets `stop` to end the run (status PTMC_INTERRUPTED, the rows computed so
  * far kept as for a failure); the engine writes the time reached [s] into `time` (for a
- * progress display). It belongs to one run: several concurrent runs use several. */
+ * progress display) and, when `poll` is not NULL, calls it from the running thread about
+ * every PTMC_POLL_INTERVAL s of CPU time (a caller that runs the engine in its own thread
+ * handles its signals there). It belongs to one run: several concurrent runs use several. */
 typedef struct ptmc_monitor {
     volatile int stop;
     volatile double time;
+    void (*poll)(void);
 } ptmc_monitor;
+#define PTMC_POLL_INTERVAL 0.02   /* s of CPU time between two calls of a monitor's poll */
 
 /* ptmc_simulate() that polls `monitor` (NULL: never interrupted). */
 int ptmc_simulate_monitored(const ptmc_model *m, const double *p, double t_end,

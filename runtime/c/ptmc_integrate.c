@@ -629,6 +629,34 @@ static int ptmc_underflow(ptmc_system *s, ptmc_work *w, double t, double h,
 
 /* ---- the integration loop ------------------------------------------------------------- */
 
+/* When a monitor's poll is called: the CPU clock is read every `stride` steps, the stride
+ * doubling while steps are quick (up to 4096) and halving when they are slow, so that the
+ * clock costs nothing per step and a poll comes about every PTMC_POLL_INTERVAL s. */
+typedef struct ptmc_poll_state {
+    long count, stride;
+    clock_t last_poll, last_check;
+} ptmc_poll_state;
+
+static void ptmc_poll(ptmc_monitor *monitor, ptmc_poll_state *p)
+{
+    clock_t now;
+    double since;
+    if (++p->count < p->stride)
+        return;
+    p->count = 0;
+    now = clock();
+    since = (double)(now - p->last_check) / CLOCKS_PER_SEC;
+    p->last_check = now;
+    if (since < 0.1 * PTMC_POLL_INTERVAL && p->stride < 4096)
+        p->stride *= 2;
+    else if (since > PTMC_POLL_INTERVAL && p->stride > 1)
+        p->stride /= 2;
+    if ((double)(now - p->last_poll) / CLOCKS_PER_SEC >= PTMC_POLL_INTERVAL) {
+        p->last_poll = now;
+        monitor->poll();
+    }
+}
+
 /*
  * Integrate from t = grid[0] to the last stop, stopping exactly at every stop (times where
  * the equations change). At a stop before the end the state is projected back onto the
@@ -643,6 +671,11 @@ static int ptmc_integrate(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w,
     double scale_t = fabs(t_end) > 1.0 ? fabs(t_end) : 1.0;
     int stop_k = 0, done = 0, just_rejected = 0, rk4 = o->method == PTMC_RK4, status;
     int last = o->method == PTMC_DOP853 ? PTMC_DOP853_STAGES - 1 : 6;   /* k[last]: f(y_new) */
+    ptmc_poll_state poll;
+
+    poll.count = 0;
+    poll.stride = 1;
+    poll.last_poll = poll.last_check = clock();
 
     w->rk4 = rk4;
     w->limiting = 0;
@@ -668,6 +701,8 @@ static int ptmc_integrate(ptmc_system *s, ptmc_hybrid *hy, ptmc_work *w,
         int hits, accept = 1;
         if (o->monitor != NULL) {
             o->monitor->time = t;
+            if (o->monitor->poll != NULL)
+                ptmc_poll(o->monitor, &poll);
             if (o->monitor->stop) {
                 s->failure.time = t;
                 return ptmc_fail(message, size, PTMC_INTERRUPTED, "interrupted at t = %.9g "
