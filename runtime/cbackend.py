@@ -292,7 +292,7 @@ class CLibrary:
         self._linear = self.lib.ptmc_linear_run
         self._linear.restype = ctypes.c_int
         self._linear.argtypes = ([ctypes.c_void_p] + [ctypes.c_int] * 3 + [ctypes.c_long]
-                                 + [ctypes.c_void_p] * 14)
+                                 + [ctypes.c_void_p] * 16)
         self._check = self._function("check", ctypes.c_int, [
             double_p, ctypes.c_int, ctypes.c_int, ctypes.c_char_p, ctypes.c_size_t])
         self._info = self._function("info", ctypes.POINTER(_Info), [])
@@ -422,11 +422,20 @@ class CLibrary:
             data = np.empty((len(grid), self.info.n_columns))
             arrays = (plan.kind, plan.record, fused, lo, hi, order, quadratic, plan.forcing,
                       plan.power, plan.weights, plan.constant, np.ascontiguousarray(grid),
-                      np.ascontiguousarray(x0, dtype=float), data)
+                      np.ascontiguousarray(x0, dtype=float))
+            pointers = [None if a is None else a.ctypes.data for a in arrays]
+            monitor, reached = current(), ctypes.c_long(0)
+            watch = ctypes.byref(monitor.c) if monitor is not None else None
             with CSystem(self, system.p[b], index) as c:
-                status = self._linear(c.handle, plan.forcing.shape[1], plan.power.shape[1],
-                                      len(lin.power_states), len(plan.kind),
-                                      *(None if a is None else a.ctypes.data for a in arrays))
+                status = call_interruptible(lambda: self._linear(
+                    c.handle, plan.forcing.shape[1], plan.power.shape[1],
+                    len(lin.power_states), len(plan.kind), *pointers, watch,
+                    ctypes.byref(reached), data.ctypes.data), monitor)
+            if status == INTERRUPTED:
+                at = float(grid[reached.value - 1])
+                err = Interrupted(f"interrupted at t = {at:.9g} s of {grid[-1]:g} s", time=at)
+                err.rows = _rows(system.module, data[:reached.value])
+                raise err
             if status != OK:
                 raise MemoryError("the C runtime could not allocate the exponential steps")
             return _rows(system.module, data)

@@ -20,7 +20,7 @@ from types import ModuleType
 import numpy as np
 
 from ..core.constants import GRID_END_TOLERANCE, TIME_TOLERANCE
-from ..core.errors import IntegrationError, SimulationError, UsageError, option
+from ..core.errors import IntegrationError, Interrupted, SimulationError, UsageError, option
 from . import exponential
 from .hybrid import HybridEvents
 from .integrate import DIVERGENCE_BOUND, Options, Trajectory, Watch, integrate
@@ -155,13 +155,24 @@ def simulate_exponential(module: ModuleType, p: np.ndarray, t_end: float, grid: 
     stops = stop_times(module.breakpoints(p), t_end)
     n_x = 2 * module.N + module.N_STATES
     rows, counts = [], []
+    monitor = current()
     for b in range(len(p)):
+        if monitor is not None:
+            monitor.start_member(b)
         lin = exponential.linear_system(system, b)
         plan = exponential.plan(module, system.p[b:b + 1], system.mode_matrix(1), lin, grid,
                                 stops[b], options.rtol)
         matrices = [exponential.step_matrices(lin, L) for L in plan.lengths]
-        member = (member_rows or exponential_rows)(system, b, lin, plan, matrices,
-                                                   y0[b, :n_x], grid)
+        try:
+            member = (member_rows or exponential_rows)(system, b, lin, plan, matrices,
+                                                       y0[b, :n_x], grid)
+        except Interrupted as err:  # Ctrl-C in the C loop: the rows reached
+            if not batch and hasattr(err, "rows"):
+                reached = len(err.rows["time"])
+                stats = Trajectory(grid, None, *(np.array([v]) for v in (len(plan.kind), 0, 0)))
+                err.results = _assemble(module, system.p, grid[:reached], [err.rows], stats,
+                                        backend, False, options)
+            raise
         check_rows(module, grid, member["y"], b if len(p) > 1 else None)
         rows.append(member)
         counts.append((len(plan.kind), plan.halvings, plan.samples))

@@ -314,3 +314,24 @@ def test_long_chain_band_in_c_equals_the_dense_steps(write_model):
     for column in ("n0.w", "n30.w", "n59.w", "s30.tau"):
         top = np.max(np.abs(runs["python"][column]))
         assert np.max(np.abs(runs["c"][column] - runs["python"][column])) <= 1e-12 * top
+
+
+def test_a_stop_request_ends_the_c_loop_with_the_rows_reached(write_model):
+    """The C loop polls the run's monitor like the other methods: a stop asked for (Ctrl-C,
+    stop_all) ends it with Interrupted and the rows written so far."""
+    if shutil.which(compiler_command()[0]) is None:
+        pytest.skip("no C compiler")
+    from ptmc.runtime.integrate import Options
+    from ptmc.runtime.monitor import monitoring
+
+    model = ptmc.load(str(write_model(chain(3))))
+    module, library = model.compiled.module, model.compiled.c_library
+    p = np.array([module.DEFAULTS], dtype=float)
+    with monitoring(1.0) as monitor:
+        monitor.request_stop()
+        with pytest.raises(ptmc.Interrupted, match="interrupted at t = 0 s") as info:
+            library.simulate(module, p, 1.0, dt_out=1e-3,
+                             options=Options(method="exponential"))
+    assert list(info.value.results.time) == [0.0]
+    full = library.simulate(module, p, 1.0, dt_out=1e-3, options=Options(method="exponential"))
+    assert len(full.time) == 1001

@@ -251,7 +251,7 @@ int ptmc_linear_run(ptmc_system *system, int nu, int np, int ns, long steps,
                     const int *kind, const int *record, const double *fused,
                     const int *lo, const int *hi, const int *order, const double *quadratic, const double *forcing, const double *power,
                     const double *weights, const double *constant, const double *grid,
-                    const double *x0, double *rows);
+                    const double *x0, ptmc_monitor *monitor, long *reached, double *rows);
 
 /*
  * Model exchange: a run whose state y (see ptmc_result: q, w, z, the energy accumulators;

@@ -15,7 +15,9 @@
  * of y) and column j used over rows lo[c][j] … hi[c][j] - 1; Π (ns × ns, by columns; np = nodes × ns) is NULL when the power has no
  * quadratic part. Row 0 of rows is the start; after step k, when record[k] >= 0, the state
  * gives row record[k] (at grid[record[k]]; ptmc_outputs, nc values per row), the
- * dissipated energy from the balance. */
+ * dissipated energy from the balance. With a monitor (NULL: none) the loop writes the time
+ * of each row into it, polls it as ptmc_integrate does and ends early, PTMC_INTERRUPTED,
+ * when it is asked to stop; *reached: the rows written (in order from row 0). */
 
 /* out += A x for A stored by columns (rows × cols, column j at a + j·rows), column j
  * only over its rows lo[j] … hi[j] - 1: the inner loop is an axpy over contiguous memory,
@@ -64,14 +66,19 @@ int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const in
                     const int *order, const double *quadratic,
                     const double *forcing, const double *power, const double *weights,
                     const double *constant, const double *grid, const double *x0,
-                    double *rows)
+                    ptmc_monitor *monitor, long *reached, double *rows)
 {
     const int nx = 2 * s->n + s->d->nz, e = nx, nc = s->nc;
     const size_t size = ((size_t)nx + (size_t)np) * ((size_t)nx + (size_t)nu);
     double *y = ptmc_doubles((size_t)s->ny), *xu = ptmc_doubles((size_t)nx + (size_t)nu);
     double *next = ptmc_doubles((size_t)nx + (size_t)np), start_energy, *energy;
+    ptmc_poll_state poll;
     long k;
     int i;
+    poll.count = 0;
+    poll.stride = 1;
+    poll.last_poll = poll.last_check = clock();
+    *reached = 1;
     if (y == NULL || xu == NULL || next == NULL) {
         free(y);
         free(xu);
@@ -88,6 +95,12 @@ int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const in
     ptmc_linear_balance(s, rows, start_energy);
     for (k = 0; k < steps; ++k) {
         const double *s_nodes = next + nx;
+        if (monitor != NULL) {
+            if (monitor->poll != NULL)
+                ptmc_poll(monitor, &poll);
+            if (monitor->stop)
+                break;
+        }
         const size_t band = (size_t)kind[k] * ((size_t)nx + (size_t)nu);
         memcpy(xu + nx, forcing + (size_t)k * (size_t)nu, sizeof(double) * (size_t)nu);
         for (i = 0; i < nx + np; ++i)
@@ -110,10 +123,13 @@ int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const in
                 y[order[i]] = xu[i];
             ptmc_outputs(s, grid[record[k]], y, row);
             ptmc_linear_balance(s, row, start_energy);
+            *reached = record[k] + 1;
+            if (monitor != NULL)
+                monitor->time = grid[record[k]];
         }
     }
     free(y);
     free(xu);
     free(next);
-    return PTMC_OK;
+    return k < steps ? PTMC_INTERRUPTED : PTMC_OK;
 }
