@@ -13,9 +13,9 @@ and ż at x = 0: torque sources, preloads), and the sources' power is bilinear,
 P_in = Σ_j π_j(t) x_j + π_0(t). The runtime (``runtime/exponential.py``) integrates such a
 model exactly but for the polynomial representation of the inputs on each step.
 
-The check is symbolic: an expression e is affine in x when every ∂e/∂x_j is free of x and of
-t and e − Σ (∂e/∂x_j) x_j no longer contains x (which also rejects functions whose
-derivative SymPy cannot form: floor, sign, tables and maps of the state).
+The check is symbolic: an expression e is affine in x when the state enters it only through
+sums, products and integer powers (a polynomial in x: no table, map, mod, sign or
+Piecewise of the state) and every ∂e/∂x_j is free of x and of t.
 """
 
 from __future__ import annotations
@@ -125,14 +125,9 @@ def _quadratic(expr: sp.Expr, state: frozenset, position: dict):
             return None
         if coefficient != 0:
             linear.append((position[si], coefficient))
-    rest = expr.xreplace(zero)
-    symbol = {position[s]: s for s in used}
-    model = (sum((c * symbol[i] * symbol[j] for (i, j), c in quadratic), sp.S.Zero)
-             + sum((c * symbol[j] for j, c in linear), sp.S.Zero) + rest)
-    residual = expr - model
-    if residual.free_symbols & state and sp.expand(residual).free_symbols & state:
+    if not _arithmetic_in(expr, state):
         return None
-    return quadratic, linear, rest
+    return quadratic, linear, expr.xreplace(zero)
 
 
 def _affine(expr: sp.Expr, state: frozenset, position: dict,
@@ -147,9 +142,26 @@ def _affine(expr: sp.Expr, state: frozenset, position: dict,
         if c.free_symbols & banned or c.has(sp.Derivative):
             return None
         coefficients.append((position[s], c))
-    rest = expr.xreplace({s: sp.S.Zero for s in used})
-    residual = expr - sum((c * s for s, (_, c) in zip(used, coefficients, strict=True)),
-                          sp.S.Zero) - rest
-    if residual.free_symbols & state and sp.expand(residual).free_symbols & state:
+    if not _arithmetic_in(expr, state):
         return None
-    return coefficients, rest
+    return coefficients, expr.xreplace({s: sp.S.Zero for s in used})
+
+
+def _arithmetic_in(expr: sp.Expr, state: frozenset) -> bool:
+    """Whether the state enters expr only through sums, products and non-negative integer
+    powers (so that expr is a polynomial in it, whose degree the derivatives then bound).
+    Rejects what a derivative would not: a table's slope of the state (piecewise constant,
+    derivative 0), mod(φ, 2π) (derivative 1), a Piecewise in the state."""
+    stack = [expr]
+    while stack:
+        e = stack.pop()
+        if e.is_Symbol or not (e.free_symbols & state):
+            continue
+        if e.is_Add or e.is_Mul:
+            stack.extend(e.args)
+        elif (e.is_Pow and e.exp.is_Integer and e.exp >= 0
+              and not (e.exp.free_symbols & state)):
+            stack.append(e.base)
+        else:
+            return False
+    return True

@@ -212,6 +212,10 @@ def test_batch_members_match_single_runs(write_model, backend):
     ("model m\ninertia a J = 1 kg*m^2\n"
      "torque d at a = 1 N*m * sin(a.phi)\n",
      "the forces on 'a' are not linear in the motion"),
+    # its derivative is 1 (SymPy's), but it is a sawtooth: only sums, products and powers
+    ("model m\ninertia a J = 1 kg*m^2\nspring s a -- ground k = 10 N*m/rad\n"
+     "torque d at a = 1 N*m/rad * mod(a.phi, 2*pi)\n",
+     "the forces on 'a' are not linear in the motion"),
     ("model m\ninertia a J = 1 kg*m^2\nspring s a -- ground k = 10 N*m/rad\n"
      "torque d at a = 1 N*m/rad * sin(2*pi*1 Hz * t) * a.phi\n",
      "constant coefficients"),
