@@ -127,6 +127,10 @@ class Equations:
     bounds: tuple[Bound, ...] = ()
     element_states: tuple[StateSpec, ...] = ()
     translational: tuple[str, ...] = ()  # coordinates that are masses: x [m], v [m/s]
+    # what ``forces`` are made of: f_i = source_forces[i] − Σ_j K_ij q_j − Σ_j C_ij w_j
+    stiffness: tuple[tuple[tuple[int, int], sp.Expr], ...] = ()
+    damping: tuple[tuple[tuple[int, int], sp.Expr], ...] = ()
+    source_forces: tuple[sp.Expr, ...] = ()
 
     @property
     def n(self) -> int:
@@ -184,7 +188,9 @@ def build_equations(system: System, assembly: Assembly) -> Equations:
         tuple(index[c] for c in assembly.elimination_order), states, tuple(outputs),
         assembly.power_in, assembly.dissipation, assembly.potential, initial_phi, initial_w,
         system.breakpoints, hybrids, schedules, bounds, element_states,
-        tuple(n.name for n in system.nodes if n.translational))
+        tuple(n.name for n in system.nodes if n.translational),
+        tuple(sorted(assembly.K_sim.items())), tuple(sorted(assembly.C_sim.items())),
+        tuple(assembly.forces.get(i, sp.S.Zero) for i in range(len(coords))))
 
 
 def _bounds(system: System):

@@ -63,19 +63,36 @@ def linear_form(eqs: Equations) -> LinearForm:
                               f"(entry {eqs.coordinates[i]}, {eqs.coordinates[j]})")
     what = ([f"the forces on '{c}'" for c in eqs.coordinates]
             + [f"the rate of '{s.column}'" for s in eqs.element_states])
-    jacobian, inputs, targets = [], [], []
-    for row, expr in enumerate([*eqs.forces, *(s.rate for s in eqs.element_states)]):
-        split = _affine(sp.sympify(expr), state, position, constant_coefficients=True)
-        if split is None:
+    n = eqs.n
+    # the forces' stiffness and damping terms give their entries directly (a long chain's
+    # thousands of them need no differentiation); the rest is analysed term by term
+    linear: dict[tuple[int, int], sp.Expr] = {}
+    split = bool(eqs.source_forces) or not eqs.forces
+    for (i, j), k in eqs.stiffness if split else ():
+        linear[(i, j)] = linear.get((i, j), sp.S.Zero) - k
+    for (i, j), c in eqs.damping if split else ():
+        linear[(i, n + j)] = linear.get((i, n + j), sp.S.Zero) - c
+    if any(sp.sympify(v).free_symbols & (state | {TIME}) for v in linear.values()):
+        row = next(i for (i, _), v in linear.items()
+                   if sp.sympify(v).free_symbols & (state | {TIME}))
+        return LinearForm(f"{what[row]} are not linear in the motion with constant "
+                          "coefficients")
+    rest_of_forces = eqs.source_forces if split else eqs.forces
+    inputs, targets = [], []
+    for row, expr in enumerate([*rest_of_forces, *(s.rate for s in eqs.element_states)]):
+        split_row = _affine(sp.sympify(expr), state, position, constant_coefficients=True)
+        if split_row is None:
             return LinearForm(f"{what[row]} are not linear in the motion with constant "
-                              "coefficients" if row < eqs.n else
+                              "coefficients" if row < n else
                               f"{what[row]} is not linear in the motion with constant "
                               "coefficients")
-        coefficients, rest = split
-        jacobian += [((row, j), c) for j, c in coefficients]
+        coefficients, rest = split_row
+        for j, c in coefficients:
+            linear[(row, j)] = linear.get((row, j), sp.S.Zero) + c
         if rest != 0:
             inputs.append(rest)
             targets.append(row)
+    jacobian = [(ij, v) for ij, v in sorted(linear.items()) if v != 0]
     power = _quadratic(sp.sympify(eqs.power_in), state, position)
     if power is None:
         return LinearForm("the power of its sources is not a quadratic form of the motion "
