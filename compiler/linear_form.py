@@ -9,8 +9,9 @@ modes by itself. Then
     M q̈ = f = J_f x + Σ_k e_k u_k(t),   ż = J_z x + Σ_k e_k u_k(t),
 
 with J = ∂(f, ż)/∂x (expressions of the parameters only) and inputs u_k(t) (the parts of f
-and ż at x = 0: torque sources, preloads), and the sources' power is bilinear,
-P_in = Σ_j π_j(t) x_j + π_0(t). The runtime (``runtime/exponential.py``) integrates such a
+and ż at x = 0: torque sources, preloads), and the sources' power is at most quadratic,
+P_in = Σ_{i≤j} c_ij x_i x_j + Σ_j π_j(t) x_j + π_0(t) with constant c_ij (a load −c ω has
+the power −c ω²). The runtime (``runtime/exponential.py``) integrates such a
 model exactly but for the polynomial representation of the inputs on each step.
 
 The check is symbolic: an expression e is affine in x when the state enters it only through
@@ -65,28 +66,22 @@ def linear_form(eqs: Equations) -> LinearForm:
             + [f"the rate of '{s.column}'" for s in eqs.element_states])
     n = eqs.n
     # the forces' stiffness and damping terms give their entries directly (a long chain's
-    # thousands of them need no differentiation); the rest is analysed term by term
+    # thousands of them need no differentiation); the sources and rates are analysed
     linear: dict[tuple[int, int], sp.Expr] = {}
-    split = bool(eqs.source_forces) or not eqs.forces
-    for (i, j), k in eqs.stiffness if split else ():
-        linear[(i, j)] = linear.get((i, j), sp.S.Zero) - k
-    for (i, j), c in eqs.damping if split else ():
-        linear[(i, n + j)] = linear.get((i, n + j), sp.S.Zero) - c
-    if any(sp.sympify(v).free_symbols & (state | {TIME}) for v in linear.values()):
-        row = next(i for (i, _), v in linear.items()
-                   if sp.sympify(v).free_symbols & (state | {TIME}))
-        return LinearForm(f"{what[row]} are not linear in the motion with constant "
-                          "coefficients")
-    rest_of_forces = eqs.source_forces if split else eqs.forces
-    inputs, targets = [], []
-    for row, expr in enumerate([*rest_of_forces, *(s.rate for s in eqs.element_states)]):
-        split_row = _affine(sp.sympify(expr), state, position, constant_coefficients=True)
-        if split_row is None:
-            return LinearForm(f"{what[row]} are not linear in the motion with constant "
-                              "coefficients" if row < n else
-                              f"{what[row]} is not linear in the motion with constant "
+    for (i, j), v in [*((ij, -k) for ij, k in eqs.stiffness),
+                      *(((i, n + j), -c) for (i, j), c in eqs.damping)]:
+        if sp.sympify(v).free_symbols & (state | {TIME}):
+            return LinearForm(f"{what[i]} are not linear in the motion with constant "
                               "coefficients")
-        coefficients, rest = split_row
+        linear[(i, j)] = linear.get((i, j), sp.S.Zero) + v
+    inputs, targets = [], []
+    for row, expr in enumerate([*eqs.source_forces, *(s.rate for s in eqs.element_states)]):
+        split = _affine(sp.sympify(expr), state, position, constant_coefficients=True)
+        if split is None:
+            verb = "are" if row < n else "is"
+            return LinearForm(f"{what[row]} {verb} not linear in the motion with constant "
+                              "coefficients")
+        coefficients, rest = split
         for j, c in coefficients:
             linear[(row, j)] = linear.get((row, j), sp.S.Zero) + c
         if rest != 0:

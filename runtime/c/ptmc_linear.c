@@ -12,8 +12,8 @@
  * for steps k = 0 … steps-1 of length class c = kind[k], from x = x0 and W = 0. F[c] is
  * [[Φ, Γ], [P, Q]] ((nx + np) × (nx + nu)) stored by columns (Fortran order), one per
  * length class, with the state in the order `order` (position i holds component order[i]
- * of y) and column j used over rows lo[c][j] … hi[c][j] - 1; Π (ns × ns, by columns; np = nodes × ns) is NULL when the power has no
- * quadratic part. Row 0 of rows is the start; after step k, when record[k] >= 0, the state
+ * of y) and column j used over rows lo[c][j] … hi[c][j] - 1; Π (ns × ns, by columns;
+ * np = nodes × ns) is NULL when the power has no quadratic part. Row 0 of rows is the start; after step k, when record[k] >= 0, the state
  * gives row record[k] (at grid[record[k]]; ptmc_outputs, nc values per row), the
  * dissipated energy from the balance. With a monitor (NULL: none) the loop writes the time
  * of each row into it, polls it as ptmc_integrate does and ends early, PTMC_INTERRUPTED,
@@ -95,13 +95,13 @@ int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const in
     ptmc_linear_balance(s, rows, start_energy);
     for (k = 0; k < steps; ++k) {
         const double *s_nodes = next + nx;
+        const size_t band = (size_t)kind[k] * ((size_t)nx + (size_t)nu);
         if (monitor != NULL) {
             if (monitor->poll != NULL)
                 ptmc_poll(monitor, &poll);
             if (monitor->stop)
                 break;
         }
-        const size_t band = (size_t)kind[k] * ((size_t)nx + (size_t)nu);
         memcpy(xu + nx, forcing + (size_t)k * (size_t)nu, sizeof(double) * (size_t)nu);
         for (i = 0; i < nx + np; ++i)
             next[i] = 0.0;
