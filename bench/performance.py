@@ -9,7 +9,8 @@
    exponential (exact steps of a linear model; "exp. cold": the same with its step matrices
    and plan made again in every run, as for new parameters), and
    scipy's RK45, DOP853 and LSODA (with the exact Jacobian; only up to N = 50) on a
-   hand-written sparse right-hand side. The error of a
+   hand-written sparse right-hand side. Each side returns what scipy returns, the
+   whole state at every row (ptmc: ``columns="*.phi,*.w"``). The error of a
    run is the largest deviation of any node speed at any row from the exact solution (the
    matrix exponential of the first-order system with the sine as two more states), over
    the largest exact speed. Each curve's time is interpolated (log–log, on its Pareto
@@ -17,8 +18,10 @@
    best of each group of ptmc curves (explicit: dopri5 and dop853). Target: ≥ 100×.
 2. OpenTorsion's transient example (bench/opentorsion_transient.ptm, 6 s, rows every
    1 ms) against OpenTorsion's discrete-time ``Assembly.dsim`` (exact for its piecewise
-   constant loads), with the largest differences of speeds and shaft torques; and the cost
-   of an output row per column (the run with 6,001 rows minus the run with 7, in-process).
+   constant loads), ptmc keeping what dsim returns (angles, speeds, shaft torques), with
+   the largest differences of speeds and shaft torques; and the cost of an output row
+   (the run with 6,001 rows minus the run with 7, in-process) with every column, with
+   dsim's and with the speeds alone.
    Targets: ≥ 100× dsim; ≤ ~20 ns per row and column. Skipped when ``opentorsion`` is not
    installed (``pip install opentorsion``; not a dependency of ptmc).
 3. The coupled-clutches model, 1.5 s, C in-process (target ≤ 0.3 ms), and the PTU's 15 s
@@ -67,6 +70,11 @@ SLOW_RUN = 4.0  # s: a scipy curve stops at the tolerance whose run takes longer
 LSODA_UP_TO = 50  # nodes: beyond, LSODA's stiff mode (a dense 2N x 2N Jacobian factored
                   # again and again) takes over 10 s a run; it is left out
 DT_OUT = 1e-3
+# What each side returns: scipy's solve_ivp the whole state at every row, so ptmc keeps the
+# angles and speeds (its shaft torques and energies are not computed: --columns); dsim its
+# angles, speeds and shaft torques.
+W1_COLUMNS = "*.phi,*.w"
+OT_COLUMNS = "*.phi,*.w,s*.tau"
 
 
 # --- the machine --------------------------------------------------------------------------
@@ -193,7 +201,7 @@ def work_precision(n: int, repeat: int, folder: Path) -> dict:
                 if cold:  # step matrices (the exponentials) and plans made in every run
                     exponential.clear_caches()
                 return model.simulate(T_END, backend="c", dt_out=DT_OUT, rtol=rtol,
-                                      atol=rtol * 1e-3, method=m)
+                                      atol=rtol * 1e-3, method=m, columns=W1_COLUMNS)
             seconds, r = best_of(once, repeat)
             speeds = np.stack([r[f"n{i}.w"] for i in range(n)], axis=1)
             points.append((float(np.max(np.abs(speeds - exact))) / scale, seconds))
@@ -281,6 +289,7 @@ def opentorsion_case(repeat: int) -> dict | None:
                 "exponential, rtol 1e-10": dict(rtol=1e-10, method="exponential")}
     runs = {}
     for label, options in settings.items():
+        options = {**options, "columns": OT_COLUMNS}
         model.simulate(6.0, dt_out=DT_OUT, **options)
         seconds, r = best_of(lambda o=options: model.simulate(6.0, dt_out=DT_OUT, **o),
                              4 * repeat)
@@ -290,9 +299,10 @@ def opentorsion_case(repeat: int) -> dict | None:
         runs[label] = dict(seconds=seconds, few=few, speed=w / np.max(np.abs(speeds)),
                            torque=tau / np.max(np.abs(torques)), rows=len(r["time"]),
                            steps=r.metadata["steps"])
-    columns = model.compiled.c_library.info.n_columns
+    columns = len(r.columns) + 1
     print(f"\nOpenTorsion's transient example, 6 s, rows every 1 ms (6,001 rows of {columns} "
-          f"columns); dsim {dsim_s * 1e3:.1f} ms")
+          f"columns: time, angles, speeds, shaft torques, as dsim gives them); "
+          f"dsim {dsim_s * 1e3:.1f} ms")
     print(f"  {'ptmc C, in-process':<28} {'time':>9} {'÷ dsim':>7} {'steps':>6} "
           f"{'speeds vs dsim':>15} {'torques vs dsim':>16} {'ns/row/col':>11}")
     for label, run in runs.items():
@@ -301,6 +311,17 @@ def opentorsion_case(repeat: int) -> dict | None:
         print(f"  {label:<28} {run['seconds'] * 1e3:>7.2f}ms {run['ratio']:>6.0f}× "
               f"{run['steps']:>6} {run['speed']:>15.1e} {run['torque']:>16.1e} {per:>11.1f}")
     print("  (differences: the largest over all rows, relative to the largest |value|)")
+    default = settings["default (dopri5, rtol 1e-6)"]
+    cost = {}
+    for kept in (None, OT_COLUMNS, "*.w"):
+        o = {**default, "columns": kept}
+        many, r = best_of(lambda o=o: model.simulate(6.0, dt_out=DT_OUT, **o), 4 * repeat)
+        few, _ = best_of(lambda o=o: model.simulate(6.0, dt_out=1.0, **o), 4 * repeat)
+        cost[kept] = ((many - few) / (len(r.time) - 7), len(r.columns) + len(r.energies) + 1)
+    print("  an output row (default settings; 6,001 rows minus 7): "
+          + "; ".join(f"{kept or 'all'} ({count} columns) {per * 1e9:.0f} ns"
+                      for kept, (per, count) in cost.items()))
+    runs["row_cost"] = cost
     return runs
 
 
@@ -364,9 +385,10 @@ def main() -> None:
                         f"{default['ratio']:.0f}× / {tight['ratio']:.0f}× / "
                         f"{exact['ratio']:.0f}×", "≥ 100×",
                         max(default["ratio"], exact["ratio"]) >= 100))
-        per = default["per_column"]
-        summary.append(("output row cost per column (OpenTorsion, default)", f"{per:.1f} ns",
-                        "≤ ~20 ns", per <= 20))
+        row, count = runs["row_cost"][None]
+        per = row / count * 1e9
+        summary.append(("output row cost per column (OpenTorsion, default, all columns)",
+                        f"{per:.1f} ns", "≤ ~20 ns", per <= 20))
     hybrid = hybrid_runs(args.repeat)
     summary.append(("coupled clutches, C in-process", f"{hybrid['clutches'] * 1e3:.3f} ms",
                     "≤ 0.3 ms", hybrid["clutches"] <= 3e-4))

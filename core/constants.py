@@ -45,6 +45,13 @@ PINV_CUTOFF = 1e-15          # singular values below this times the largest are 
 CONSISTENCY_TOLERANCE = 1e-9  # a given initial value may differ from what the constraints make
                               # it by this times max(1, |value|)
 
+# The parts of a result row that a run computes besides the time, the states and the
+# integrated energies (flags; runtime/columns.py chooses them from the columns asked for):
+ROW_OUTPUTS = 1    # the elements' outputs and the probes (with the constraint forces)
+ROW_KINETIC = 2    # the kinetic energy
+ROW_POTENTIAL = 4  # the potential energy
+ROW_ALL = ROW_OUTPUTS | ROW_KINETIC | ROW_POTENTIAL
+
 # The constants the C runtime uses, as #define PTMC_<NAME>.
 C_CONSTANTS = ("RTOL", "ATOL", "MAX_STEPS", "STEP_SAFETY", "STEP_FACTOR_MIN",
                "STEP_FACTOR_MAX", "SLIVER", "STEP_UNDERFLOW", "DIVERGENCE_BOUND",
@@ -52,7 +59,8 @@ C_CONSTANTS = ("RTOL", "ATOL", "MAX_STEPS", "STEP_SAFETY", "STEP_FACTOR_MIN",
                "LOCATE_TOLERANCE", "LOCATE_ROUNDING", "LOCATE_ITERATIONS", "MAX_ITERATIONS",
                "ZENO_EVENTS", "ZENO_WINDOW", "SPEED_TOLERANCE", "LASH_TOLERANCE",
                "PIVOT_TOLERANCE", "MASS_PIVOT_TOLERANCE", "PINV_CUTOFF",
-               "CONSISTENCY_TOLERANCE")
+               "CONSISTENCY_TOLERANCE", "ROW_OUTPUTS", "ROW_KINETIC", "ROW_POTENTIAL",
+               "ROW_ALL")
 
 
 def c_defines() -> str:

@@ -33,6 +33,7 @@ _OPTIONS = {  # key: (the API's words, the CLI's)
     "t_end": ("t_end", "--t-end"), "dt_out": ("dt_out", "--dt-out"), "dt": ("dt", "--dt"),
     "rtol": ("rtol", "--rtol"), "atol": ("atol", "--atol"), "method": ("method", "--method"),
     "state": ("state", "--state"), "signals": ("signals", "--signals"),
+    "columns": ("columns", "--columns"),
     "speed_unit": ("speed_unit", "--speed-unit"), "angle_unit": ("angle_unit", "--angle-unit"),
     "python backend": ("backend='python'", "--backend python"),
 }

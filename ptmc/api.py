@@ -8,7 +8,7 @@ model again reads them back and imports no SymPy until a symbolic result is aske
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -540,7 +540,7 @@ class Model:
                  params: Mapping[str, object] | None = None, dt_out: float | None = None,
                  method: str = "dopri5", rtol: float = 1e-6, atol: float = 1e-9,
                  dt: float | None = None, state: str | None = None,
-                 progress: bool = False) -> Results:
+                 progress: bool = False, columns: str | Sequence[str] | None = None) -> Results:
         """Simulate from t = 0 to ``t_end`` [s]. ``params`` maps parameter names to SI
         numbers or to arrays (a batch: one run per element, stacked results).
         ``method``: "dopri5" (adaptive Dormand–Prince 5(4)), "dop853" (adaptive
@@ -549,7 +549,12 @@ class Model:
         polynomials of degree 4 per step to ``rtol``; no stability limit, so stiff chains
         cost nothing; a usage error naming what is not linear for other models).
         ``progress``: a progress bar (tqdm, on standard error) when that is a terminal and
-        the run lasts longer than about a second. Ctrl-C (SIGINT) stops the run within a
+        the run lasts longer than about a second. ``columns``: the columns to compute and
+        keep, as names or patterns (``"*.w"``, ``["shaft.tau", "energy.*"]``; a string may
+        list several, comma-separated), the time always; None (the default): every signal
+        and energy. The outputs of the elements, the kinetic and the potential energy are
+        computed only when a column asked for needs them, so a run that keeps only angles
+        and speeds makes its rows for the cost of a copy. Ctrl-C (SIGINT) stops the run within a
         fraction of a second in either backend with :class:`~ptmc.Interrupted`, whose
         ``results`` holds the rows computed so far.
 
@@ -561,7 +566,7 @@ class Model:
         try:
             results = run(self.compiled, t_end, backend=backend, params=params,
                           dt_out=dt_out, method=method, rtol=rtol, atol=atol, dt=dt,
-                          state=state, progress=progress)
+                          state=state, progress=progress, columns=columns)
         except IntegrationError as err:
             err.reword(f"{err}; {self._likely_cause(err.reason, method, dt, state)}")
             raise
@@ -581,14 +586,19 @@ class Model:
                     continue
                 a, b = self.system.element(element).ports
                 import numpy as np
-                speeds = [results.speed(p) if p is not None else None for p in (a, b)]
-                end = [0.0 if s is None else float(np.asarray(s)[member][-1] if results.batch
-                                                   else s[-1]) for s in speeds]
+                try:  # (a run that kept only some columns may not have these speeds)
+                    speeds = [results.speed(p) if p is not None else None for p in (a, b)]
+                    end = [0.0 if s is None else float(np.asarray(s)[member][-1]
+                                                       if results.batch else s[-1])
+                           for s in speeds]
+                    slip = f"w_rel = {end[1] - end[0]:.6g} rad/s at "
+                except KeyError:
+                    slip = ""
                 prefix = f"parameter set {member}: " if results.batch else ""
                 found.append(Diagnostic(
                     self._arming_schedule(element, t), f"{prefix}the command to engage "
                     f"'{element}' at t = {t:.9g} s never completed: it was still waiting for "
-                    f"equal speeds when the run ended (w_rel = {end[1] - end[0]:.6g} rad/s at "
+                    f"equal speeds when the run ended ({slip}"
                     f"t = {float(results.time[-1]):.9g} s)", severity="warning"))
         return found
 

@@ -189,6 +189,10 @@ def _parser() -> argparse.ArgumentParser:
                           f"{os.devnull}: none); default: CSV on stdout")
     sim.add_argument("--energies", action="store_true",
                      help="add energy.kinetic, .potential, .dissipated, .input to the CSV")
+    sim.add_argument("--columns", metavar="LIST", help="compute and write only these "
+                     "columns (besides time): comma-separated names or patterns, e.g. "
+                     "'*.w,clutch.tau' (default: all; --energies adds the energies); "
+                     "element torques, probes and energies are computed only when asked for")
     sim.add_argument("--plot", metavar="PNG", help="plot the run to a PNG file (default: "
                      "no plot); it shows by default "
                      "the speeds of nodes with inertia, the torques of elements that carry "
@@ -351,7 +355,8 @@ def _simulate(model: Model, args: argparse.Namespace) -> int:
     try:
         results = model.simulate(args.t_end, backend=args.backend, dt_out=args.dt_out,
                                  method=args.method, rtol=args.rtol, atol=args.atol,
-                                 dt=args.dt, state=args.state, progress=not args.quiet)
+                                 dt=args.dt, state=args.state, progress=not args.quiet,
+                                 columns=_columns(args))
     except SimulationError as err:
         if err.results is not None and len(err.results.time):
             _write_results(err.results, args)
@@ -386,9 +391,17 @@ def _results_to_stdout(args: argparse.Namespace) -> bool:
     return args.output is None or args.output == STDOUT
 
 
+def _columns(args: argparse.Namespace) -> list[str] | None:
+    """The columns a run keeps: --columns' patterns (with the energies for --energies), or
+    None for all."""
+    if args.columns is None:
+        return None
+    return [*args.columns.split(","), *(["energy.*"] if args.energies else [])]
+
+
 def _check_signals(model: Model, args: argparse.Namespace) -> None:
     """Before simulating: --signals goes with --plot, and each of its patterns names a
-    signal of the model."""
+    signal of the model (one of --columns, when given)."""
     if args.signals is None:
         return
     if not args.plot:
@@ -396,9 +409,13 @@ def _check_signals(model: Model, args: argparse.Namespace) -> None:
     import fnmatch
     names = [f"{n}.{q}" for n in model.nodes for q in ("phi", "w")]
     names += [f"{e}.tau" for e in model.elements] + list(model.probes)
+    if args.columns is not None:
+        kept = [p.strip() for p in args.columns.split(",")]
+        names = [n for n in names if any(fnmatch.fnmatch(n, p) for p in kept)]
     for pattern in (p.strip() for p in args.signals.split(",")):
         if pattern and not fnmatch.filter(names, pattern):
-            raise UsageError(f"--signals: '{pattern}' matches no signal (signals: "
+            which = "signals" if args.columns is None else "signals that --columns keeps"
+            raise UsageError(f"--signals: '{pattern}' matches no signal ({which}: "
                              f"{', '.join(names)})")
 
 

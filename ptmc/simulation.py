@@ -8,7 +8,7 @@ matrix and return the same :class:`~ptmc.runtime.results.Results`.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from functools import cached_property
 from typing import TYPE_CHECKING
 
@@ -19,6 +19,7 @@ from .core.errors import UsageError, override
 from .core.naming import content_hash
 from .runtime.cache import load_module
 from .runtime.cengine import engine_files  # noqa: F401  (re-exported for emit)
+from .runtime.columns import select_columns
 from .runtime.integrate import Options
 from .runtime.monitor import monitoring
 from .runtime.results import Results
@@ -179,15 +180,17 @@ def check_options(t_end: float, dt_out: float | None, method: str, rtol: float, 
 def run(compiled: Compiled, t_end: float, *, backend: str = "c", params: Mapping | None = None,
         dt_out: float | None = None, method: str = "dopri5", rtol: float = 1e-6,
         atol: float = 1e-9, dt: float | None = None, state: str | None = None,
-        progress: bool = False) -> Results:
+        progress: bool = False, columns: str | Iterable[str] | None = None) -> Results:
     """Simulate (see :meth:`ptmc.Model.simulate`); ``progress``: a tqdm bar on a terminal
-    for runs longer than about a second. Ctrl-C raises :class:`~ptmc.core.errors.Interrupted`
-    with the rows computed so far."""
+    for runs longer than about a second; ``columns``: the columns to compute and keep
+    (:func:`~ptmc.runtime.columns.select_columns`; None: all). Ctrl-C raises
+    :class:`~ptmc.core.errors.Interrupted` with the rows computed so far."""
     if backend not in BACKENDS:
         raise UsageError(f"unknown backend '{backend}' (backends: {', '.join(BACKENDS)})")
     check_options(t_end, dt_out, method, rtol, atol, dt)
     p, batch = parameter_matrix(compiled, params)
-    options = Options(method=method, rtol=rtol, atol=atol, dt=dt)
+    options = Options(method=method, rtol=rtol, atol=atol, dt=dt,
+                      columns=select_columns(compiled.module, columns, method))
     if state is not None and state not in dict(compiled.module.STATES):
         raise UsageError(f"no state '{state}' (states: "
                          f"{', '.join(s for s, _ in compiled.module.STATES)})")

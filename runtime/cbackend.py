@@ -41,12 +41,19 @@ from ..core.errors import (
 from ..core.naming import content_hash, symbol_prefix
 from .cache import cache_dir, fallback_dir
 from .cengine import HEADER, engine_files
-from .exponential import interleaved
+from .exponential import fused_bands
 from .files import atomic_path, write_atomic
 from .integrate import Options, Trajectory
 from .monitor import CMonitor, call_interruptible, current
 from .results import Results
-from .simulate import _assemble, check_output, is_hybrid, output_grid, simulate_exponential
+from .simulate import (
+    _assemble,
+    check_output,
+    check_rows,
+    is_hybrid,
+    output_grid,
+    simulate_exponential,
+)
 from .system import mode_name
 
 # -ffp-contract=off: no fused multiply-adds, so the C arithmetic rounds as numpy's does
@@ -276,23 +283,21 @@ class CLibrary:
         self.prefix = symbol_prefix(model)
         self.lib = ctypes.CDLL(str(path))
         double_p, int_p = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_int)
-        self._simulate = self._function("simulate", ctypes.c_int, [
-            double_p, ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_double,
-            ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_long,
-            ctypes.POINTER(ctypes.POINTER(_Result))])
         self._free_result = self._function("free_result", None, [ctypes.POINTER(_Result)])
         self._definition = self._function("definition", ctypes.c_void_p, [])
         # the engine's own entry point (linked into the library): a run that polls a monitor
+        # (or none) and computes the row parts asked for
         self._monitored = self.lib.ptmc_simulate_monitored
         self._monitored.restype = ctypes.c_int
         self._monitored.argtypes = [
             ctypes.c_void_p, double_p, ctypes.c_double, ctypes.c_double, ctypes.c_int,
             ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_int, ctypes.c_long,
-            ctypes.POINTER(CMonitor), ctypes.POINTER(ctypes.POINTER(_Result))]
+            ctypes.c_int, ctypes.POINTER(CMonitor), ctypes.POINTER(ctypes.POINTER(_Result))]
         self._linear = self.lib.ptmc_linear_run
         self._linear.restype = ctypes.c_int
         self._linear.argtypes = ([ctypes.c_void_p] + [ctypes.c_int] * 3 + [ctypes.c_long]
-                                 + [ctypes.c_void_p] * 16)
+                                 + [ctypes.c_void_p] * 13 + [ctypes.c_int]
+                                 + [ctypes.c_void_p] * 3)
         self._check = self._function("check", ctypes.c_int, [
             double_p, ctypes.c_int, ctypes.c_int, ctypes.c_char_p, ctypes.c_size_t])
         self._info = self._function("info", ctypes.POINTER(_Info), [])
@@ -412,12 +417,8 @@ class CLibrary:
     def exponential_rows(self, index: int):
         """The exponential method's step loop and rows in C (``ptmc_linear_run``) for
         :func:`~ptmc.runtime.simulate.simulate_exponential`, in gear state ``index``."""
-        def member_rows(system, b, lin, plan, matrices, x0, grid):
-            banded = [m.banded for m in matrices]
-            fused = np.concatenate([F.ravel(order="F") for F, _, _ in banded])
-            lo = np.concatenate([low for _, low, _ in banded])
-            hi = np.concatenate([high for _, _, high in banded])
-            order = interleaved(len(x0), matrices[0].n).astype(np.intc)
+        def member_rows(system, b, lin, plan, matrices, x0, grid, parts):
+            fused, lo, hi, order = fused_bands(matrices)
             quadratic = np.ascontiguousarray(lin.quadratic.T) if np.any(lin.quadratic) else None
             data = np.empty((len(grid), self.info.n_columns))
             arrays = (plan.kind, plan.record, fused, lo, hi, order, quadratic, plan.forcing,
@@ -429,13 +430,16 @@ class CLibrary:
             with CSystem(self, system.p[b], index) as c:
                 status = call_interruptible(lambda: self._linear(
                     c.handle, plan.forcing.shape[1], plan.power.shape[1],
-                    len(lin.power_states), len(plan.kind), *pointers, watch,
+                    len(lin.power_states), len(plan.kind), *pointers, parts, watch,
                     ctypes.byref(reached), data.ctypes.data), monitor)
             if status == INTERRUPTED:
                 at = float(grid[reached.value - 1])
                 err = Interrupted(f"interrupted at t = {at:.9g} s of {grid[-1]:g} s", time=at)
                 err.rows = _rows(system.module, data[:reached.value])
                 raise err
+            if status == DIVERGED:  # the rows up to the first one past the bound
+                check_rows(system.module, grid, data[:reached.value, 1:],
+                           b if len(system.p) > 1 else None)
             if status != OK:
                 raise MemoryError("the C runtime could not allocate the exponential steps")
             return _rows(system.module, data)
@@ -448,9 +452,10 @@ class CLibrary:
         row = np.ascontiguousarray(row, dtype=float)
         result = ctypes.POINTER(_Result)()
         args = (_pointer(row), t_end, dt_out, METHODS[options.method], options.rtol,
-                options.atol, float(options.dt or 0.0), state, int(options.max_steps))
+                options.atol, float(options.dt or 0.0), state, int(options.max_steps),
+                options.columns.parts)
         if monitor is None:
-            status = self._simulate(*args, ctypes.byref(result))
+            status = self._monitored(self._definition(), *args, None, ctypes.byref(result))
         else:
             status = call_interruptible(
                 lambda: self._monitored(self._definition(), *args, ctypes.byref(monitor.c),
@@ -474,7 +479,7 @@ class CLibrary:
         """Set-up errors of every member before any integration, reported in the Python
         backend's order: degenerate constraints, then singular masses, then initial
         angles, then initial speeds (first member of the first kind found)."""
-        buffer = ctypes.create_string_buffer(1 << 16)
+        buffer = ctypes.create_string_buffer(1 << 12)  # (messages are shorter)
         failures = []
         for b, row in enumerate(p):
             row = np.ascontiguousarray(row, dtype=float)

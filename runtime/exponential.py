@@ -188,9 +188,31 @@ class StepMatrices:
         return np.asfortranarray(F), lo.astype(np.intc), hi.astype(np.intc)
 
 
+def fused_bands(matrices: list[StepMatrices]) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                       np.ndarray]:
+    """The C step loop's arrays for a plan's step matrices: every length class's F by
+    columns, one after the other, their [lo, hi) rows, and the :func:`interleaved` order
+    (C ints); kept for the next run with the same matrices (a repeated run)."""
+    key = tuple(matrices)  # StepMatrices hash by identity; the key keeps them alive
+    hit = _fused.get(key)
+    if hit is not None:
+        _fused.move_to_end(key)
+        return hit
+    banded = [m.banded for m in matrices]
+    made = (np.concatenate([F.ravel(order="F") for F, _, _ in banded]),
+            np.concatenate([low for _, low, _ in banded]),
+            np.concatenate([high for _, _, high in banded]),
+            interleaved(len(matrices[0].phi), matrices[0].n).astype(np.intc))
+    for a in made:
+        a.flags.writeable = False
+    _remember(_fused, key, made)
+    return made
+
+
 _cache: OrderedDict = OrderedDict()
 _plans: OrderedDict = OrderedDict()
 _systems: OrderedDict = OrderedDict()
+_fused: OrderedDict = OrderedDict()
 PLAN_CACHE_VALUES = 4_000_000  # a plan is kept when it holds fewer values than this
 
 
@@ -199,6 +221,7 @@ def clear_caches() -> None:
     _cache.clear()
     _plans.clear()
     _systems.clear()
+    _fused.clear()
 
 
 def _remember(cache: OrderedDict, key, value) -> None:

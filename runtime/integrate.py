@@ -45,6 +45,7 @@ from ..core.constants import (
 )
 from ..core.errors import IntegrationError, Interrupted, SimulationError
 from ..core.tableaus import DOP853, DOPRI5
+from .columns import ALL, Columns
 from .monitor import current
 
 # The pairs (core/tableaus.py: the same data the C engine is generated from).
@@ -64,6 +65,7 @@ class Options:
     atol: float = ATOL
     dt: float | None = None  # rk4 step [s]
     max_steps: int = MAX_STEPS
+    columns: Columns = ALL   # what the results hold (runtime/columns.py)
 
 
 @dataclass

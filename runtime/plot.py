@@ -75,13 +75,13 @@ def select_signals(results: Results, signals: str | list[str] | None = None) -> 
 
 def _default_signals(results: Results) -> list[str]:
     massless = set(results.metadata.get("massless", ()))
-    speeds = [f"{n}.w" for n in results.nodes if n not in massless]
+    speeds = [f"{n}.w" for n in results.nodes
+              if n not in massless and f"{n}.w" in results.columns]
     peaks = {e: float(np.max(np.abs(results.torque(e)))) if len(results.time) else 0.0
-             for e in results.elements}
+             for e in results.elements if f"{e}.tau" in results.columns}
     largest = max(peaks.values(), default=0.0)
-    torques = [f"{e}.tau" for e in results.elements
-               if largest > 0 and peaks[e] > LOAD_FRACTION * largest]
-    return [*speeds, *torques, *results.probes]
+    torques = [f"{e}.tau" for e in peaks if largest > 0 and peaks[e] > LOAD_FRACTION * largest]
+    return [*speeds, *torques, *(p for p in results.probes if p in results.columns)]
 
 
 def _panel(name: str, unit: str, speed_unit: str, angle_unit: str

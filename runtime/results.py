@@ -90,18 +90,20 @@ class Results:
 
     @property
     def angles(self) -> dict[str, np.ndarray]:
-        """Every node's angle [rad], by node name."""
-        return {n: self.angle(n) for n in self.nodes}
+        """Every node's angle [rad], by node name (those the results hold)."""
+        return {n: self.angle(n) for n in self.nodes
+                if f"{n}.phi" in self.columns or f"{n}.x" in self.columns}
 
     @property
     def speeds(self) -> dict[str, np.ndarray]:
-        """Every node's speed [rad/s], by node name."""
-        return {n: self.speed(n) for n in self.nodes}
+        """Every node's speed [rad/s], by node name (those the results hold)."""
+        return {n: self.speed(n) for n in self.nodes
+                if f"{n}.w" in self.columns or f"{n}.v" in self.columns}
 
     @property
     def torques(self) -> dict[str, np.ndarray]:
-        """Every element's and source's torque [N·m], by name."""
-        return {e: self.torque(e) for e in self.elements}
+        """Every element's and source's torque [N·m], by name (those the results hold)."""
+        return {e: self.torque(e) for e in self.elements if f"{e}.tau" in self.columns}
 
     def member(self, k: int) -> Results:
         """Member k of a batch as a single-run Results."""

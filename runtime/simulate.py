@@ -19,7 +19,14 @@ from types import ModuleType
 
 import numpy as np
 
-from ..core.constants import GRID_END_TOLERANCE, TIME_TOLERANCE
+from ..core.constants import (
+    GRID_END_TOLERANCE,
+    ROW_ALL,
+    ROW_KINETIC,
+    ROW_OUTPUTS,
+    ROW_POTENTIAL,
+    TIME_TOLERANCE,
+)
 from ..core.errors import IntegrationError, Interrupted, SimulationError, UsageError, option
 from . import exponential
 from .hybrid import HybridEvents
@@ -83,11 +90,12 @@ def _simulate(module: ModuleType, params: np.ndarray, t_end: float, *, dt_out: f
             if not batch and hasattr(err, "trajectory"):  # keep the rows reached
                 reached = int(err.filled[0])
                 rows = _member_rows(system, 0, grid[:reached], err.trajectory.y[0][:reached],
-                                    None)
+                                    None, options.columns.parts)
                 err.results = _assemble(module, p, grid, [rows], err.trajectory, "python",
                                         False, options)
             raise
-        rows = [_member_rows(system, b, grid, trajectory.y[b], None) for b in range(len(p))]
+        rows = [_member_rows(system, b, grid, trajectory.y[b], None, options.columns.parts)
+                for b in range(len(p))]
         return _assemble(module, system.p, grid, rows, trajectory, "python", batch, options)
     monitor = current()
     runs = []
@@ -130,16 +138,17 @@ def _hybrid_member(module: ModuleType, p: np.ndarray, state: str, grid: np.ndarr
             reached = int(err.filled[0])
             partial = err.trajectory
             rows = _merged_rows(system, grid[:reached], partial.y[0][:reached],
-                                partial.modes[:reached], start + partial.event_rows)
+                                partial.modes[:reached], start + partial.event_rows,
+                                options.columns.parts)
             err.results = _assemble(module, p, grid, [rows], partial, "python", False,
                                     options)
             err.results.events = list(events.log)
         raise
     if grid_only:
-        return (_member_rows(system, 0, grid, trajectory.y[0], trajectory.modes), trajectory,
-                list(events.log))
+        return (_member_rows(system, 0, grid, trajectory.y[0], trajectory.modes,
+                             options.columns.parts), trajectory, list(events.log))
     rows = _merged_rows(system, grid, trajectory.y[0], trajectory.modes,
-                        start + trajectory.event_rows)
+                        start + trajectory.event_rows, options.columns.parts)
     return rows, trajectory, list(events.log)
 
 
@@ -147,8 +156,9 @@ def simulate_exponential(module: ModuleType, p: np.ndarray, t_end: float, grid: 
                          options: Options, state: str, batch: bool, backend: str,
                          member_rows=None) -> Results:
     """Every member with exact steps (:mod:`runtime.exponential`). ``member_rows(system, b,
-    lin, plan, matrices, x0, grid)`` runs one member's steps and makes its rows (default: in
-    numpy, :func:`exponential_rows`; the C backend passes the engine's)."""
+    lin, plan, matrices, x0, grid, parts)`` runs one member's steps and makes its rows,
+    raising the IntegrationError of :func:`check_rows` for a row past the divergence bound
+    (default: in numpy, :func:`exponential_rows`; the C backend passes the engine's)."""
     exponential.require_lti(module)
     system = PythonSystem(module, p, state)
     y0 = initial_state(system)
@@ -165,7 +175,8 @@ def simulate_exponential(module: ModuleType, p: np.ndarray, t_end: float, grid: 
         matrices = [exponential.step_matrices(lin, L) for L in plan.lengths]
         try:
             member = (member_rows or exponential_rows)(system, b, lin, plan, matrices,
-                                                       y0[b, :n_x], grid)
+                                                       y0[b, :n_x], grid,
+                                                       options.columns.parts)
         except Interrupted as err:  # Ctrl-C in the C loop: the rows reached
             if not batch and hasattr(err, "rows"):
                 reached = len(err.rows["time"])
@@ -173,7 +184,6 @@ def simulate_exponential(module: ModuleType, p: np.ndarray, t_end: float, grid: 
                 err.results = _assemble(module, system.p, grid[:reached], [err.rows], stats,
                                         backend, False, options)
             raise
-        check_rows(module, grid, member["y"], b if len(p) > 1 else None)
         rows.append(member)
         counts.append((len(plan.kind), plan.halvings, plan.samples))
     steps, halvings, samples = (np.array(c) for c in zip(*counts, strict=True))
@@ -182,16 +192,19 @@ def simulate_exponential(module: ModuleType, p: np.ndarray, t_end: float, grid: 
 
 
 def exponential_rows(system: PythonSystem, b: int, lin, plan, matrices, x0: np.ndarray,
-                     grid: np.ndarray) -> dict:
-    """Member b's rows by the numpy step loop; the dissipated energy from the balance."""
+                     grid: np.ndarray, parts: int = ROW_ALL) -> dict:
+    """Member b's rows by the numpy step loop (the row ``parts``); the dissipated energy
+    from the balance (when the parts hold the kinetic and the potential energy)."""
     states = exponential.steps_numpy(matrices, plan, lin, x0, len(grid))
     n_x, e = len(x0), system.energy
     y = np.zeros((len(grid), system.size))
     y[:, :n_x], y[:, e] = states[:, :-1], states[:, -1]
-    member = _member_rows(system, b, grid, y, None)
-    energies = member["energies"]
-    total = energies["kinetic"] + energies["potential"]
-    energies["dissipated"] = y[:, e + 1] = energies["input"] + total[0] - total
+    check_rows(system.module, grid, y, b if len(system.p) > 1 else None)
+    member = _member_rows(system, b, grid, y, None, parts)
+    if parts & ROW_KINETIC and parts & ROW_POTENTIAL:
+        energies = member["energies"]
+        total = energies["kinetic"] + energies["potential"]
+        energies["dissipated"] = y[:, e + 1] = energies["input"] + total[0] - total
     return member
 
 
@@ -199,7 +212,9 @@ def check_rows(module: ModuleType, grid: np.ndarray, y: np.ndarray, member) -> N
     """An angle or speed past DIVERGENCE_BOUND, or non-finite, in a row of states ``y``: an
     IntegrationError (exact steps have no stability limit: the model's own motion grows)."""
     n = 2 * module.N
-    if np.max(np.abs(y[:, :n]), initial=0.0) <= DIVERGENCE_BOUND:  # (False for a NaN)
+    states = y[:, :n]
+    if not states.size or (np.max(states) <= DIVERGENCE_BOUND
+                           and np.min(states) >= -DIVERGENCE_BOUND):  # (False for a NaN)
         return
     bad = ~np.isfinite(y[:, :n]) | (np.abs(y[:, :n]) > DIVERGENCE_BOUND)
     r, i = (int(v[0]) for v in np.nonzero(bad))
@@ -212,7 +227,7 @@ def check_rows(module: ModuleType, grid: np.ndarray, y: np.ndarray, member) -> N
 
 
 def _merged_rows(system: PythonSystem, grid: np.ndarray, y: np.ndarray, modes: np.ndarray,
-                 event_rows: list) -> dict:
+                 event_rows: list, parts: int = ROW_ALL) -> dict:
     """One member's rows: the grid's and two at every event (before, after), in order of
     time; a grid row at an event time gives way to the event's two rows."""
     keep = np.ones(len(grid), dtype=bool)
@@ -222,7 +237,8 @@ def _merged_rows(system: PythonSystem, grid: np.ndarray, y: np.ndarray, modes: n
     count = int(keep.sum()) + 2 * len(event_rows)
     if not count:
         empty = np.zeros((0, system.size))
-        return _member_rows(system, 0, np.zeros(0), empty, np.zeros((0, len(system.modes))))
+        return _member_rows(system, 0, np.zeros(0), empty, np.zeros((0, len(system.modes))),
+                            parts)
     times = np.concatenate([grid[keep], [t for row in event_rows for t in (row[0], row[0])]])
     extra = [v for row in event_rows for v in (row[1], row[3])]
     states = np.concatenate([y[keep], np.reshape(extra, (-1, y.shape[1]))])
@@ -230,7 +246,7 @@ def _merged_rows(system: PythonSystem, grid: np.ndarray, y: np.ndarray, modes: n
     mode_rows = np.concatenate([modes[keep], np.reshape(extra, (-1, modes.shape[1]))])
     order = np.concatenate([np.full(int(keep.sum()), 2), np.tile([0, 1], len(event_rows))])
     rank = np.lexsort((order, times))
-    return _member_rows(system, 0, times[rank], states[rank], mode_rows[rank])
+    return _member_rows(system, 0, times[rank], states[rank], mode_rows[rank], parts)
 
 
 def state_labels(module: ModuleType) -> tuple[str, ...]:
@@ -255,8 +271,10 @@ def watch(module: ModuleType) -> Watch:
 
 
 def _member_rows(system: PythonSystem, b: int, times: np.ndarray, y: np.ndarray,
-                 modes: np.ndarray | None) -> dict:
-    """Outputs and energies of one member's rows, each row in its own modes."""
+                 modes: np.ndarray | None, parts: int = ROW_ALL) -> dict:
+    """Outputs and energies of one member's rows, each row in its own modes; of the outputs
+    and the kinetic and potential energy only the row ``parts`` (``ROW_*``; the others are
+    left unset, as in C)."""
     mod = system.module
     R = len(times)
     outputs = np.empty((R, len(mod.OUTPUTS)))
@@ -273,19 +291,22 @@ def _member_rows(system: PythonSystem, b: int, times: np.ndarray, y: np.ndarray,
         groups = [(keys[u], np.flatnonzero(inverse == u)) for u in np.argsort(first)]
     saved = system.modes.copy()
     member = np.array([b])  # broadcasts over the rows
-    for group_modes, idx in groups if R else ():
+    for group_modes, idx in groups if R and parts & ROW_ALL else ():
         system.set_modes(group_modes)
         q, w, z = system.split(y[idx])
         p = np.broadcast_to(system.p[b], (len(idx), system.p.shape[1]))
         mm = np.broadcast_to(system.modes, (len(idx), mod.N_HYBRID))
-        lam = np.zeros((len(idx), mod.N_ROWS))
-        if system.config.active.size:  # λ from the accelerations (rows set by the modes)
-            qdd, f, _, c = system.accelerations(member, times[idx], q, w, z, p)
-            lam[:, c.active] = system.constraint_forces(member, q, qdd, f, c)
-        outputs[idx] = mod.outputs(times[idx], q, w, z, lam, p, mm)
-        M = system.config.M[min(b, system.config.M.shape[0] - 1)]
-        kinetic[idx] = 0.5 * np.sum((w @ M) * w, axis=1)
-        potential[idx] = mod.potential(q, z, p, mm)[:, 0]
+        if parts & ROW_OUTPUTS:
+            lam = np.zeros((len(idx), mod.N_ROWS))
+            if system.config.active.size:  # λ from the accelerations (rows set by the modes)
+                qdd, f, _, c = system.accelerations(member, times[idx], q, w, z, p)
+                lam[:, c.active] = system.constraint_forces(member, q, qdd, f, c)
+            outputs[idx] = mod.outputs(times[idx], q, w, z, lam, p, mm)
+        if parts & ROW_KINETIC:
+            M = system.config.M[min(b, system.config.M.shape[0] - 1)]
+            kinetic[idx] = 0.5 * np.sum((w @ M) * w, axis=1)
+        if parts & ROW_POTENTIAL:
+            potential[idx] = mod.potential(q, z, p, mm)[:, 0]
     system.set_modes(saved)
     e = system.energy
     energies = {"kinetic": kinetic, "potential": potential, "dissipated": y[:, e + 1],
@@ -361,8 +382,11 @@ def format_bytes(size: float) -> str:
 
 def stop_times(breakpoints: np.ndarray, t_end: float) -> np.ndarray:
     """Per member: its breakpoints strictly inside (0, t_end), then t_end; padded with inf."""
+    breakpoints = np.atleast_2d(breakpoints)
+    if not np.any((breakpoints > 0) & (breakpoints < t_end * (1 - TIME_TOLERANCE))):
+        return np.full((len(breakpoints), 1), float(t_end))  # (most runs: none inside)
     rows = []
-    for row in np.atleast_2d(breakpoints):
+    for row in breakpoints:
         inside = np.unique(row[(row > 0) & (row < t_end * (1 - TIME_TOLERANCE))])
         rows.append(np.append(inside, t_end))
     width = max(len(r) for r in rows)
@@ -371,28 +395,36 @@ def stop_times(breakpoints: np.ndarray, t_end: float) -> np.ndarray:
 
 def _assemble(module: ModuleType, p: np.ndarray, grid: np.ndarray, rows: list[dict],
               trajectory, backend: str, batch: bool, options: Options) -> Results:
-    """Results from the rows of every member (grid rows only for a batch)."""
-    mod, n = module, module.N
+    """Results from the rows of every member (grid rows only for a batch), with the columns
+    ``options.columns`` asks for."""
+    mod, n, wants = module, module.N, options.columns.wants
     if batch:
         keep = [np.isin(r["time"], grid) & _first_of_duplicates(r["time"]) for r in rows]
         rows = [{k: (v[m] if k != "energies" else {e: x[m] for e, x in v.items()})
                  for k, v in r.items()} for r, m in zip(rows, keep, strict=True)]
     time = rows[0]["time"]
-    stack = (lambda f: np.stack([f(r) for r in rows])) if batch else (lambda f: f(rows[0]))
+
+    def stack(part: str, k) -> np.ndarray:  # column k of a part of every member's rows
+        if not batch:
+            return rows[0][part][k] if part == "energies" else rows[0][part][:, k]
+        return np.stack([r[part][k] if part == "energies" else r[part][:, k] for r in rows])
+
     columns: dict[str, np.ndarray] = {}
     units: dict[str, str] = {}
     masses = frozenset(getattr(mod, "TRANSLATIONAL", ()))
     for i, node in enumerate(mod.COORDINATES):
         (q, qu), (w, wu) = (((".x", "m"), (".v", "m/s")) if node in masses
                             else ((".phi", "rad"), (".w", "rad/s")))
-        columns[node + q], units[node + q] = stack(lambda r, i=i: r["y"][:, i]), qu
-        columns[node + w], units[node + w] = stack(lambda r, i=i: r["y"][:, n + i]), wu
+        for name, unit, k in ((node + q, qu, i), (node + w, wu, n + i)):
+            if wants(name):
+                columns[name], units[name] = stack("y", k), unit
     for i, (name, unit) in enumerate(mod.ELEMENT_STATES):
-        columns[name], units[name] = stack(lambda r, i=i: r["y"][:, 2 * n + i]), unit
+        if wants(name):
+            columns[name], units[name] = stack("y", 2 * n + i), unit
     for k, name in enumerate(mod.OUTPUTS):
-        columns[name] = stack(lambda r, k=k: r["outputs"][:, k])
-        units[name] = mod.OUTPUT_UNITS[k]
-    energies = {e: stack(lambda r, e=e: r["energies"][e]) for e in rows[0]["energies"]}
+        if wants(name):
+            columns[name], units[name] = stack("outputs", k), mod.OUTPUT_UNITS[k]
+    energies = {e: stack("energies", e) for e in rows[0]["energies"] if wants(f"energy.{e}")}
     elements = tuple(o[:-4] for o in mod.OUTPUTS if o.endswith(".tau"))
     probes = tuple(o for o in mod.OUTPUTS if not o.endswith(".tau"))
     params = {name: (p[:, k] if batch else float(p[0, k]))

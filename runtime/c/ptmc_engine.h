@@ -216,10 +216,17 @@ typedef struct ptmc_monitor {
 } ptmc_monitor;
 #define PTMC_POLL_INTERVAL 0.02   /* s of CPU time between two calls of a monitor's poll */
 
-/* ptmc_simulate() that polls `monitor` (NULL: never interrupted). */
+/* The parts of a result row that ptmc_outputs computes besides the time, the states and
+ * the integrated energies (always there), PTMC_ROW_* (generated above): the elements'
+ * outputs and probes (with the constraint forces they need), the kinetic and the potential
+ * energy. A part left out is not written: its columns hold whatever the memory held (the
+ * caller asked not to read them). */
+
+/* ptmc_simulate() that polls `monitor` (NULL: never interrupted) and computes the row
+ * parts `row_parts` (PTMC_ROW_*) of every row. */
 int ptmc_simulate_monitored(const ptmc_model *m, const double *p, double t_end,
                             double dt_out, int method, double rtol, double atol, double dt,
-                            int state, long max_steps, ptmc_monitor *monitor,
+                            int state, long max_steps, int row_parts, ptmc_monitor *monitor,
                             ptmc_result **result);
 
 /*
@@ -249,9 +256,10 @@ void ptmc_stepper_free(ptmc_stepper *stepper);
  */
 int ptmc_linear_run(ptmc_system *system, int nu, int np, int ns, long steps,
                     const int *kind, const int *record, const double *fused,
-                    const int *lo, const int *hi, const int *order, const double *quadratic, const double *forcing, const double *power,
-                    const double *weights, const double *constant, const double *grid,
-                    const double *x0, ptmc_monitor *monitor, long *reached, double *rows);
+                    const int *lo, const int *hi, const int *order, const double *quadratic,
+                    const double *forcing, const double *power, const double *weights,
+                    const double *constant, const double *grid, const double *x0,
+                    int row_parts, ptmc_monitor *monitor, long *reached, double *rows);
 
 /*
  * Model exchange: a run whose state y (see ptmc_result: q, w, z, the energy accumulators;

@@ -23,6 +23,7 @@ typedef struct {
     double rtol, atol, dt;
     long max_steps;
     ptmc_monitor *monitor;   /* polled once per step (NULL: none) */
+    int row_parts;           /* what the rows hold (PTMC_ROW_*) */
 } ptmc_settings;
 
 

@@ -14,20 +14,40 @@
  * length class, with the state in the order `order` (position i holds component order[i]
  * of y) and column j used over rows lo[c][j] … hi[c][j] - 1; Π (ns × ns, by columns;
  * np = nodes × ns) is NULL when the power has no quadratic part. Row 0 of rows is the start; after step k, when record[k] >= 0, the state
- * gives row record[k] (at grid[record[k]]; ptmc_outputs, nc values per row), the
+ * gives row record[k] (at grid[record[k]]; ptmc_outputs, nc values per row, of which
+ * it computes the parts row_parts, PTMC_ROW_*), the
  * dissipated energy from the balance. With a monitor (NULL: none) the loop writes the time
  * of each row into it, polls it as ptmc_integrate does and ends early, PTMC_INTERRUPTED,
- * when it is asked to stop; *reached: the rows written (in order from row 0). */
+ * when it is asked to stop. A row with an angle or speed past PTMC_DIVERGENCE_BOUND, or
+ * not finite, ends the loop with PTMC_ERROR_DIVERGED (the caller says which and where);
+ * *reached: the rows written (in order from row 0). */
 
 /* out += A x for A stored by columns (rows × cols, column j at a + j·rows), column j
- * only over its rows lo[j] … hi[j] - 1: the inner loop is an axpy over contiguous memory,
- * which the compiler vectorises without reordering any sum (a dot product per row would
- * need -ffast-math for that), and a banded A costs its band. */
-static void ptmc_matvec_band(const double *a, const double *x, int rows, int cols,
-                             const int *lo, const int *hi, double *out)
+ * only over its rows lo[j] … hi[j] - 1, four columns at a time over the union of their
+ * rows (entries outside a column's own rows are the small ones left out, or 0: taking
+ * them costs nothing in accuracy): the inner loop runs over contiguous memory, which the
+ * compiler vectorises without reordering any sum (a dot product per row would need
+ * -ffast-math for that), loads and stores out once per four columns, and a banded A costs
+ * its band. */
+static void ptmc_matvec_band(const double *restrict a, const double *restrict x, int rows,
+                             int cols, const int *lo, const int *hi, double *restrict out)
 {
     int i, j;
-    for (j = 0; j < cols; ++j) {
+    for (j = 0; j + 3 < cols; j += 4) {
+        const double *c0 = a + (size_t)j * (size_t)rows, *c1 = c0 + rows, *c2 = c1 + rows,
+                     *c3 = c2 + rows;
+        const double x0 = x[j], x1 = x[j + 1], x2 = x[j + 2], x3 = x[j + 3];
+        int first = rows, last = 0, k;
+        for (k = j; k < j + 4; ++k) {
+            if (lo[k] < hi[k] && lo[k] < first)
+                first = lo[k];
+            if (hi[k] > last)
+                last = hi[k];
+        }
+        for (i = first; i < last; ++i)
+            out[i] += ((c0[i] * x0 + c1[i] * x1) + c2[i] * x2) + c3[i] * x3;
+    }
+    for (; j < cols; ++j) {
         const double *column = a + (size_t)j * (size_t)rows;
         const double xj = x[j];
         for (i = lo[j]; i < hi[j]; ++i)
@@ -54,11 +74,15 @@ static double ptmc_linear_quadratic(const double *quadratic, const double *s, in
 }
 
 /* The energy columns of a row (as ptmc_outputs writes them): kinetic, potential,
- * dissipated, input. The dissipated energy follows from the balance with the input. */
+ * dissipated, input. The dissipated energy follows from the balance with the input (when
+ * the row holds the kinetic and the potential energy: the caller asks for both when it
+ * wants the dissipated one). */
 static void ptmc_linear_balance(const ptmc_system *s, double *row, double start_energy)
 {
     double *energy = row + 1 + 2 * s->n + s->d->nz + s->d->no;
-    energy[2] = energy[3] + start_energy - energy[0] - energy[1];
+    const int both = PTMC_ROW_KINETIC | PTMC_ROW_POTENTIAL;
+    if ((s->row_parts & both) == both)
+        energy[2] = energy[3] + start_energy - energy[0] - energy[1];
 }
 
 int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const int *kind,
@@ -66,7 +90,7 @@ int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const in
                     const int *order, const double *quadratic,
                     const double *forcing, const double *power, const double *weights,
                     const double *constant, const double *grid, const double *x0,
-                    ptmc_monitor *monitor, long *reached, double *rows)
+                    int row_parts, ptmc_monitor *monitor, long *reached, double *rows)
 {
     const int nx = 2 * s->n + s->d->nz, e = nx, nc = s->nc;
     const size_t size = ((size_t)nx + (size_t)np) * ((size_t)nx + (size_t)nu);
@@ -74,7 +98,8 @@ int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const in
     double *next = ptmc_doubles((size_t)nx + (size_t)np), start_energy, *energy;
     ptmc_poll_state poll;
     long k;
-    int i;
+    int i, diverged = 0;
+    s->row_parts = row_parts;
     poll.count = 0;
     poll.stride = 1;
     poll.last_poll = poll.last_check = clock();
@@ -91,7 +116,8 @@ int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const in
         xu[i] = x0[order[i]];
     ptmc_outputs(s, grid[0], y, rows);
     energy = rows + 1 + e + s->d->no;
-    start_energy = energy[0] + energy[1];
+    start_energy = (row_parts & PTMC_ROW_KINETIC ? energy[0] : 0.0)
+                   + (row_parts & PTMC_ROW_POTENTIAL ? energy[1] : 0.0);
     ptmc_linear_balance(s, rows, start_energy);
     for (k = 0; k < steps; ++k) {
         const double *s_nodes = next + nx;
@@ -119,17 +145,22 @@ int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const in
         memcpy(xu, next, sizeof(double) * (size_t)nx);
         if (record[k] >= 0) {
             double *row = rows + (size_t)record[k] * (size_t)nc;
-            for (i = 0; i < nx; ++i)
+            for (i = 0; i < nx; ++i) {
                 y[order[i]] = xu[i];
+                if (order[i] < 2 * s->n && !(fabs(xu[i]) <= PTMC_DIVERGENCE_BOUND))
+                    diverged = 1;   /* (also for a NaN) */
+            }
             ptmc_outputs(s, grid[record[k]], y, row);
             ptmc_linear_balance(s, row, start_energy);
             *reached = record[k] + 1;
             if (monitor != NULL)
                 monitor->time = grid[record[k]];
+            if (diverged)
+                break;
         }
     }
     free(y);
     free(xu);
     free(next);
-    return k < steps ? PTMC_INTERRUPTED : PTMC_OK;
+    return diverged ? PTMC_ERROR_DIVERGED : k < steps ? PTMC_INTERRUPTED : PTMC_OK;
 }

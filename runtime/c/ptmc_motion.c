@@ -256,16 +256,21 @@ void ptmc_outputs(ptmc_system *s, double t, const double *y, double *row)
     row[0] = t;
     for (i = 0; i < e; ++i)
         row[1 + i] = y[i];
-    if (ptmc_current(s, t)->m > 0) {
-        ptmc_constraint_forces(s, t, q, w, z);
-    } else {   /* no active row: no constraint force, and no accelerations to compute */
-        for (k = 0; k < d->nr; ++k)
-            s->lam_all[k] = 0.0;
+    if (s->row_parts & PTMC_ROW_OUTPUTS) {
+        if (ptmc_current(s, t)->m > 0) {
+            ptmc_constraint_forces(s, t, q, w, z);
+        } else {   /* no active row: no constraint force, and no accelerations to compute */
+            for (k = 0; k < d->nr; ++k)
+                s->lam_all[k] = 0.0;
+        }
+        d->outputs(t, q, w, z, s->lam_all, s->p, s->mode, row + 1 + e);
     }
-    d->outputs(t, q, w, z, s->lam_all, s->p, s->mode, row + 1 + e);
-    d->potential(q, z, s->p, s->mode, potential);
-    row[at] = ptmc_kinetic(s, w);
-    row[at + 1] = potential[0];
+    if (s->row_parts & PTMC_ROW_POTENTIAL) {
+        d->potential(q, z, s->p, s->mode, potential);
+        row[at + 1] = potential[0];
+    }
+    if (s->row_parts & PTMC_ROW_KINETIC)
+        row[at] = ptmc_kinetic(s, w);
     row[at + 2] = y[e + 1];
     row[at + 3] = y[e];
     for (k = 0; k < d->nh; ++k)   /* the energy each hybrid element dissipated */

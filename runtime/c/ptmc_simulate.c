@@ -196,6 +196,7 @@ static int ptmc_run(const ptmc_model *d, const double *p, double t_end, double d
     s = ptmc_system_create(d, p, state, 0, &status, r->message, size);
     if (s == NULL)
         return status;
+    s->row_parts = o->row_parts;
     out.nc = s->nc;
     w = ptmc_work_new(s);
     hy = events ? ptmc_hybrid_new(s) : NULL;
@@ -260,12 +261,12 @@ int ptmc_simulate(const ptmc_model *m, const double *p, double t_end, double dt_
                   ptmc_result **result)
 {
     return ptmc_simulate_monitored(m, p, t_end, dt_out, method, rtol, atol, dt, state,
-                                   max_steps, NULL, result);
+                                   max_steps, PTMC_ROW_ALL, NULL, result);
 }
 
 int ptmc_simulate_monitored(const ptmc_model *m, const double *p, double t_end,
                             double dt_out, int method, double rtol, double atol, double dt,
-                            int state, long max_steps, ptmc_monitor *monitor,
+                            int state, long max_steps, int row_parts, ptmc_monitor *monitor,
                             ptmc_result **result)
 {
     ptmc_result *r = calloc(1, sizeof *r);
@@ -281,6 +282,7 @@ int ptmc_simulate_monitored(const ptmc_model *m, const double *p, double t_end,
     o.dt = dt;
     o.max_steps = max_steps > 0 ? max_steps : PTMC_MAX_STEPS;
     o.monitor = monitor;
+    o.row_parts = row_parts;
     r->status = ptmc_run(m, p, t_end, dt_out, &o, state, r);
     return r->status;
 }

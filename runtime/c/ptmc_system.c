@@ -105,6 +105,7 @@ typedef struct {
 struct ptmc_system {
     const ptmc_model *d;               /* the model */
     int n, ny, nc;                     /* coordinates, state size, result columns */
+    int row_parts;                     /* what ptmc_outputs computes (PTMC_ROW_*) */
     double *p;
     int state;                         /* the gear state it started in (messages) */
     int member;                        /* the parameter set that messages name */
@@ -860,6 +861,7 @@ static int ptmc_setup(ptmc_system *s, const ptmc_model *d, const double *p, int 
     s->n = n;
     s->ny = 2 * n + d->nz + 2 + d->nh;
     s->nc = 1 + 2 * n + d->nz + d->no + 4 + d->nh;
+    s->row_parts = PTMC_ROW_ALL;
     s->failure.time = NAN;
     s->failure.component = s->failure.element = s->failure.schedule = -1;
     if (state < 0 || state >= d->ns)
