@@ -31,7 +31,7 @@ from ..core.symbols import (
 from ..elements.hybrid import DISENGAGE, ENGAGE
 from .equations import Equations
 
-GENERATOR_VERSION = "5"  # bump when generated code changes for the same model
+GENERATOR_VERSION = "6"  # bump when generated code changes for the same model
 
 
 @dataclass(frozen=True)
@@ -165,6 +165,13 @@ def row_lossy(eqs: Equations) -> tuple[int, ...]:
     (a lossy gear books its loss to that element), or -1 for a row without one."""
     hybrid = {h.element: k for k, h in enumerate(eqs.hybrids)}
     return tuple(hybrid[row.element] if row.defect else -1 for row in eqs.rows)
+
+
+def outputs_with_constraint_forces(eqs: Equations) -> tuple[int, ...]:
+    """The outputs (indices) whose expressions hold a constraint force: only these need the
+    accelerations solved for λ when a row is made (a gear's torque; a shaft's does not)."""
+    forces = {s for s, (array, _) in argument_symbols(eqs).items() if array == "lam"}
+    return tuple(k for k, o in enumerate(eqs.outputs) if o.expr.free_symbols & forces)
 
 
 def functions(eqs: Equations) -> tuple[Function, ...]:

@@ -23,6 +23,7 @@ from .codegen import (
     derived_parameters,
     functions,
     hybrid_tables,
+    outputs_with_constraint_forces,
     row_lossy,
     symbol_text,
 )
@@ -177,6 +178,7 @@ def _metadata(eqs: Equations) -> str:
         f"STATES = {tuple(eqs.states)!r}",
         f"OUTPUTS = {tuple(o.name for o in eqs.outputs)!r}",
         f"OUTPUT_UNITS = {tuple(o.unit for o in eqs.outputs)!r}",
+        f"OUTPUTS_WITH_CONSTRAINT_FORCES = {outputs_with_constraint_forces(eqs)!r}",
         f"GIVEN_PHI = {tuple(e is not None for e in eqs.initial_phi)!r}",
         f"GIVEN_W = {tuple(e is not None for e in eqs.initial_w)!r}",
         f"N = {eqs.n}",

@@ -47,10 +47,11 @@ CONSISTENCY_TOLERANCE = 1e-9  # a given initial value may differ from what the c
 
 # The parts of a result row that a run computes besides the time, the states and the
 # integrated energies (flags; runtime/columns.py chooses them from the columns asked for):
-ROW_OUTPUTS = 1    # the elements' outputs and the probes (with the constraint forces)
+ROW_OUTPUTS = 1    # the elements' outputs and the probes
 ROW_KINETIC = 2    # the kinetic energy
 ROW_POTENTIAL = 4  # the potential energy
-ROW_ALL = ROW_OUTPUTS | ROW_KINETIC | ROW_POTENTIAL
+ROW_CONSTRAINT_FORCES = 8  # λ from the accelerations, for outputs that hold one (a gear's)
+ROW_ALL = ROW_OUTPUTS | ROW_KINETIC | ROW_POTENTIAL | ROW_CONSTRAINT_FORCES
 
 # The constants the C runtime uses, as #define PTMC_<NAME>.
 C_CONSTANTS = ("RTOL", "ATOL", "MAX_STEPS", "STEP_SAFETY", "STEP_FACTOR_MIN",
@@ -60,7 +61,7 @@ C_CONSTANTS = ("RTOL", "ATOL", "MAX_STEPS", "STEP_SAFETY", "STEP_FACTOR_MIN",
                "ZENO_EVENTS", "ZENO_WINDOW", "SPEED_TOLERANCE", "LASH_TOLERANCE",
                "PIVOT_TOLERANCE", "MASS_PIVOT_TOLERANCE", "PINV_CUTOFF",
                "CONSISTENCY_TOLERANCE", "ROW_OUTPUTS", "ROW_KINETIC", "ROW_POTENTIAL",
-               "ROW_ALL")
+               "ROW_CONSTRAINT_FORCES", "ROW_ALL")
 
 
 def c_defines() -> str:

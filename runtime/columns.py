@@ -3,8 +3,9 @@ of names and patterns (``*`` and ``?`` as in file names) picks.
 
 A row always holds the time, the angles and speeds, the element states and the integrated
 energies (input, dissipated): the integrator has them. The elements' outputs and probes
-(one generated function, which needs the constraint forces), the kinetic energy and the
-potential energy are computed only when a column asked for needs them (the row parts of
+(one generated function), the constraint forces (solved from the accelerations; only a
+few outputs hold one, such as a gear's torque), the kinetic energy and the potential
+energy are computed only when a column asked for needs them (the row parts of
 :mod:`ptmc.core.constants`, ``ROW_*``); both backends skip the same parts, and the results
 hold exactly the columns asked for.
 """
@@ -17,7 +18,13 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from types import ModuleType
 
-from ..core.constants import ROW_ALL, ROW_KINETIC, ROW_OUTPUTS, ROW_POTENTIAL
+from ..core.constants import (
+    ROW_ALL,
+    ROW_CONSTRAINT_FORCES,
+    ROW_KINETIC,
+    ROW_OUTPUTS,
+    ROW_POTENTIAL,
+)
 from ..core.errors import UsageError, option
 
 __all__ = ["ALL", "Columns", "energy_names", "select_columns", "signal_names"]
@@ -89,7 +96,10 @@ def _select(module: ModuleType, raw: tuple[str, ...], method: str) -> Columns:
             raise UsageError(f"{option('columns')}: '{pattern}' matches no column (columns: "
                              f"time, {', '.join(names)})")
         chosen.update(found)
-    parts = ROW_OUTPUTS if chosen & set(module.OUTPUTS) else 0
+    outputs = chosen & set(module.OUTPUTS)
+    parts = ROW_OUTPUTS if outputs else 0
+    if outputs & {module.OUTPUTS[k] for k in module.OUTPUTS_WITH_CONSTRAINT_FORCES}:
+        parts |= ROW_CONSTRAINT_FORCES
     balance = method == "exponential" and "energy.dissipated" in chosen
     if balance or "energy.kinetic" in chosen:
         parts |= ROW_KINETIC

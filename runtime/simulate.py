@@ -22,6 +22,7 @@ import numpy as np
 from ..core.constants import (
     GRID_END_TOLERANCE,
     ROW_ALL,
+    ROW_CONSTRAINT_FORCES,
     ROW_KINETIC,
     ROW_OUTPUTS,
     ROW_POTENTIAL,
@@ -298,7 +299,8 @@ def _member_rows(system: PythonSystem, b: int, times: np.ndarray, y: np.ndarray,
         mm = np.broadcast_to(system.modes, (len(idx), mod.N_HYBRID))
         if parts & ROW_OUTPUTS:
             lam = np.zeros((len(idx), mod.N_ROWS))
-            if system.config.active.size:  # λ from the accelerations (rows set by the modes)
+            if parts & ROW_CONSTRAINT_FORCES and system.config.active.size:
+                # λ from the accelerations (rows set by the modes), for outputs that hold it
                 qdd, f, _, c = system.accelerations(member, times[idx], q, w, z, p)
                 lam[:, c.active] = system.constraint_forces(member, q, qdd, f, c)
             outputs[idx] = mod.outputs(times[idx], q, w, z, lam, p, mm)

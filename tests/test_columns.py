@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import ptmc
-from ptmc.core.constants import ROW_KINETIC, ROW_OUTPUTS, ROW_POTENTIAL
+from ptmc.core.constants import ROW_CONSTRAINT_FORCES, ROW_KINETIC, ROW_OUTPUTS, ROW_POTENTIAL
 from ptmc.core.errors import IntegrationError, UsageError
 from ptmc.runtime.columns import ALL, select_columns
 
@@ -76,6 +76,37 @@ def test_a_batch_keeps_the_chosen_columns(write_model, backend):
                           columns="s1.tau")
     assert list(part.columns) == ["s1.tau"] and part["s1.tau"].shape == (3, 201)
     _same_as_full(part, full)
+
+
+GEARED = """\
+model geared
+inertia a J = 0.5 kg*m^2
+inertia b J = 0.5 kg*m^2
+inertia c J = 0.1 kg*m^2
+inertia d J = 1 kg*m^2
+shaft s1 a -- b k = 5000 N*m/rad, c = 10 N*m*s/rad
+gear g b -- c ratio = -8
+shaft s2 c -- d k = 1000 N*m/rad, c = 5 N*m*s/rad
+torque drive at a = 10 N*m
+torque load at d = -30 N*m * step(0.1 s)
+"""
+
+
+@pytest.mark.parametrize("method", ["dopri5", "exponential"])
+def test_constraint_forces_only_for_the_outputs_that_hold_one(write_model, backend, method):
+    """A gear's torque is its constraint force, solved from the accelerations; a shaft's
+    torque is not: a run that keeps the shafts' torques skips that solve and gives the
+    same values, one that keeps the gear's solves it."""
+    model = ptmc.load(str(write_model(GEARED)))
+    module = model.compiled.module
+    assert [module.OUTPUTS[k] for k in module.OUTPUTS_WITH_CONSTRAINT_FORCES] == ["g.tau"]
+    assert select_columns(module, "s*.tau").parts == ROW_OUTPUTS
+    assert select_columns(module, "g.tau").parts == ROW_OUTPUTS | ROW_CONSTRAINT_FORCES
+    options = dict(backend=backend, dt_out=1e-3, method=method)
+    full = model.simulate(0.3, **options)
+    assert np.max(np.abs(full["g.tau"])) > 1.0  # (the gear carries load)
+    _same_as_full(model.simulate(0.3, columns="s*.tau,*.w", **options), full)
+    _same_as_full(model.simulate(0.3, columns="g.tau", **options), full)
 
 
 def test_the_row_parts_follow_the_columns(write_model):

@@ -218,9 +218,10 @@ typedef struct ptmc_monitor {
 
 /* The parts of a result row that ptmc_outputs computes besides the time, the states and
  * the integrated energies (always there), PTMC_ROW_* (generated above): the elements'
- * outputs and probes (with the constraint forces they need), the kinetic and the potential
- * energy. A part left out is not written: its columns hold whatever the memory held (the
- * caller asked not to read them). */
+ * outputs and probes, the constraint forces for those that hold one (without, λ is taken
+ * as 0: the outputs that hold it are wrong and must not be read), the kinetic and the
+ * potential energy. A part left out is not written: its columns hold whatever the memory
+ * held (the caller asked not to read them). */
 
 /* ptmc_simulate() that polls `monitor` (NULL: never interrupted) and computes the row
  * parts `row_parts` (PTMC_ROW_*) of every row. */

@@ -257,9 +257,9 @@ void ptmc_outputs(ptmc_system *s, double t, const double *y, double *row)
     for (i = 0; i < e; ++i)
         row[1 + i] = y[i];
     if (s->row_parts & PTMC_ROW_OUTPUTS) {
-        if (ptmc_current(s, t)->m > 0) {
+        if ((s->row_parts & PTMC_ROW_CONSTRAINT_FORCES) && ptmc_current(s, t)->m > 0) {
             ptmc_constraint_forces(s, t, q, w, z);
-        } else {   /* no active row: no constraint force, and no accelerations to compute */
+        } else {   /* no active row, or no output asked for that holds λ: no accelerations */
             for (k = 0; k < d->nr; ++k)
                 s->lam_all[k] = 0.0;
         }
