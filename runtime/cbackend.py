@@ -371,7 +371,7 @@ class CLibrary:
         index = names.index(state)
         hybrid = is_hybrid(module)
         check_output(module, t_end, dt_out, len(p))
-        if not hybrid:
+        if not hybrid and options.method != "exponential":  # (which checks them in Python)
             self._check_members(p, index)
         grid = output_grid(t_end, dt_out)
         if options.method == "rk4" and not options.dt:

@@ -14,6 +14,7 @@ prescribed motions and the power of prescribed motions. Mirrors ``runtime/c/ptmc
 
 from __future__ import annotations
 
+import functools
 import math
 from types import ModuleType
 
@@ -30,6 +31,7 @@ from ..core.constants import (
 )
 from ..core.errors import IntegrationError, Interrupted, SimulationError, UsageError, option
 from . import exponential
+from .columns import Columns
 from .hybrid import HybridEvents
 from .integrate import DIVERGENCE_BOUND, Options, Trajectory, Watch, integrate
 from .monitor import current
@@ -385,7 +387,8 @@ def format_bytes(size: float) -> str:
 def stop_times(breakpoints: np.ndarray, t_end: float) -> np.ndarray:
     """Per member: its breakpoints strictly inside (0, t_end), then t_end; padded with inf."""
     breakpoints = np.atleast_2d(breakpoints)
-    if not np.any((breakpoints > 0) & (breakpoints < t_end * (1 - TIME_TOLERANCE))):
+    if not breakpoints.size or not np.any((breakpoints > 0)
+                                          & (breakpoints < t_end * (1 - TIME_TOLERANCE))):
         return np.full((len(breakpoints), 1), float(t_end))  # (most runs: none inside)
     rows = []
     for row in breakpoints:
@@ -399,7 +402,8 @@ def _assemble(module: ModuleType, p: np.ndarray, grid: np.ndarray, rows: list[di
               trajectory, backend: str, batch: bool, options: Options) -> Results:
     """Results from the rows of every member (grid rows only for a batch), with the columns
     ``options.columns`` asks for."""
-    mod, n, wants = module, module.N, options.columns.wants
+    mod = module
+    layout, energy_names, elements, probes = _layout(module, options.columns)
     if batch:
         keep = [np.isin(r["time"], grid) & _first_of_duplicates(r["time"]) for r in rows]
         rows = [{k: (v[m] if k != "energies" else {e: x[m] for e, x in v.items()})
@@ -411,24 +415,9 @@ def _assemble(module: ModuleType, p: np.ndarray, grid: np.ndarray, rows: list[di
             return rows[0][part][k] if part == "energies" else rows[0][part][:, k]
         return np.stack([r[part][k] if part == "energies" else r[part][:, k] for r in rows])
 
-    columns: dict[str, np.ndarray] = {}
-    units: dict[str, str] = {}
-    masses = frozenset(getattr(mod, "TRANSLATIONAL", ()))
-    for i, node in enumerate(mod.COORDINATES):
-        (q, qu), (w, wu) = (((".x", "m"), (".v", "m/s")) if node in masses
-                            else ((".phi", "rad"), (".w", "rad/s")))
-        for name, unit, k in ((node + q, qu, i), (node + w, wu, n + i)):
-            if wants(name):
-                columns[name], units[name] = stack("y", k), unit
-    for i, (name, unit) in enumerate(mod.ELEMENT_STATES):
-        if wants(name):
-            columns[name], units[name] = stack("y", 2 * n + i), unit
-    for k, name in enumerate(mod.OUTPUTS):
-        if wants(name):
-            columns[name], units[name] = stack("outputs", k), mod.OUTPUT_UNITS[k]
-    energies = {e: stack("energies", e) for e in rows[0]["energies"] if wants(f"energy.{e}")}
-    elements = tuple(o[:-4] for o in mod.OUTPUTS if o.endswith(".tau"))
-    probes = tuple(o for o in mod.OUTPUTS if not o.endswith(".tau"))
+    columns = {name: stack(part, k) for name, part, k, _ in layout}
+    units = {name: unit for name, _, _, unit in layout}
+    energies = {e: stack("energies", e) for e in energy_names}
     params = {name: (p[:, k] if batch else float(p[0, k]))
               for k, name in enumerate(mod.PARAMETERS)}
     pick = (lambda a: np.asarray(a)) if batch else (lambda a: int(np.asarray(a)[0]))
@@ -441,6 +430,28 @@ def _assemble(module: ModuleType, p: np.ndarray, grid: np.ndarray, rows: list[di
         meta.update(rtol=options.rtol, atol=options.atol)
     return Results(mod.MODEL, backend, time, columns, units, energies, params,
                    tuple(mod.COORDINATES), elements, probes, batch, meta)
+
+
+@functools.lru_cache(maxsize=64)  # (per module and choice of columns; both immutable)
+def _layout(module: ModuleType, chosen: Columns) -> tuple[tuple, tuple, tuple, tuple]:
+    """The results' columns in order, (name, part of the rows, index, unit) for those
+    ``chosen``; the energies kept; the elements with a torque; the probes."""
+    n, wants = module.N, chosen.wants
+    masses = frozenset(getattr(module, "TRANSLATIONAL", ()))
+    layout = []
+    for i, node in enumerate(module.COORDINATES):
+        (q, qu), (w, wu) = (((".x", "m"), (".v", "m/s")) if node in masses
+                            else ((".phi", "rad"), (".w", "rad/s")))
+        layout += [(node + q, "y", i, qu), (node + w, "y", n + i, wu)]
+    layout += [(name, "y", 2 * n + i, unit) for i, (name, unit) in enumerate(module.ELEMENT_STATES)]
+    layout += [(name, "outputs", k, module.OUTPUT_UNITS[k])
+               for k, name in enumerate(module.OUTPUTS)]
+    energies = ("kinetic", "potential", "dissipated", "input",
+                *(f"dissipated.{name}" for name in module.HYBRIDS))
+    return (tuple(c for c in layout if wants(c[0])),
+            tuple(e for e in energies if wants(f"energy.{e}")),
+            tuple(o[:-4] for o in module.OUTPUTS if o.endswith(".tau")),
+            tuple(o for o in module.OUTPUTS if not o.endswith(".tau")))
 
 
 def _first_of_duplicates(times: np.ndarray) -> np.ndarray:

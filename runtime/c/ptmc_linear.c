@@ -22,6 +22,16 @@
  * not finite, ends the loop with PTMC_ERROR_DIVERGED (the caller says which and where);
  * *reached: the rows written (in order from row 0). */
 
+/* a·b + c: one fused multiply-add where the target has it (the -march=native default;
+ * elsewhere fma() would be a slow library call), else a product and a sum. Either way the
+ * step's rounding is that of a matrix product (the numpy loop's may differ in the last bits:
+ * its BLAS sums in its own order). */
+#ifdef __FMA__
+#define PTMC_MULADD(a, b, c) fma((a), (b), (c))
+#else
+#define PTMC_MULADD(a, b, c) ((a) * (b) + (c))
+#endif
+
 /* out += A x for A stored by columns (rows × cols, column j at a + j·rows), column j
  * only over its rows lo[j] … hi[j] - 1, four columns at a time over the union of their
  * rows (entries outside a column's own rows are the small ones left out, or 0: taking
@@ -45,13 +55,14 @@ static void ptmc_matvec_band(const double *restrict a, const double *restrict x,
                 last = hi[k];
         }
         for (i = first; i < last; ++i)
-            out[i] += ((c0[i] * x0 + c1[i] * x1) + c2[i] * x2) + c3[i] * x3;
+            out[i] = PTMC_MULADD(c3[i], x3, PTMC_MULADD(c2[i], x2, PTMC_MULADD(
+                c1[i], x1, PTMC_MULADD(c0[i], x0, out[i]))));
     }
     for (; j < cols; ++j) {
         const double *column = a + (size_t)j * (size_t)rows;
         const double xj = x[j];
         for (i = lo[j]; i < hi[j]; ++i)
-            out[i] += column[i] * xj;
+            out[i] = PTMC_MULADD(column[i], xj, out[i]);
     }
 }
 
