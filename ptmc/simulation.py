@@ -8,6 +8,7 @@ matrix and return the same :class:`~ptmc.runtime.results.Results`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping
 from functools import cached_property
 from typing import TYPE_CHECKING
@@ -54,6 +55,16 @@ class Compiled:
         return load_module(self.python_source, key, _identifier(self.eqs.model))
 
     @cached_property
+    def default_parameters(self) -> np.ndarray:
+        """The parameter matrix (1, n_p) of the model's own values, derived ones computed
+        (read-only: :func:`parameter_matrix` hands out copies)."""
+        module = self.module
+        p = module.derive(np.array([module.DEFAULTS], dtype=float),
+                          [False] * len(module.PARAMETERS))
+        p.flags.writeable = False
+        return p
+
+    @cached_property
     def c_files(self) -> dict[str, str]:
         """The model's generated ``.c`` and ``.h`` (:func:`~ptmc.compiler.emit_c.emit_c`)."""
         from .compiler.emit_c import emit_c
@@ -78,8 +89,10 @@ def parameter_matrix(compiled: Compiled, params: Mapping | None) -> tuple[np.nda
     """(p of shape (batch, n_p), is_batch) from the defaults and ``params`` (SI numbers or
     arrays of them; all arrays of one length). Derived parameters follow their inputs."""
     module = compiled.module
+    if not params:  # the model's own values: derived once per compiled model
+        return compiled.default_parameters.copy(), False
     names = list(module.PARAMETERS)
-    params = dict(params or {})
+    params = dict(params)
     unknown = [k for k in params if k not in names]
     if unknown:
         raise UsageError(f"the model has no parameter '{unknown[0]}'"
@@ -146,11 +159,11 @@ def check_options(t_end: float, dt_out: float | None, method: str, rtol: float, 
             raise UsageError(f"{names[key]} must be a number, got {value!r}") from None
 
     t_end = number("t_end", t_end)
-    if not (np.isfinite(t_end) and t_end > 0):
+    if not (math.isfinite(t_end) and t_end > 0):
         raise UsageError(f"{names['t_end']} must be a positive, finite time [s], not {t_end:g}")
     if dt_out is not None:
         dt_out = number("dt_out", dt_out)
-        if not (np.isfinite(dt_out) and dt_out > 0):
+        if not (math.isfinite(dt_out) and dt_out > 0):
             raise UsageError(f"{names['dt_out']} must be a positive, finite interval [s], "
                              f"not {dt_out:g}")
     if method not in METHODS:
@@ -160,7 +173,7 @@ def check_options(t_end: float, dt_out: float | None, method: str, rtol: float, 
         if dt is None:
             raise UsageError(f"the rk4 method takes a fixed step: give {names['dt']}")
         dt = number("dt", dt)
-        if not (np.isfinite(dt) and dt > 0):
+        if not (math.isfinite(dt) and dt > 0):
             raise UsageError(f"{names['dt']} must be a positive, finite step [s], not {dt:g}")
         if dt > t_end:
             raise UsageError(f"{names['dt']} ({dt:g} s) is longer than the whole run "
@@ -170,10 +183,10 @@ def check_options(t_end: float, dt_out: float | None, method: str, rtol: float, 
         raise UsageError(f"{names['dt']} is the fixed step of the rk4 method; {method} "
                          f"chooses its own steps from {names['rtol']} and {names['atol']}")
     rtol, atol = number("rtol", rtol), number("atol", atol)
-    if not (np.isfinite(rtol) and MIN_RTOL <= rtol < 1):
+    if not (math.isfinite(rtol) and MIN_RTOL <= rtol < 1):
         raise UsageError(f"{names['rtol']} must be at least {MIN_RTOL:g} and below 1 "
                          f"(a relative tolerance), not {rtol:g}")
-    if not (np.isfinite(atol) and atol > 0):
+    if not (math.isfinite(atol) and atol > 0):
         raise UsageError(f"{names['atol']} must be a positive, finite tolerance, not {atol:g}")
 
 
