@@ -417,20 +417,21 @@ class CLibrary:
     def exponential_rows(self, index: int):
         """The exponential method's step loop and rows in C (``ptmc_linear_run``) for
         :func:`~ptmc.runtime.simulate.simulate_exponential`, in gear state ``index``."""
-        def member_rows(system, b, lin, plan, matrices, x0, grid, parts):
+        def member_rows(system, b, lin, plan, matrices, x0, grid, columns):
             fused, lo, hi, order = fused_bands(matrices)
             quadratic = np.ascontiguousarray(lin.quadratic.T) if np.any(lin.quadratic) else None
             data = np.empty((len(grid), self.info.n_columns))
+            work = columns.work  # the sources' work, for energy.input or .dissipated
             arrays = (plan.kind, plan.record, fused, lo, hi, order, quadratic, plan.forcing,
-                      plan.power, plan.weights, plan.constant, np.ascontiguousarray(grid),
-                      np.ascontiguousarray(x0, dtype=float))
+                      plan.power if work else None, plan.weights, plan.constant,
+                      np.ascontiguousarray(grid), np.ascontiguousarray(x0, dtype=float))
             pointers = [None if a is None else a.ctypes.data for a in arrays]
             monitor, reached = current(), ctypes.c_long(0)
             watch = ctypes.byref(monitor.c) if monitor is not None else None
             with CSystem(self, system.p[b], index) as c:
                 status = call_interruptible(lambda: self._linear(
                     c.handle, plan.forcing.shape[1], plan.power.shape[1],
-                    len(lin.power_states), len(plan.kind), *pointers, parts, watch,
+                    len(lin.power_states), len(plan.kind), *pointers, columns.parts, watch,
                     ctypes.byref(reached), data.ctypes.data), monitor)
             if status == INTERRUPTED:
                 at = float(grid[reached.value - 1])

@@ -43,6 +43,13 @@ class Columns:
         """Whether the results hold column ``name`` (an energy as ``energy.NAME``)."""
         return self.chosen is None or name in self.chosen
 
+    @property
+    def work(self) -> bool:
+        """Whether the sources' work is wanted (energy.input, or energy.dissipated, which
+        the exact steps take from the balance): the exponential C loop skips it otherwise
+        (an explicit method integrates it with the motion at no cost worth saving)."""
+        return self.wants("energy.input") or self.wants("energy.dissipated")
+
 
 ALL = Columns()
 

@@ -31,7 +31,7 @@ from ..core.constants import (
 )
 from ..core.errors import IntegrationError, Interrupted, SimulationError, UsageError, option
 from . import exponential
-from .columns import Columns
+from .columns import ALL, Columns
 from .hybrid import HybridEvents
 from .integrate import DIVERGENCE_BOUND, Options, Trajectory, Watch, integrate
 from .monitor import current
@@ -159,7 +159,7 @@ def simulate_exponential(module: ModuleType, p: np.ndarray, t_end: float, grid: 
                          options: Options, state: str, batch: bool, backend: str,
                          member_rows=None) -> Results:
     """Every member with exact steps (:mod:`runtime.exponential`). ``member_rows(system, b,
-    lin, plan, matrices, x0, grid, parts)`` runs one member's steps and makes its rows,
+    lin, plan, matrices, x0, grid, columns)`` runs one member's steps and makes its rows,
     raising the IntegrationError of :func:`check_rows` for a row past the divergence bound
     (default: in numpy, :func:`exponential_rows`; the C backend passes the engine's)."""
     exponential.require_lti(module)
@@ -178,8 +178,7 @@ def simulate_exponential(module: ModuleType, p: np.ndarray, t_end: float, grid: 
         matrices = [exponential.step_matrices(lin, L) for L in plan.lengths]
         try:
             member = (member_rows or exponential_rows)(system, b, lin, plan, matrices,
-                                                       y0[b, :n_x], grid,
-                                                       options.columns.parts)
+                                                       y0[b, :n_x], grid, options.columns)
         except Interrupted as err:  # Ctrl-C in the C loop: the rows reached
             if not batch and hasattr(err, "rows"):
                 reached = len(err.rows["time"])
@@ -195,9 +194,10 @@ def simulate_exponential(module: ModuleType, p: np.ndarray, t_end: float, grid: 
 
 
 def exponential_rows(system: PythonSystem, b: int, lin, plan, matrices, x0: np.ndarray,
-                     grid: np.ndarray, parts: int = ROW_ALL) -> dict:
-    """Member b's rows by the numpy step loop (the row ``parts``); the dissipated energy
-    from the balance (when the parts hold the kinetic and the potential energy)."""
+                     grid: np.ndarray, columns: Columns = ALL) -> dict:
+    """Member b's rows by the numpy step loop (the row parts of ``columns``); the dissipated
+    energy from the balance (when the parts hold the kinetic and the potential energy)."""
+    parts = columns.parts
     states = exponential.steps_numpy(matrices, plan, lin, x0, len(grid))
     n_x, e = len(x0), system.energy
     y = np.zeros((len(grid), system.size))

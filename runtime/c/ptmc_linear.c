@@ -13,7 +13,9 @@
  * [[Φ, Γ], [P, Q]] ((nx + np) × (nx + nu)) stored by columns (Fortran order), one per
  * length class, with the state in the order `order` (position i holds component order[i]
  * of y) and column j used over rows lo[c][j] … hi[c][j] - 1; Π (ns × ns, by columns;
- * np = nodes × ns) is NULL when the power has no quadratic part. Row 0 of rows is the start; after step k, when record[k] >= 0, the state
+ * np = nodes × ns) is NULL when the power has no quadratic part; power NULL: the work of
+ * the sources is not wanted (the rows P, Q of F are skipped, W stays 0). Row 0 of rows is
+ * the start; after step k, when record[k] >= 0, the state
  * gives row record[k] (at grid[record[k]]; ptmc_outputs, nc values per row, of which
  * it computes the parts row_parts, PTMC_ROW_*), the
  * dissipated energy from the balance. With a monitor (NULL: none) the loop writes the time
@@ -40,9 +42,10 @@
  * -ffast-math for that), loads and stores out once per four columns, and a banded A costs
  * its band. */
 static void ptmc_matvec_band(const double *restrict a, const double *restrict x, int rows,
-                             int cols, const int *lo, const int *hi, double *restrict out)
+                             int used, int cols, const int *lo, const int *hi,
+                             double *restrict out)
 {
-    int i, j;
+    int i, j;   /* (only rows below `used` are computed) */
     for (j = 0; j + 3 < cols; j += 4) {
         const double *c0 = a + (size_t)j * (size_t)rows, *c1 = c0 + rows, *c2 = c1 + rows,
                      *c3 = c2 + rows;
@@ -54,6 +57,8 @@ static void ptmc_matvec_band(const double *restrict a, const double *restrict x,
             if (hi[k] > last)
                 last = hi[k];
         }
+        if (last > used)
+            last = used;
         for (i = first; i < last; ++i)
             out[i] = PTMC_MULADD(c3[i], x3, PTMC_MULADD(c2[i], x2, PTMC_MULADD(
                 c1[i], x1, PTMC_MULADD(c0[i], x0, out[i]))));
@@ -61,7 +66,8 @@ static void ptmc_matvec_band(const double *restrict a, const double *restrict x,
     for (; j < cols; ++j) {
         const double *column = a + (size_t)j * (size_t)rows;
         const double xj = x[j];
-        for (i = lo[j]; i < hi[j]; ++i)
+        const int last = hi[j] < used ? hi[j] : used;
+        for (i = lo[j]; i < last; ++i)
             out[i] = PTMC_MULADD(column[i], xj, out[i]);
     }
 }
@@ -104,6 +110,7 @@ int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const in
                     int row_parts, ptmc_monitor *monitor, long *reached, double *rows)
 {
     const int nx = 2 * s->n + s->d->nz, e = nx, nc = s->nc;
+    const int used = nx + (power != NULL ? np : 0);   /* rows of F a step computes */
     const size_t size = ((size_t)nx + (size_t)np) * ((size_t)nx + (size_t)nu);
     double *y = ptmc_doubles((size_t)s->ny), *xu = ptmc_doubles((size_t)nx + (size_t)nu);
     double *next = ptmc_doubles((size_t)nx + (size_t)np), start_energy, *energy;
@@ -140,11 +147,11 @@ int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const in
                 break;
         }
         memcpy(xu + nx, forcing + (size_t)k * (size_t)nu, sizeof(double) * (size_t)nu);
-        for (i = 0; i < nx + np; ++i)
+        for (i = 0; i < used; ++i)
             next[i] = 0.0;
-        ptmc_matvec_band(fused + (size_t)kind[k] * size, xu, nx + np, nx + nu, lo + band,
+        ptmc_matvec_band(fused + (size_t)kind[k] * size, xu, nx + np, used, nx + nu, lo + band,
                          hi + band, next);
-        if (np > 0) {
+        if (power != NULL && np > 0) {
             const double *coefficients = power + (size_t)k * (size_t)np;
             for (i = 0; i < np; ++i)
                 y[e] += coefficients[i] * s_nodes[i];
@@ -152,7 +159,8 @@ int ptmc_linear_run(ptmc_system *s, int nu, int np, int ns, long steps, const in
                 y[e] += ptmc_linear_quadratic(quadratic, s_nodes, np / ns, ns,
                                               weights + (size_t)k * (size_t)(np / ns));
         }
-        y[e] += constant[k];
+        if (power != NULL)
+            y[e] += constant[k];
         memcpy(xu, next, sizeof(double) * (size_t)nx);
         if (record[k] >= 0) {
             double *row = rows + (size_t)record[k] * (size_t)nc;
