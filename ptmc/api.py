@@ -520,7 +520,7 @@ class Model:
               method: str = "dopri5", rtol: float = 1e-6, atol: float = 1e-9,
               dt: float | None = None, state: str | None = None, client=None,
               scheduler: str | None = None, workers: int | None = None,
-              progress: bool = False):
+              progress: bool = False, columns: str | Sequence[str] | None = None):
         """Simulate many parameter sets on Dask distributed; a :class:`ptmc.sweep.SweepResult`.
 
         ``params``: a mapping of parameter names to value lists (SI; the full-factorial
@@ -530,11 +530,13 @@ class Model:
         core), closed at the end. Each member runs from t = 0 to ``t_end`` [s] with the
         options of :meth:`simulate` on the output grid (no event rows); one that fails is
         in ``failures`` with its parameters and error, the others are kept. ``progress``:
-        a bar over the members on a terminal."""
+        a bar over the members on a terminal. ``columns``: the columns to compute and keep
+        (as in :meth:`simulate`; energies as ``energy.NAME``); None: all."""
         from .sweep import sweep
         return sweep(self, params, t_end, backend=backend, dt_out=dt_out, method=method,
                      rtol=rtol, atol=atol, dt=dt, state=state, client=client,
-                     scheduler=scheduler, workers=workers, progress=progress)
+                     scheduler=scheduler, workers=workers, progress=progress,
+                     columns=columns)
 
     def simulate(self, t_end: float, *, backend: str = "c",
                  params: Mapping[str, object] | None = None, dt_out: float | None = None,

@@ -52,6 +52,9 @@ def add_sweep(sub, common: argparse.ArgumentParser) -> None:
                        help="worker processes of the LocalCluster (default: all cores)")
     sweep.add_argument("-o", "--output", required=True, metavar="FILE",
                        help="the dataset: .nc (netCDF, needs xarray) or .npz")
+    sweep.add_argument("--columns", metavar="LIST", help="compute and keep only these columns: "
+                       "comma-separated names or patterns, e.g. '*.w,clutch.tau,energy.*' "
+                       "(default: every signal and energy)")
     sweep.add_argument("-q", "--quiet", action="store_true", help="no progress bar")
     sweep.set_defaults(run=run_sweep)
 
@@ -122,7 +125,7 @@ def run_sweep(model, args: argparse.Namespace) -> int:
     result = model.sweep(grids, args.t_end, backend=args.backend, dt_out=args.dt_out,
                          method=args.method, rtol=args.rtol, atol=args.atol, dt=args.dt,
                          state=args.state, scheduler=args.scheduler, workers=args.workers,
-                         progress=not args.quiet)
+                         progress=not args.quiet, columns=args.columns)
     result.save(args.output)
     for failure in result.failures:
         print(f"ptmc: error: {failure.describe(result.units)}", file=sys.stderr)

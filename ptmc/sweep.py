@@ -29,6 +29,7 @@ import numpy as np
 
 from .core.errors import PtmcError, UsageError
 from .core.naming import content_hash
+from .runtime.columns import energy_names, select_columns, signal_names
 
 CHUNKS_PER_WORKER = 4  # chunks per worker: load balance against per-task overhead
 
@@ -181,7 +182,8 @@ def _batch(payload, module, library, rows: np.ndarray) -> np.ndarray:
     from .runtime.integrate import Options
     from .runtime.simulate import simulate as simulate_python
     o = payload["options"]
-    options = Options(method=o["method"], rtol=o["rtol"], atol=o["atol"], dt=o["dt"])
+    options = Options(method=o["method"], rtol=o["rtol"], atol=o["atol"], dt=o["dt"],
+                      columns=select_columns(module, o["columns"], o["method"]))
     kwargs = {"dt_out": o["dt_out"], "options": options, "state": o["state"], "batch": True}
     if library is None:
         results = simulate_python(module, rows, o["t_end"], **kwargs)
@@ -204,7 +206,7 @@ def sweep(model, params, t_end: float, *, backend: str = "c", dt_out: float | No
           method: str = "dopri5", rtol: float = 1e-6, atol: float = 1e-9,
           dt: float | None = None, state: str | None = None, client=None,
           scheduler: str | None = None, workers: int | None = None,
-          progress: bool = False) -> SweepResult:
+          progress: bool = False, columns=None) -> SweepResult:
     """See :meth:`ptmc.Model.sweep`."""
     import time as _time
 
@@ -218,7 +220,10 @@ def sweep(model, params, t_end: float, *, backend: str = "c", dt_out: float | No
         raise UsageError(f"no state '{state}' (states: "
                          f"{', '.join(s for s, _ in compiled.module.STATES)})")
     p, _ = parameter_matrix(compiled, {n: values[:, k] for k, n in enumerate(names)})
+    chosen = select_columns(compiled.module, columns, method)  # (a usage error here)
     payload = _payload(model, backend, t_end, dt_out, method, rtol, atol, dt, state)
+    payload["options"]["columns"] = sorted(chosen.chosen) if chosen.chosen is not None else None
+    payload["columns"] = [n for n in payload["columns"] if chosen.wants(n)]
     started = _time.perf_counter()
     own = None
     if client is None:
@@ -226,7 +231,11 @@ def sweep(model, params, t_end: float, *, backend: str = "c", dt_out: float | No
     try:
         n_workers = max(len(client.scheduler_info().get("workers", {})), 1)
         size = max(1, math.ceil(len(p) / (n_workers * CHUNKS_PER_WORKER)))
-        shared = client.scatter(payload, broadcast=True)
+        # one object under a key of its own: a dict given to scatter is scattered value by
+        # value under its keys ("grid", "options", …), which two sweeps on one cluster
+        # share, so a worker could run one sweep's chunks with the other's grid; and a
+        # content-hashed key races with the release of an earlier sweep's equal payload
+        [shared] = client.scatter([payload], broadcast=True, hash=False)
         futures = [client.submit(run_chunk, shared, b, p[b:b + size], pure=False)
                    for b in range(0, len(p), size)]
         outcome = _gather(client, futures, progress, len(p))
@@ -255,14 +264,12 @@ def _payload(model, backend, t_end, dt_out, method, rtol, atol, dt, state) -> di
         payload["c_files"] = compiled.c_files
         compiled.c_library  # noqa: B018  (compiled once, into the cache the workers share)
     # the columns of a results row, as runtime/simulate.py names them, then the energies
-    ordered: dict[str, str] = {}
-    for c in module.COORDINATES:
-        ordered[f"{c}.phi"], ordered[f"{c}.w"] = "rad", "rad/s"
-    ordered.update({name: unit for name, unit in module.ELEMENT_STATES})
-    ordered.update(zip(module.OUTPUTS, module.OUTPUT_UNITS, strict=True))
-    energies = ["kinetic", "potential", "dissipated", "input",
-                *(f"dissipated.{h}" for h in module.HYBRIDS)]
-    ordered.update({f"energy.{e}": "J" for e in energies})
+    masses = frozenset(getattr(module, "TRANSLATIONAL", ()))
+    units = [u for c in module.COORDINATES
+             for u in (("m", "m/s") if c in masses else ("rad", "rad/s"))]
+    units += [unit for _, unit in module.ELEMENT_STATES] + list(module.OUTPUT_UNITS)
+    ordered = dict(zip(signal_names(module), units, strict=True))
+    ordered.update({name: "J" for name in energy_names(module)})
     payload["columns"] = list(ordered)
     payload["units"] = ordered
     return payload

@@ -54,6 +54,19 @@ def test_full_factorial_matches_single_runs(first, cluster, backend):
     assert dataset.coords["k_spring"].attrs["units"] == "N*m/rad"
 
 
+def test_a_sweep_keeps_the_chosen_columns(first, cluster):
+    client, _ = cluster
+    grid = {"k_spring": [5e3, 2e4]}
+    full = first.sweep(grid, 0.2, dt_out=0.01, client=client)
+    part = first.sweep(grid, 0.2, dt_out=0.01, client=client,
+                       columns="inertia3.w,spring.tau,energy.dissipated")
+    assert list(part.columns) == ["inertia3.w", "spring.tau", "energy.dissipated"]
+    for name, values in part.columns.items():
+        np.testing.assert_array_equal(values, full.columns[name])
+    with pytest.raises(ptmc.UsageError, match="'nothing' matches no column"):
+        first.sweep(grid, 0.2, client=client, columns="nothing")
+
+
 def test_a_failing_member_is_reported_and_the_rest_kept(first, cluster, tmp_path):
     client, _ = cluster
     # RK4 with dt = 1 ms is unstable for k_spring = 1e9 (omega dt ~ 22): that member diverges
