@@ -22,7 +22,7 @@ from .runtime.cache import load_module
 from .runtime.cengine import engine_files  # noqa: F401  (re-exported for emit)
 from .runtime.columns import select_columns
 from .runtime.integrate import Options
-from .runtime.monitor import monitoring
+from .runtime.monitor import monitoring, sigint_stops
 from .runtime.results import Results
 from .runtime.simulate import check_output
 from .runtime.simulate import simulate as simulate_python
@@ -209,10 +209,11 @@ def run(compiled: Compiled, t_end: float, *, backend: str = "c", params: Mapping
                          f"{', '.join(s for s, _ in compiled.module.STATES)})")
     check_output(compiled.module, t_end, dt_out, len(p))  # before a C build or a run
     library = compiled.c_library if backend == "c" else None  # built before the bar shows
-    with monitoring(t_end, len(p), progress):
+    with monitoring(t_end, len(p), progress) as monitor:
         if library is None:
-            return simulate_python(compiled.module, p, t_end, dt_out=dt_out, options=options,
-                                   state=state, batch=batch)
+            with sigint_stops(monitor):
+                return simulate_python(compiled.module, p, t_end, dt_out=dt_out,
+                                       options=options, state=state, batch=batch)
         return library.simulate(compiled.module, p, t_end, dt_out=dt_out, options=options,
                                 state=state, batch=batch)
 

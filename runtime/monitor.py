@@ -9,8 +9,11 @@ optionally shows a tqdm progress bar on standard error that appears only when th
 lasts longer than :data:`PROGRESS_DELAY` seconds and only on a terminal (or everywhere
 with ``PTMC_PROGRESS=always`` in the environment).
 
-Ctrl-C (SIGINT): the Python backend's loop turns the KeyboardInterrupt into
-:class:`~ptmc.core.errors.Interrupted` carrying the rows computed so far; the C backend runs
+Ctrl-C (SIGINT): during a Python backend run (:func:`sigint_stops`) a SIGINT handler sets
+the monitor's stop flag, which the loop sees at its next step and turns into
+:class:`~ptmc.core.errors.Interrupted` carrying the rows computed so far (a
+KeyboardInterrupt itself could be lost: one raised inside a finaliser, such as a C
+result's being freed, is only printed, and the run would go on); the C backend runs
 the engine in the main thread with a SIGINT handler that sets the monitor's stop flag (the
 engine calls back into Python every few hundredths of a second, where the handler runs),
 the engine sees the flag at its next step and the same error carries its partial rows.
@@ -188,6 +191,37 @@ def _forget_worker() -> None:
 
 if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_forget_worker)
+
+
+@contextlib.contextmanager
+def sigint_stops(monitor: Monitor) -> Iterator[None]:
+    """Within the block (a Python backend run in the main thread), SIGINT sets the
+    monitor's stop flag instead of raising KeyboardInterrupt wherever the interpreter
+    happens to be; a stop asked for that the run did not turn into Interrupted (it came
+    after the loop) is a KeyboardInterrupt when the block ends, so no Ctrl-C is lost. A
+    handler installed outside Python, or another thread, is left as it is."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGINT)
+    if previous is None:
+        yield
+        return
+    pressed = []
+
+    def handler(signum, frame) -> None:
+        pressed.append(signum)
+        monitor.request_stop()
+
+    signal.signal(signal.SIGINT, handler)
+    finished = False
+    try:
+        yield
+        finished = True
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if finished and pressed and previous is signal.default_int_handler:
+        raise KeyboardInterrupt
 
 
 def call_interruptible(function: Callable[[], Any], monitor: Monitor | None) -> Any:

@@ -14,7 +14,7 @@ import time
 import pytest
 
 import ptmc
-from ptmc.runtime.monitor import stop_all
+from ptmc.runtime.monitor import Monitor, sigint_stops, stop_all
 from ptmc.runtime.results import read_csv
 
 LONG = 1e5  # s of modelica_first: minutes of integration in either backend
@@ -71,6 +71,30 @@ def test_sigint_stops_the_cli_and_writes_the_rows(first, backend, tmp_path):
     assert elapsed < 3.0, elapsed  # stop, write the CSV, exit
     rows = read_csv(out)
     assert 1 <= len(rows["time"]) and rows["time"][-1] < LONG
+
+
+def test_a_sigint_during_a_finaliser_still_stops_a_python_run():
+    """A KeyboardInterrupt raised inside a finaliser (a C result freed while the Python
+    loop runs) is only printed, so a run that relied on it went on for ever (seen as a
+    full-suite hang of the test above); during a Python run SIGINT sets the stop flag,
+    which the loop polls, and a stop the loop did not take is a KeyboardInterrupt after."""
+    class Finaliser:
+        def __del__(self):
+            signal.raise_signal(signal.SIGINT)
+
+    monitor = Monitor(1.0)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with sigint_stops(monitor):
+                Finaliser()  # (freed at once: SIGINT inside its __del__)
+                for _ in range(1000):  # (the handler runs between bytecodes)
+                    if monitor.stopping:
+                        break
+                assert monitor.stopping
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def test_a_stop_request_from_another_thread_ends_the_run(first):
