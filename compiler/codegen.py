@@ -15,6 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import sympy as sp
+from sympy.functions.elementary.piecewise import piecewise_fold
 
 from ..core.symbols import (
     STILL,
@@ -31,7 +32,7 @@ from ..core.symbols import (
 from ..elements.hybrid import DISENGAGE, ENGAGE
 from .equations import Equations
 
-GENERATOR_VERSION = "6"  # bump when generated code changes for the same model
+GENERATOR_VERSION = "7"  # bump when generated code changes for the same model
 
 
 @dataclass(frozen=True)
@@ -157,7 +158,26 @@ def _rules(eqs: Equations, part: str) -> list[tuple[tuple[int, ...], sp.Expr]]:
     """Every rule's ``when`` (or ``hold``) condition, as 1/0, in table order."""
     conditions = [tr.when if part == "when" else (tr.hold if tr.hold is not None else sp.true)
                   for h in eqs.hybrids for tr in h.discrete.transitions]
-    return [((k,), sp.Piecewise((1, c), (0, True))) for k, c in enumerate(conditions)]
+    return [((k,), _indicator(c)) for k, c in enumerate(conditions)]
+
+
+def _indicator(condition) -> sp.Expr:
+    """1 where ``condition`` holds, else 0. A condition that holds a Piecewise (a
+    mode-dependent torque compared with a level) is folded first into the Piecewise of its
+    cases, each case's condition then a plain one, so that the indicator is a Piecewise
+    over those cases of 1/0 indicators: SymPy's constructor, given the unfolded condition,
+    folds it, rewrites the result as ITE and solves that as a set of intervals (~0.9 s for
+    the rules of the synchronised gearbox, twice per build)."""
+    if condition is sp.true or condition is True:
+        return sp.Integer(1)
+    if condition is sp.false or condition is False:
+        return sp.Integer(0)
+    if isinstance(condition, sp.Basic) and condition.has(sp.Piecewise):
+        folded = piecewise_fold(condition)
+        if isinstance(folded, sp.Piecewise):
+            return sp.Piecewise(*((_indicator(case), where) for case, where in folded.args))
+        condition = folded
+    return sp.Piecewise((sp.Integer(1), condition), (sp.Integer(0), True))
 
 
 def row_lossy(eqs: Equations) -> tuple[int, ...]:

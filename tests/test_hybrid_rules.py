@@ -82,3 +82,22 @@ def test_a_sound_rule_set_compiles(registered, write_model):
         (rule(0, 1, x >= 0), rule(1, 1, sp.false)), hold_mode=1), lockable=True))
     model = ptmc.load(str(write_model(MODEL)))
     assert model.equations.hybrids[0].discrete.modes[1].name == "locked"
+
+
+def test_a_rule_condition_holding_a_piecewise_prints_as_the_same_indicator():
+    """The code generator folds a condition that compares a Piecewise (a mode-dependent
+    level) into its cases before making its 1/0 indicator (SymPy would otherwise spend
+    ~1 s per build solving it as intervals): the indicator is the condition's truth."""
+    import itertools
+
+    from ptmc.compiler.codegen import _indicator
+    x, y, a, b = sp.symbols("x y a b")
+    condition = ((x >= -sp.Piecewise((a - 1, y > 0), (b / 2, True)))
+                 & (x <= sp.Piecewise((a, (y >= 1) | (y < -1)), (b, True))))
+    indicator = _indicator(condition)
+    assert not any(isinstance(c, sp.Piecewise) for _, c in indicator.args)  # (folded)
+    for values in itertools.product((-2.0, -0.5, 0.0, 0.5, 1.0, 3.0), repeat=2):
+        for av, bv in ((2.0, 4.0), (-1.0, 0.5)):
+            point = {x: values[0], y: values[1], a: av, b: bv}
+            assert indicator.subs(point) == (1 if bool(condition.subs(point)) else 0), point
+    assert _indicator(sp.true) == 1 and _indicator(sp.false) == 0
