@@ -12,6 +12,8 @@ coordinates, ``p`` parameters, ``lam`` constraint forces (one per row), ``t`` ti
 
 from __future__ import annotations
 
+import functools
+import weakref
 from dataclasses import dataclass
 
 import sympy as sp
@@ -194,8 +196,23 @@ def outputs_with_constraint_forces(eqs: Equations) -> tuple[int, ...]:
     return tuple(k for k, o in enumerate(eqs.outputs) if o.expr.free_symbols & forces)
 
 
+# functions(eqs) per Equations object (both emitters ask for them; a cold C run emits the
+# Python module and the C file from the same equations): id → (weak reference, functions)
+_FUNCTIONS: dict[int, tuple[weakref.ref, tuple[Function, ...]]] = {}
+
+
 def functions(eqs: Equations) -> tuple[Function, ...]:
-    """The functions every backend emits, in order."""
+    """The functions every backend emits, in order (made once per Equations object)."""
+    key = id(eqs)
+    hit = _FUNCTIONS.get(key)
+    if hit is not None and hit[0]() is eqs:
+        return hit[1]
+    made = _functions(eqs)
+    _FUNCTIONS[key] = (weakref.ref(eqs, lambda _, key=key: _FUNCTIONS.pop(key, None)), made)
+    return made
+
+
+def _functions(eqs: Equations) -> tuple[Function, ...]:
     n, m, nz = eqs.n, len(eqs.rows), len(eqs.element_states)
     zero = sp.S.Zero
     motion = []
@@ -333,9 +350,17 @@ class RuntimeHelperCalls:
 
 def common_subexpressions(exprs: list[sp.Expr]) -> tuple[list[tuple[sp.Symbol, sp.Expr]],
                                                           list[sp.Expr]]:
-    """SymPy CSE over all results of one function, with deterministic temporaries."""
+    """SymPy CSE over all results of one function, with deterministic temporaries (the
+    same expressions, from both emitters, are eliminated once: the results are immutable
+    SymPy objects, handed out as new lists)."""
     if not exprs:
         return [], []
-    replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols(TEMPORARY_PREFIX),
+    replacements, reduced = _cse(tuple(exprs))
+    return list(replacements), list(reduced)
+
+
+@functools.lru_cache(maxsize=128)
+def _cse(exprs: tuple[sp.Expr, ...]) -> tuple[tuple, tuple]:
+    replacements, reduced = sp.cse(list(exprs), symbols=sp.numbered_symbols(TEMPORARY_PREFIX),
                                    order="canonical")
-    return replacements, reduced
+    return tuple(replacements), tuple(reduced)
