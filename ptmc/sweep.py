@@ -29,7 +29,7 @@ import numpy as np
 
 from .core.errors import PtmcError, UsageError
 from .core.naming import content_hash
-from .runtime.columns import energy_names, select_columns, signal_names
+from .runtime.columns import energy_names, select_columns, signal_layout
 
 CHUNKS_PER_WORKER = 4  # chunks per worker: load balance against per-task overhead
 
@@ -264,11 +264,7 @@ def _payload(model, backend, t_end, dt_out, method, rtol, atol, dt, state) -> di
         payload["c_files"] = compiled.c_files
         compiled.c_library  # noqa: B018  (compiled once, into the cache the workers share)
     # the columns of a results row, as runtime/simulate.py names them, then the energies
-    masses = frozenset(getattr(module, "TRANSLATIONAL", ()))
-    units = [u for c in module.COORDINATES
-             for u in (("m", "m/s") if c in masses else ("rad", "rad/s"))]
-    units += [unit for _, unit in module.ELEMENT_STATES] + list(module.OUTPUT_UNITS)
-    ordered = dict(zip(signal_names(module), units, strict=True))
+    ordered = {name: unit for name, _, _, unit in signal_layout(module)}
     ordered.update({name: "J" for name in energy_names(module)})
     payload["columns"] = list(ordered)
     payload["units"] = ordered

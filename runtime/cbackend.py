@@ -41,6 +41,7 @@ from ..core.errors import (
 from ..core.naming import content_hash, symbol_prefix
 from .cache import cache_dir, fallback_dir
 from .cengine import HEADER, engine_files
+from .columns import energy_keys
 from .exponential import fused_bands
 from .files import atomic_path, write_atomic
 from .integrate import Options, Trajectory
@@ -438,11 +439,13 @@ class CLibrary:
                 err = Interrupted(f"interrupted at t = {at:.9g} s of {grid[-1]:g} s", time=at)
                 err.rows = _rows(system.module, data[:reached.value])
                 raise err
-            if status == DIVERGED:  # the rows up to the first one past the bound
+            if status == DIVERGED:  # the rows up to the first one past the bound (raises)
                 check_rows(system.module, grid, data[:reached.value, 1:],
                            b if len(system.p) > 1 else None)
-            if status != OK:
+            if status == MEMORY:
                 raise MemoryError("the C runtime could not allocate the exponential steps")
+            if status != OK:
+                raise RuntimeError(f"ptmc_linear_run returned status {status}")
             return _rows(system.module, data)
         return member_rows
 
@@ -591,10 +594,7 @@ def _rows(module: ModuleType, data: np.ndarray) -> dict:
     n, nz, n_out = module.N, module.N_STATES, len(module.OUTPUTS)
     states = 1 + 2 * n + nz
     energy = states + n_out
-    energies = {name: data[:, energy + k]
-                for k, name in enumerate(("kinetic", "potential", "dissipated", "input"))}
-    for k, name in enumerate(module.HYBRIDS):
-        energies[f"dissipated.{name}"] = data[:, energy + 4 + k]
+    energies = {name: data[:, energy + k] for k, name in enumerate(energy_keys(module))}
     return {"time": data[:, 0], "y": data[:, 1:states], "outputs": data[:, states:energy],
             "energies": energies}
 

@@ -27,7 +27,8 @@ from ..core.constants import (
 )
 from ..core.errors import UsageError, option
 
-__all__ = ["ALL", "Columns", "energy_names", "select_columns", "signal_names"]
+__all__ = ["ALL", "Columns", "energy_keys", "energy_names", "select_columns", "signal_layout",
+           "signal_names"]
 
 
 @dataclass(frozen=True)
@@ -54,23 +55,41 @@ class Columns:
 ALL = Columns()
 
 
-def signal_names(module: ModuleType) -> list[str]:
-    """Every signal column of a run of the generated module, in the results' order: each
-    node's angle and speed (``.phi``/``.w``, a mass's ``.x``/``.v``), the element states,
-    the outputs (``ELEMENT.tau``, probes)."""
+@functools.lru_cache(maxsize=64)  # (the module is immutable)
+def signal_layout(module: ModuleType) -> tuple[tuple[str, str, int, str], ...]:
+    """Every signal column of a run of the generated module, in the results' order, as
+    (name, part of a member's rows, index in it, SI unit): each node's angle and speed
+    (``.phi``/``.w`` in "y", a mass's ``.x``/``.v``), the element states ("y"), the
+    outputs (``ELEMENT.tau``, probes: "outputs")."""
+    n = module.N
     masses = frozenset(getattr(module, "TRANSLATIONAL", ()))
-    names = []
-    for node in module.COORDINATES:
-        names += [f"{node}.x", f"{node}.v"] if node in masses else [f"{node}.phi", f"{node}.w"]
-    names += [name for name, _ in module.ELEMENT_STATES]
-    return names + list(module.OUTPUTS)
+    layout = []
+    for i, node in enumerate(module.COORDINATES):
+        (q, qu), (w, wu) = (((".x", "m"), (".v", "m/s")) if node in masses
+                            else ((".phi", "rad"), (".w", "rad/s")))
+        layout += [(node + q, "y", i, qu), (node + w, "y", n + i, wu)]
+    layout += [(name, "y", 2 * n + i, unit)
+               for i, (name, unit) in enumerate(module.ELEMENT_STATES)]
+    layout += [(name, "outputs", k, module.OUTPUT_UNITS[k])
+               for k, name in enumerate(module.OUTPUTS)]
+    return tuple(layout)
+
+
+def signal_names(module: ModuleType) -> list[str]:
+    """The names of :func:`signal_layout`, in order."""
+    return [name for name, _, _, _ in signal_layout(module)]
+
+
+def energy_keys(module: ModuleType) -> tuple[str, ...]:
+    """The energies of a run (keys of ``Results.energies``): kinetic, potential,
+    dissipated, input and the energy each hybrid element dissipated."""
+    return ("kinetic", "potential", "dissipated", "input",
+            *(f"dissipated.{name}" for name in module.HYBRIDS))
 
 
 def energy_names(module: ModuleType) -> list[str]:
-    """The energy columns as ``energy.NAME``: kinetic, potential, dissipated, input and
-    the energy each hybrid element dissipated."""
-    return ([f"energy.{e}" for e in ("kinetic", "potential", "dissipated", "input")]
-            + [f"energy.dissipated.{name}" for name in module.HYBRIDS])
+    """The energy columns as ``energy.NAME``."""
+    return [f"energy.{e}" for e in energy_keys(module)]
 
 
 def select_columns(module: ModuleType, patterns: str | Iterable[str] | None,

@@ -31,7 +31,7 @@ from ..core.constants import (
 )
 from ..core.errors import IntegrationError, Interrupted, SimulationError, UsageError, option
 from . import exponential
-from .columns import ALL, Columns
+from .columns import ALL, Columns, energy_keys, signal_layout
 from .hybrid import HybridEvents
 from .integrate import DIVERGENCE_BOUND, Options, Trajectory, Watch, integrate
 from .monitor import current
@@ -436,20 +436,9 @@ def _assemble(module: ModuleType, p: np.ndarray, grid: np.ndarray, rows: list[di
 def _layout(module: ModuleType, chosen: Columns) -> tuple[tuple, tuple, tuple, tuple]:
     """The results' columns in order, (name, part of the rows, index, unit) for those
     ``chosen``; the energies kept; the elements with a torque; the probes."""
-    n, wants = module.N, chosen.wants
-    masses = frozenset(getattr(module, "TRANSLATIONAL", ()))
-    layout = []
-    for i, node in enumerate(module.COORDINATES):
-        (q, qu), (w, wu) = (((".x", "m"), (".v", "m/s")) if node in masses
-                            else ((".phi", "rad"), (".w", "rad/s")))
-        layout += [(node + q, "y", i, qu), (node + w, "y", n + i, wu)]
-    layout += [(name, "y", 2 * n + i, unit) for i, (name, unit) in enumerate(module.ELEMENT_STATES)]
-    layout += [(name, "outputs", k, module.OUTPUT_UNITS[k])
-               for k, name in enumerate(module.OUTPUTS)]
-    energies = ("kinetic", "potential", "dissipated", "input",
-                *(f"dissipated.{name}" for name in module.HYBRIDS))
-    return (tuple(c for c in layout if wants(c[0])),
-            tuple(e for e in energies if wants(f"energy.{e}")),
+    wants = chosen.wants
+    return (tuple(c for c in signal_layout(module) if wants(c[0])),
+            tuple(e for e in energy_keys(module) if wants(f"energy.{e}")),
             tuple(o[:-4] for o in module.OUTPUTS if o.endswith(".tau")),
             tuple(o for o in module.OUTPUTS if not o.endswith(".tau")))
 
